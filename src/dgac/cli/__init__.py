@@ -1,0 +1,1 @@
+"""The ``dgac`` command line."""

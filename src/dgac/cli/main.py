@@ -1,0 +1,280 @@
+"""``dgac``: record, pretrain, train, teach, evaluate, expert.
+
+User errors (:class:`~dgac.errors.DgacError`) print one line and exit with status
+2; an interrupted command exits 130 and says how to resume.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import warnings
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from dgac.cli.settings_args import DataclassArguments
+from dgac.errors import DgacError
+
+Command = Callable[[argparse.Namespace], int]
+
+
+def _console() -> Any:
+    from rich.console import Console
+
+    return Console(highlight=False)
+
+
+def _fmt(mean: float, std: float) -> str:
+    return f"{mean:.1f} ± {std:.1f}"
+
+
+# --------------------------------------------------------------------- record
+def _add_record(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("record", help="replay an SB3 expert and write a Minari dataset")
+    p.add_argument("--expert", required=True, help="SB3 / sb3-contrib model zip to replay (deterministic actions)")
+    p.add_argument("--env", required=True, help="Gymnasium id of the environment")
+    p.add_argument("--episodes", type=int, default=20, help="episodes to record (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="episode i resets with seed SEED + i (default: %(default)s)")
+    p.add_argument("--out", required=True, help="dataset directory to write")
+    p.add_argument("--dataset-id", default=None, help="Minari dataset id (default: from the directory name)")
+    p.set_defaults(run=_record)
+
+
+def _record(args: argparse.Namespace) -> int:
+    from rich.progress import Progress
+
+    from dgac.data import save_demonstrations
+    from dgac.data.recording import record_episodes, sb3_policy
+    from dgac.experiments.evaluation import make_env
+
+    env = make_env(args.env)
+    policy = sb3_policy(args.expert, env)
+    with Progress(console=_console(), transient=True) as progress:
+        task = progress.add_task("recording", total=args.episodes)
+        demos = record_episodes(
+            policy,
+            env,
+            episodes=args.episodes,
+            seed=args.seed,
+            env_id=args.env,
+            metadata={"expert": os.path.basename(args.expert)},
+            progress=lambda done: progress.update(task, completed=done),
+        )
+    save_demonstrations(demos, args.out, dataset_id=args.dataset_id, algorithm_name=f"SB3 expert {args.expert}")
+    m = demos.metadata
+    _console().print(
+        f"recorded {demos.num_episodes} episodes ({demos.num_transitions} steps) of {args.env} to {args.out}; "
+        f"expert return {_fmt(m['expert_mean_return'], m['expert_std_return'])}"
+    )
+    return 0
+
+
+# ------------------------------------------------------------------- pretrain
+def _pretrain_arguments(exclude: Sequence[str] = ()) -> DataclassArguments:
+    from dgac.pretraining import PretrainSettings
+
+    return DataclassArguments(PretrainSettings, exclude=exclude)
+
+
+def _add_pretrain(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("pretrain", help="pre-train actor and critic from demonstrations (Algorithm 1)")
+    p.add_argument("--demos", required=True, help="Minari dataset directory or local Minari id")
+    p.add_argument("--env", required=True, help="Gymnasium id of the target environment")
+    p.add_argument("--algo", default="ppo", help="target algorithm (default: %(default)s)")
+    p.add_argument("--out", required=True, help="model zip to write (loads with the algorithm's plain .load)")
+    spec = _pretrain_arguments()
+    spec.add_to(p)
+    p.set_defaults(run=_pretrain, pretrain_spec=spec)
+
+
+def _pretrain(args: argparse.Namespace) -> int:
+    from dgac import _io
+    from dgac.experiments.evaluation import evaluate, make_env
+    from dgac.experiments.teach import load_for_env, pretrain_model
+    from dgac.experiments.training import EVAL_SEED_OFFSET
+
+    settings = args.pretrain_spec.build(args)
+    demos = load_for_env(args.demos, args.env)
+    out = Path(args.out)
+    model, nets = pretrain_model(
+        demos, args.env, settings, algo=args.algo, progress_bar=True, tensorboard_log=str(out.with_suffix("")) + "_tb"
+    )
+    _io.save_zip(out, model.save)
+    result = evaluate(model, make_env(args.env), episodes=5, seed=settings.seed + EVAL_SEED_OFFSET)
+    _console().print(
+        f"pre-trained on {demos.num_episodes} demonstrations ({demos.num_transitions} steps); saved {out}; "
+        f"return before any {args.env} step: {_fmt(result.mean, result.std)} (5 episodes); "
+        f"critic MSE {nets.critic_losses[0][0]:.4g} -> {nets.critic_losses[-1][1]:.4g}"
+    )
+    return 0
+
+
+# ---------------------------------------------------------------------- train
+def _train_arguments() -> DataclassArguments:
+    from dgac.experiments.training import TrainSettings
+
+    return DataclassArguments(TrainSettings, renames={"env_id": "env"})
+
+
+def _add_train(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train in the target environment, from scratch or from --init")
+    p.add_argument("--init", default=None, help="pre-trained model zip from 'dgac pretrain' (default: from scratch)")
+    p.add_argument("--out", required=True, help="run directory (rerun the same command to resume)")
+    spec = _train_arguments()
+    spec.add_to(p)
+    p.set_defaults(run=_train, train_spec=spec)
+
+
+def _print_progress(rows: list[dict[str, float]], title: str) -> None:
+    from rich.table import Table
+
+    table = Table(title=title)
+    for name in ("env steps", "eval return", "wall time (s)"):
+        table.add_column(name, justify="right")
+    for row in rows:
+        table.add_row(
+            f"{int(row['timesteps'])}",
+            _fmt(row["eval_mean_return"], row["eval_std_return"]),
+            f"{row['wall_time_s']:.0f}",
+        )
+    _console().print(table)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from dgac.experiments.training import train
+
+    settings = args.train_spec.build(args)
+    result = train(settings, args.out, init=args.init, progress_bar=True)
+    _print_progress(result.progress, f"{settings.algo} on {settings.env_id} (seed {settings.seed})")
+    _console().print(f"model: {result.model_path}; evaluations: {Path(args.out) / 'progress.csv'}")
+    return 0
+
+
+# ---------------------------------------------------------------------- teach
+def _add_teach(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("teach", help="pretrain from demonstrations, then train in the target environment")
+    p.add_argument("--demos", required=True, help="Minari dataset directory or local Minari id")
+    p.add_argument("--out", required=True, help="run directory (rerun the same command to resume)")
+    train_spec = _train_arguments()
+    train_spec.add_to(p)
+    pretrain_spec = _pretrain_arguments(exclude=("preset", "seed"))
+    pretrain_spec.add_to(p)
+    p.set_defaults(run=_teach, train_spec=train_spec, pretrain_spec=pretrain_spec)
+
+
+def _teach(args: argparse.Namespace) -> int:
+    from rich.table import Table
+
+    from dgac.experiments.teach import TeachSettings, teach
+
+    settings = TeachSettings(
+        train=args.train_spec.build(args),
+        pretrain=args.pretrain_spec.build(args),
+    )
+    result = teach(args.demos, settings, args.out, progress_bar=True)
+    ts = settings.train
+    _print_progress(result.train.progress, f"dgac ({ts.algo}) on {ts.env_id} (seed {ts.seed})")
+    table = Table(title=f"return before any {ts.env_id} step ({ts.eval_episodes} evaluation episodes)")
+    table.add_column("policy")
+    table.add_column("return", justify="right")
+    table.add_row("dgac pre-trained", _fmt(result.pretrained_initial.mean, result.pretrained_initial.std))
+    table.add_row(f"{ts.algo} from scratch", _fmt(result.scratch_initial.mean, result.scratch_initial.std))
+    _console().print(table)
+    final = result.train.progress[-1]
+    _console().print(
+        f"after {int(final['timesteps'])} steps: {_fmt(final['eval_mean_return'], final['eval_std_return'])}; "
+        f"model: {result.train.model_path}"
+    )
+    return 0
+
+
+# ------------------------------------------------------------------- evaluate
+def _add_evaluate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("evaluate", help="mean and std of a model's return (deterministic actions)")
+    p.add_argument("model", help="SB3 / sb3-contrib model zip")
+    p.add_argument("--env", required=True, help="Gymnasium id of the environment")
+    p.add_argument("--episodes", type=int, default=10, help="episodes (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="episode i resets with seed SEED + i (default: %(default)s)")
+    p.set_defaults(run=_evaluate)
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from dgac.data.recording import load_sb3_model
+    from dgac.experiments.evaluation import evaluate, make_env
+
+    env = make_env(args.env)
+    model = load_sb3_model(args.model)
+    if model.observation_space.shape != env.observation_space.shape:
+        raise DgacError(
+            f"{args.model} takes observations of shape {model.observation_space.shape}, {args.env} gives "
+            f"{env.observation_space.shape}; evaluate it on the environment it was trained for"
+        )
+    result = evaluate(model, env, episodes=args.episodes, seed=args.seed)
+    _console().print(f"{args.env}: return {_fmt(result.mean, result.std)} over {args.episodes} episodes")
+    return 0
+
+
+# --------------------------------------------------------------------- expert
+def _expert_arguments() -> DataclassArguments:
+    from dgac.experiments.experts import ExpertSettings
+
+    return DataclassArguments(ExpertSettings, renames={"env_id": "env"})
+
+
+def _add_expert(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("expert", help="train an expert with SB3 (resumes from its last checkpoint)")
+    p.add_argument("--out", required=True, help="expert directory (checkpoints, logs, expert.zip)")
+    spec = _expert_arguments()
+    spec.add_to(p)
+    p.set_defaults(run=_expert, expert_spec=spec)
+
+
+def _expert(args: argparse.Namespace) -> int:
+    from dgac.experiments.experts import train_expert
+
+    path = train_expert(args.expert_spec.build(args), args.out, progress_bar=True)
+    _console().print(f"expert: {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``dgac`` argument parser."""
+    from dgac import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="dgac", description="Demonstration-Guided Actor-Critic: teach RL agents from a few demonstrations."
+    )
+    parser.add_argument("--version", action="version", version=f"dgac {__version__}")
+    parser.add_argument(
+        "--threads", type=int, default=1, help="PyTorch CPU threads (default: %(default)s; small nets run best on 1)"
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in (_add_record, _add_pretrain, _add_train, _add_teach, _add_evaluate, _add_expert):
+        add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(max(1, args.threads))
+    # Minari nags about optional metadata and SB3 about full-batch sizes; neither is
+    # actionable for a user of this CLI.
+    warnings.filterwarnings("ignore", category=UserWarning, module=r"minari(\..*)?")
+    try:
+        return int(args.run(args))
+    except DgacError as exc:
+        print(f"dgac: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("dgac: interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,155 @@
+"""Recording demonstrations by replaying a policy (an SB3 expert, a script, a person).
+
+The paper collects "demonstration data by replaying the expert model during 20
+episodes" (section 4.1); we replay with deterministic actions and seeded resets, so
+the same expert and seed always give the same dataset.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from dgac.data.demonstrations import Demonstrations, Episode
+from dgac.errors import DgacError
+
+Policy = Callable[[np.ndarray], np.ndarray]
+"""Maps one observation to one action."""
+
+
+def record_episodes(
+    policy: Policy,
+    env: gym.Env,
+    *,
+    episodes: int,
+    seed: int,
+    env_id: str | None = None,
+    metadata: dict[str, Any] | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> Demonstrations:
+    """Run ``policy`` in ``env`` for ``episodes`` episodes and return them.
+
+    Args:
+        policy: Observation to action.
+        env: The environment (with its time limit, so episodes end).
+        episodes: How many episodes to record.
+        seed: Episode ``i`` is reset with seed ``seed + i``.
+        env_id: Stored with the demonstrations.
+        metadata: Extra facts to store; the mean and std of the episode returns are
+            added as ``expert_mean_return`` and ``expert_std_return``.
+        progress: Called with the number of episodes done after each one.
+    """
+    if episodes <= 0:
+        raise DgacError(f"episodes must be positive, got {episodes}")
+    if not isinstance(env.action_space, gym.spaces.Box):
+        raise DgacError(f"dgac needs a Box action space, got {type(env.action_space).__name__}")
+    recorded = []
+    for i in range(episodes):
+        obs, _ = env.reset(seed=seed + i)
+        observations, actions, rewards = [obs], [], []
+        terminated = truncated = False
+        while not (terminated or truncated):
+            action = np.clip(np.asarray(policy(obs)), env.action_space.low, env.action_space.high)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            observations.append(obs)
+            actions.append(action)
+            rewards.append(float(reward))
+        flags = np.zeros(len(rewards), dtype=bool)
+        recorded.append(
+            Episode(
+                index=i,
+                observations=np.stack(observations),
+                actions=np.stack(actions),
+                rewards=np.asarray(rewards),
+                terminations=np.concatenate([flags[:-1], [bool(terminated)]]),
+                truncations=np.concatenate([flags[:-1], [bool(truncated and not terminated)]]),
+            )
+        )
+        if progress is not None:
+            progress(i + 1)
+    returns = np.array([e.episode_return for e in recorded])
+    info = dict(metadata or {})
+    info.update(
+        expert_mean_return=float(returns.mean()),
+        expert_std_return=float(returns.std()),
+        episodes=episodes,
+        seed=seed,
+    )
+    return Demonstrations(
+        episodes=tuple(recorded),
+        observation_space=env.observation_space,
+        action_space=env.action_space,
+        env_id=env_id,
+        metadata=info,
+    )
+
+
+def sb3_policy(model_path: str | os.PathLike[str], env: gym.Env) -> Policy:
+    """Load an SB3 or sb3-contrib model zip as a deterministic policy.
+
+    The algorithm is read from the archive, so any SB3 algorithm works.
+
+    Args:
+        model_path: Path of the ``.zip`` saved by ``model.save``.
+        env: The environment it will act in (spaces must match).
+    """
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    model = load_sb3_model(model_path)
+    if model.observation_space.shape != env.observation_space.shape:
+        raise DgacError(
+            f"the model at {model_path} takes observations of shape {model.observation_space.shape}, "
+            f"the environment gives {env.observation_space.shape}; use the model trained on this environment"
+        )
+    assert isinstance(model, BaseAlgorithm)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        action, _ = model.predict(obs, deterministic=True)
+        return np.asarray(action)
+
+    return act
+
+
+def load_sb3_model(model_path: str | os.PathLike[str]) -> Any:
+    """Load an SB3 / sb3-contrib model, whichever algorithm it was saved by."""
+    import zipfile
+
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    path = os.fspath(model_path)
+    if not os.path.isfile(path):
+        raise DgacError(f"no model file at {path}; pass the .zip written by SB3's model.save or 'dgac pretrain'")
+    try:
+        data, _, _ = load_from_zip_file(path, load_data=True, device="cpu")
+    except (zipfile.BadZipFile, ValueError, KeyError, OSError) as exc:
+        raise DgacError(f"cannot read the SB3 model at {path}: {exc}") from exc
+    algo_cls = _algorithm_of(data, path)
+    return algo_cls.load(path, device="cpu")
+
+
+def _algorithm_of(data: dict[str, Any], path: str) -> type:
+    import sb3_contrib
+    import stable_baselines3
+
+    # SB3 archives do not name their algorithm. Off-policy policies live in the
+    # algorithm's own module (stable_baselines3.sac.policies); on-policy ones share
+    # ActorCriticPolicy, so we tell them apart by the hyperparameters each stores.
+    module = getattr(data.get("policy_class"), "__module__", "") or ""
+    parts = module.split(".")
+    name = parts[1] if len(parts) > 2 and parts[0] in ("stable_baselines3", "sb3_contrib") and parts[1] != "common" else None
+    if name is None:
+        if "cg_max_steps" in data:
+            name = "trpo"
+        elif "clip_range" in data:
+            name = "ppo"
+        elif "rms_prop_eps" in data or "use_rms_prop" in data:
+            name = "a2c"
+    for package in (stable_baselines3, sb3_contrib):
+        for attr in dir(package):
+            if name and attr.lower() == name.lower():
+                return getattr(package, attr)
+    raise DgacError(f"cannot tell which SB3 algorithm saved {path}; load it with that algorithm's .load")

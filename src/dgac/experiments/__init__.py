@@ -1,0 +1,1 @@
+"""Experiments: expert training, the teach pipeline, benchmarks."""

@@ -1,0 +1,131 @@
+"""Training expert agents with SB3, resumable from checkpoints.
+
+The paper obtains each expert "by training an SAC algorithm until the convergence"
+(section 4.1). An expert takes an hour or more here (SB3 SAC runs about 110 env
+steps/s on one core), so training checkpoints the model *and* its replay buffer
+every ``checkpoint_every`` steps and, when run again on the same directory, resumes
+from the last checkpoint instead of starting over.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+from dgac import _io
+from dgac.errors import DgacError
+
+CHECKPOINT = "checkpoint.zip"
+REPLAY_BUFFER = "replay_buffer.pkl"
+EXPERT = "expert.zip"
+STATE = "expert_state.json"
+
+
+def _algorithm_classes() -> dict[str, type[BaseAlgorithm]]:
+    # Imported lazily: sb3-contrib is only needed for TQC.
+    from sb3_contrib import TQC
+    from stable_baselines3 import PPO, SAC, TD3
+
+    return {"sac": SAC, "td3": TD3, "tqc": TQC, "ppo": PPO}
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExpertSettings:
+    """Settings for training one expert."""
+
+    env_id: str
+    """Gymnasium id of the task, e.g. ``Hopper-v5``."""
+    algo: str = "sac"
+    """SB3 algorithm: ``sac`` (the paper's), ``td3``, ``tqc`` (sb3-contrib) or ``ppo``."""
+    steps: int = 300_000
+    """Total environment steps to train for (resumed runs count what was done)."""
+    seed: int = 0
+    """Seed of the algorithm and of the training env."""
+    checkpoint_every: int = 25_000
+    """Save model and replay buffer every this many env steps."""
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments for the algorithm's constructor (e.g. ``{"gamma": 0.9999}``)."""
+
+    def __post_init__(self) -> None:
+        if self.algo not in _algorithm_classes():
+            raise DgacError(f"unknown expert algorithm {self.algo!r}; use one of {sorted(_algorithm_classes())}")
+        if self.steps <= 0:
+            raise DgacError(f"steps must be positive, got {self.steps}")
+        if self.checkpoint_every <= 0:
+            raise DgacError(f"checkpoint_every must be positive, got {self.checkpoint_every}")
+
+
+class _CheckpointCallback(BaseCallback):
+    """Saves model, replay buffer and progress atomically every ``every`` steps."""
+
+    def __init__(self, out_dir: Path, every: int, settings: ExpertSettings) -> None:
+        super().__init__()
+        self._out_dir = out_dir
+        self._every = every
+        self._settings = settings
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps % self._every == 0:
+            save_checkpoint(self.model, self._out_dir, self._settings)
+        return True
+
+
+def save_checkpoint(model: BaseAlgorithm, out_dir: Path, settings: ExpertSettings) -> None:
+    """Write model, replay buffer (off-policy) and a progress file, each atomically."""
+    _io.save_zip(out_dir / CHECKPOINT, model.save)
+    if isinstance(model, OffPolicyAlgorithm):
+        with _io.atomic_path(out_dir / REPLAY_BUFFER) as tmp:
+            model.save_replay_buffer(tmp)
+    _io.write_json(out_dir / STATE, {"num_timesteps": int(model.num_timesteps), "settings": asdict(settings)})
+
+
+def train_expert(settings: ExpertSettings, out_dir: str | Path, *, progress_bar: bool = False) -> Path:
+    """Train (or resume training) an expert and save it as ``out_dir/expert.zip``.
+
+    Args:
+        settings: What to train.
+        out_dir: Directory for checkpoints, TensorBoard logs and the final model.
+        progress_bar: Show SB3's progress bar.
+
+    Returns:
+        Path of the saved expert model.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    algo_cls = _algorithm_classes()[settings.algo]
+    env = Monitor(gym.make(settings.env_id))
+    done = 0
+    if (out_dir / CHECKPOINT).exists():
+        state = json.loads((out_dir / STATE).read_text())
+        if state["settings"]["env_id"] != settings.env_id or state["settings"]["algo"] != settings.algo:
+            raise DgacError(
+                f"{out_dir} holds a checkpoint of {state['settings']['algo']} on {state['settings']['env_id']}; "
+                "use another --out directory"
+            )
+        model = algo_cls.load(out_dir / CHECKPOINT, env=env, tensorboard_log=str(out_dir / "tb"))
+        if isinstance(model, OffPolicyAlgorithm) and (out_dir / REPLAY_BUFFER).exists():
+            model.load_replay_buffer(out_dir / REPLAY_BUFFER)
+        done = int(model.num_timesteps)
+    else:
+        model = algo_cls("MlpPolicy", env, seed=settings.seed, tensorboard_log=str(out_dir / "tb"), **settings.hyperparams)
+    remaining = settings.steps - done
+    if remaining > 0:
+        model.learn(
+            total_timesteps=remaining,
+            callback=_CheckpointCallback(out_dir, settings.checkpoint_every, settings),
+            reset_num_timesteps=done == 0,
+            progress_bar=progress_bar,
+            tb_log_name=settings.algo,
+        )
+        save_checkpoint(model, out_dir, settings)
+    _io.save_zip(out_dir / EXPERT, model.save)
+    env.close()
+    return out_dir / EXPERT

@@ -1,0 +1,257 @@
+"""Training in the target environment (Algorithm 1, line 11), resumable, with evaluations.
+
+A run directory holds:
+
+- ``progress.csv``: one row per evaluation (``timesteps, eval_mean_return,
+  eval_std_return, eval_episodes, wall_time_s``), the first at 0 steps, i.e. the
+  policy's return before any interaction with the target environment;
+- ``train.monitor.csv``: SB3's record of every training episode;
+- ``tb/``: TensorBoard logs;
+- ``checkpoint.zip`` and ``run.json``: the state to resume from, written at each evaluation;
+- ``model.zip``: the final model, once the run is complete.
+
+Running the same command again resumes from the last checkpoint; rows recorded
+after it (none, since both are written together) are dropped, never duplicated.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.monitor import Monitor
+
+from dgac import _io
+from dgac.algorithms import get_adapter
+from dgac.data.recording import load_sb3_model
+from dgac.errors import DgacError
+from dgac.experiments.evaluation import evaluate, make_env
+from dgac.pretraining import get_preset
+
+PROGRESS_FIELDS = ("timesteps", "eval_mean_return", "eval_std_return", "eval_episodes", "wall_time_s")
+EVAL_SEED_OFFSET = 1_000_000
+"""Evaluation episodes reset with seeds ``seed + EVAL_SEED_OFFSET + i``, apart from training's."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainSettings:
+    """Training in the target environment."""
+
+    env_id: str
+    """Gymnasium id of the target environment."""
+    steps: int = 100_000
+    """Target-environment steps to train for."""
+    seed: int = 0
+    """Seed of the model, the training env and the evaluation episodes."""
+    algo: str = "ppo"
+    """Target algorithm."""
+    preset: str = "paper"
+    """Hyperparameter preset: ``paper`` (Table A.1) or ``sb3``."""
+    eval_every: int = 10_000
+    """Evaluate (deterministically, on a separate env) every this many steps."""
+    eval_episodes: int = 5
+    """Episodes per evaluation."""
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "eval_every", "eval_episodes"):
+            if getattr(self, name) <= 0:
+                raise DgacError(f"{name} must be positive, got {getattr(self, name)}")
+        get_preset(self.preset)
+        get_adapter(self.algo)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainResult:
+    """What a finished run produced.
+
+    Attributes:
+        model_path: The final model.
+        progress: The evaluation rows of ``progress.csv``.
+        seconds: Wall-clock time of this invocation.
+    """
+
+    model_path: Path
+    progress: list[dict[str, float]]
+    seconds: float
+
+
+def read_progress(path: Path) -> list[dict[str, float]]:
+    """Read ``progress.csv`` rows (empty if there is none)."""
+    if not path.exists():
+        return []
+    with path.open(newline="") as handle:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+
+
+def write_progress(path: Path, rows: list[dict[str, float]]) -> None:
+    """Write ``progress.csv`` atomically."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=PROGRESS_FIELDS, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: (int(row[k]) if k in ("timesteps", "eval_episodes") else row[k]) for k in PROGRESS_FIELDS})
+    _io.write_text(path, buffer.getvalue())
+
+
+class EvaluationCallback(BaseCallback):
+    """Evaluates every ``eval_every`` steps (and at 0 and at the end), checkpointing each time."""
+
+    def __init__(self, run: _Run) -> None:
+        super().__init__()
+        self._run = run
+        self._next = (run.done // run.settings.eval_every + 1) * run.settings.eval_every
+
+    def _on_training_start(self) -> None:
+        if not self._run.rows:
+            self._run.record(self.model)
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._run.record(self.model)
+            self._next += self._run.settings.eval_every
+        return True
+
+
+class _Run:
+    """The mutable state of one run directory."""
+
+    def __init__(self, settings: TrainSettings, out_dir: Path, init: str | None) -> None:
+        self.settings = settings
+        self.out_dir = out_dir
+        self.init = init
+        self.eval_env = make_env(settings.env_id)
+        self.rows = read_progress(out_dir / "progress.csv")
+        self.done = int(self.rows[-1]["timesteps"]) if self.rows else 0
+        self._started = time.perf_counter()
+        self._elapsed_before = self.rows[-1]["wall_time_s"] if self.rows else 0.0
+
+    def record(self, model: BaseAlgorithm) -> None:
+        """Evaluate ``model`` now, append a row and checkpoint (once per step count)."""
+        if self.rows and int(self.rows[-1]["timesteps"]) == model.num_timesteps:
+            return
+        result = evaluate(
+            model, self.eval_env, episodes=self.settings.eval_episodes, seed=self.settings.seed + EVAL_SEED_OFFSET
+        )
+        self.rows.append(
+            {
+                "timesteps": float(model.num_timesteps),
+                "eval_mean_return": result.mean,
+                "eval_std_return": result.std,
+                "eval_episodes": float(self.settings.eval_episodes),
+                "wall_time_s": self._elapsed_before + time.perf_counter() - self._started,
+            }
+        )
+        # Checkpoint first, then the rows that it covers: a crash in between leaves a
+        # checkpoint a little ahead of progress.csv, which resuming tolerates.
+        _io.save_zip(self.out_dir / "checkpoint.zip", model.save)
+        write_progress(self.out_dir / "progress.csv", self.rows)
+
+
+def _state(settings: TrainSettings, init: str | None) -> dict[str, Any]:
+    return {"settings": asdict(settings), "init": init}
+
+
+def build_model(settings: TrainSettings, env: Any, *, init: str | None, tensorboard_log: str | None) -> BaseAlgorithm:
+    """Create the target model, initialised from a pre-trained model zip if ``init`` is given.
+
+    The hyperparameters are always the preset's; the network (shape and any fixed
+    observation normaliser) comes from ``init``, whose weights are loaded whole.
+    """
+    adapter = get_adapter(settings.algo)
+    hyperparams = get_preset(settings.preset)
+    policy_kwargs = hyperparams.policy_kwargs()
+    source = None
+    if init is not None:
+        source = load_sb3_model(init)
+        for key in ("features_extractor_class", "features_extractor_kwargs"):
+            if key in source.policy_kwargs:
+                policy_kwargs[key] = source.policy_kwargs[key]
+        for key in ("net_arch", "activation_fn"):
+            if source.policy_kwargs.get(key) != policy_kwargs.get(key):
+                raise DgacError(
+                    f"the --init model's {key} ({source.policy_kwargs.get(key)}) differs from preset "
+                    f"{settings.preset!r}'s ({policy_kwargs.get(key)}); train with the preset it was pre-trained with"
+                )
+    model = adapter.build(env, hyperparams, policy_kwargs, seed=settings.seed, tensorboard_log=tensorboard_log)
+    if source is not None:
+        if source.observation_space.shape != model.observation_space.shape:
+            raise DgacError(
+                f"the --init model takes observations of shape {source.observation_space.shape}, "
+                f"{settings.env_id} gives {model.observation_space.shape}; pre-train on demonstrations of this env"
+            )
+        model.policy.load_state_dict(source.policy.state_dict())
+    return model
+
+
+def train(
+    settings: TrainSettings,
+    out_dir: str | os.PathLike[str],
+    *,
+    init: str | os.PathLike[str] | None = None,
+    progress_bar: bool = False,
+) -> TrainResult:
+    """Train (or resume) a run in ``out_dir``.
+
+    Args:
+        settings: What to train.
+        out_dir: Run directory (created if needed).
+        init: A pre-trained model zip (from ``dgac pretrain``) to start from; from
+            scratch if ``None``.
+        progress_bar: Show a progress bar.
+    """
+    started = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    init_str = os.fspath(init) if init is not None else None
+    state_file = out / "run.json"
+    state = _state(settings, init_str)
+    started_before = (out / "progress.csv").exists() or (out / "checkpoint.zip").exists()
+    if state_file.exists() and started_before:
+        previous = json.loads(state_file.read_text())
+        current = json.loads(json.dumps(state))
+        if previous != current:
+            differ = {**previous["settings"], "init": previous["init"]}
+            now = {**current["settings"], "init": current["init"]}
+            changed = ", ".join(f"{k}={differ.get(k)!r} (now {now.get(k)!r})" for k in now if differ.get(k) != now[k])
+            raise DgacError(
+                f"{out} holds a run with other settings: {changed}; "
+                "use another --out directory, or delete it to start over"
+            )
+    else:
+        _io.write_json(state_file, state)
+    run = _Run(settings, out, init_str)
+    if (out / "model.zip").exists():
+        return TrainResult(model_path=out / "model.zip", progress=run.rows, seconds=time.perf_counter() - started)
+    resuming = (out / "checkpoint.zip").exists() and bool(run.rows)
+    env = Monitor(make_env(settings.env_id), filename=str(out / "train"), override_existing=not resuming)
+    if resuming:
+        model = load_sb3_model(out / "checkpoint.zip")
+        model.set_env(env)
+        model.tensorboard_log = str(out / "tb")
+        # Steps the checkpoint has beyond the last row are simply trained again.
+        model.num_timesteps = run.done
+    else:
+        if run.rows:
+            run.rows.clear()
+        model = build_model(settings, env, init=init_str, tensorboard_log=str(out / "tb"))
+    remaining = settings.steps - run.done
+    if remaining > 0:
+        model.learn(
+            total_timesteps=remaining,
+            callback=EvaluationCallback(run),
+            reset_num_timesteps=not resuming,
+            progress_bar=progress_bar,
+            tb_log_name=settings.algo,
+        )
+    run.record(model)
+    _io.save_zip(out / "model.zip", model.save)
+    env.close()
+    return TrainResult(model_path=out / "model.zip", progress=run.rows, seconds=time.perf_counter() - started)

@@ -1,0 +1,82 @@
+"""Settings of the two pre-training phases (Algorithm 1, lines 2-9)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from dgac.errors import DgacError
+
+
+def _positive(owner: str, name: str, value: float) -> None:
+    if not value > 0:
+        raise DgacError(f"{owner}.{name} must be positive, got {value}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ActorPretrainSettings:
+    """The actor phase: PPO on E_pi, policy pi' with an auxiliary value net (Algorithm 1, lines 2-5)."""
+
+    epochs: int = 20
+    """K_pi: PPO iterations on E_pi (the paper finds 20-50 robust, Table 4)."""
+    steps_per_epoch: int = 4000
+    """E_pi steps per iteration (the paper's epoch is 4,000 steps)."""
+    n_envs: int = 8
+    """Copies of E_pi stepped together; the epoch's steps are split among them.
+
+    E_pi costs no simulation, so the time goes into per-step policy calls; batching
+    them over several copies makes pre-training several times faster and leaves
+    the number of demonstration frames per epoch unchanged."""
+    similarity: str = "gaussian"
+    """How E_pi scores the agent's action: ``gaussian`` kernel or exact ``likelihood`` (eq. 1)."""
+    sigma: float = 0.2
+    """Width of the Gaussian kernel, per normalised action dimension."""
+    reward_transform: str = "minmax"
+    """g in eq. 1: ``minmax`` (expert rewards mapped to [0, 1]) or ``raw`` (the paper's)."""
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "steps_per_epoch", "sigma", "n_envs"):
+            _positive("actor", name, getattr(self, name))
+        if self.steps_per_epoch % self.n_envs:
+            raise DgacError(
+                f"actor.steps_per_epoch ({self.steps_per_epoch}) must be a multiple of actor.n_envs ({self.n_envs})"
+            )
+
+
+@dataclass(frozen=True, kw_only=True)
+class CriticPretrainSettings:
+    """The critic phase: v' regressed on discounted returns-to-go from E_v (eq. 6, lines 6-9)."""
+
+    epochs: int = 20
+    """K_v: regression rounds, each on a fresh batch of E_v frames."""
+    steps_per_epoch: int = 4000
+    """E_v frames per round."""
+    iterations: int = 80
+    """Gradient steps per round (the reference PPO's 80 value iterations)."""
+    learning_rate: float = 1e-3
+    """Adam learning rate of v' (Table A.1)."""
+    batch_size: int = 0
+    """Minibatch size; 0 means full batch, as in the reference PPO."""
+    order: str = "shuffled"
+    """Frame order of E_v: ``sequential`` episodes or ``shuffled`` frames."""
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "steps_per_epoch", "iterations", "learning_rate"):
+            _positive("critic", name, getattr(self, name))
+        if self.batch_size < 0:
+            raise DgacError(f"critic.batch_size must be 0 (full batch) or positive, got {self.batch_size}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PretrainSettings:
+    """Everything pre-training needs besides the data."""
+
+    actor: ActorPretrainSettings = field(default_factory=ActorPretrainSettings)
+    """The actor phase."""
+    critic: CriticPretrainSettings = field(default_factory=CriticPretrainSettings)
+    """The critic phase."""
+    preset: str = "paper"
+    """PPO hyperparameters: ``paper`` (Table A.1) or ``sb3`` (SB3's defaults)."""
+    normalize_observations: bool = False
+    """Normalise observations with the demonstrations' mean and std (kept fixed in fine-tuning)."""
+    seed: int = 0
+    """Seed of the networks' initialisation and of both demonstration environments."""

@@ -1,0 +1,49 @@
+"""Shared fixtures: a hand-made 3-step demonstration set and small real environments."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from dgac.data import Demonstrations
+
+OBS_SPACE = gym.spaces.Box(-np.inf, np.inf, (2,), np.float64)
+ACT_SPACE = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
+
+
+def three_step_episode(*, terminated: bool, rewards: tuple[float, ...] = (1.0, 2.0, 3.0)) -> dict[str, np.ndarray]:
+    """s_t = (t, 10 t), a_t = 0.5 t, rewards as given, ending terminal or truncated."""
+    t = np.arange(4, dtype=np.float64)
+    return {
+        "observations": np.stack([t, 10 * t], axis=1),
+        "actions": (0.5 * t[:3])[:, None],
+        "rewards": np.asarray(rewards, dtype=np.float64),
+        "terminations": np.array([False, False, terminated]),
+        "truncations": np.array([False, False, not terminated]),
+    }
+
+
+@pytest.fixture
+def tiny_demos() -> Demonstrations:
+    """Two 3-step episodes: the first terminal, the second truncated."""
+    return Demonstrations.from_arrays(
+        episodes=[three_step_episode(terminated=True), three_step_episode(terminated=False, rewards=(-1.0, 0.0, 5.0))],
+        observation_space=OBS_SPACE,
+        action_space=ACT_SPACE,
+    )
+
+
+@pytest.fixture(scope="session")
+def pendulum_demos() -> Demonstrations:
+    """Three Pendulum-v1 episodes (600 steps) of a fixed, seeded linear controller."""
+    from dgac.data.recording import record_episodes
+
+    env = gym.make("Pendulum-v1")
+    return record_episodes(
+        lambda obs: np.clip(np.array([-2.0 * obs[1] - 0.5 * obs[2]]), -2, 2),
+        env,
+        episodes=3,
+        seed=0,
+        env_id="Pendulum-v1",
+    )

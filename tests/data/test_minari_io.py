@@ -1,0 +1,165 @@
+"""Loading and validation of Minari datasets: one test per kind of bad input."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import gymnasium as gym
+import h5py
+import minari
+import numpy as np
+import pytest
+from minari.data_collector import EpisodeBuffer
+
+from dgac.data import Demonstrations, load_demonstrations, save_demonstrations
+from dgac.data.minari_io import _minari_root
+from dgac.errors import DgacError
+from tests.conftest import ACT_SPACE, OBS_SPACE
+
+
+def write_raw(root: Path, buffers: list[EpisodeBuffer], name: str = "raw-v0") -> Path:
+    """Write a dataset with Minari directly, bypassing dgac's validation."""
+    with _minari_root(root), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        minari.create_dataset_from_buffers(
+            dataset_id=name, buffer=buffers, observation_space=OBS_SPACE, action_space=ACT_SPACE
+        )
+    return root / name
+
+
+def episode(i: int = 0, *, rewards: list[float] | None = None, actions: np.ndarray | None = None) -> EpisodeBuffer:
+    return EpisodeBuffer(
+        id=i,
+        observations=np.arange(6, dtype=np.float64).reshape(3, 2),
+        actions=np.zeros((2, 1), np.float32) if actions is None else actions,
+        rewards=[0.0, 1.0] if rewards is None else rewards,
+        terminations=[False, True],
+        truncations=[False, False],
+    )
+
+
+def test_round_trip_keeps_everything(tmp_path: Path, tiny_demos: Demonstrations) -> None:
+    out = save_demonstrations(tiny_demos, tmp_path / "demos")
+    loaded = load_demonstrations(out)
+    assert loaded.num_episodes == 2
+    for a, b in zip(loaded.episodes, tiny_demos.episodes, strict=True):
+        np.testing.assert_array_equal(a.observations, b.observations)
+        np.testing.assert_array_equal(a.actions, b.actions)
+        np.testing.assert_array_equal(a.rewards, b.rewards)
+        np.testing.assert_array_equal(a.terminations, b.terminations)
+        np.testing.assert_array_equal(a.truncations, b.truncations)
+    # Minari's own reader opens it too.
+    assert minari.MinariDataset(out / "data").total_episodes == 2
+
+
+def test_metadata_and_env_id_survive(tmp_path: Path, pendulum_demos: Demonstrations) -> None:
+    loaded = load_demonstrations(save_demonstrations(pendulum_demos, tmp_path / "pendulum"))
+    assert loaded.env_id == "Pendulum-v1"
+    assert loaded.metadata["expert_mean_return"] == pytest.approx(pendulum_demos.metadata["expert_mean_return"])
+
+
+def test_loads_by_minari_id(tmp_path: Path, tiny_demos: Demonstrations, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    save_demonstrations(tiny_demos, tmp_path / "mine-v1")
+    assert load_demonstrations("mine-v1").num_episodes == 2
+
+
+def test_save_replaces_atomically(tmp_path: Path, tiny_demos: Demonstrations) -> None:
+    save_demonstrations(tiny_demos, tmp_path / "d")
+    save_demonstrations(tiny_demos, tmp_path / "d")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d"]
+
+
+def test_missing_dataset(tmp_path: Path) -> None:
+    with pytest.raises(DgacError, match=r"^no Minari dataset at .*nowhere.*pass a dataset directory"):
+        load_demonstrations(tmp_path / "nowhere")
+
+
+def test_unreadable_dataset(tmp_path: Path) -> None:
+    path = write_raw(tmp_path, [episode()])
+    (path / "data" / "main_data.hdf5").write_bytes(b"this is not hdf5")
+    with pytest.raises(DgacError, match=r"^cannot read the Minari dataset at .*raw-v0/data: "):
+        load_demonstrations(path)
+
+
+def test_no_episodes(tmp_path: Path) -> None:
+    path = write_raw(tmp_path, [])
+    with pytest.raises(DgacError, match=r"has no episodes; record at least one episode$"):
+        load_demonstrations(path)
+
+
+def test_episode_without_transitions(tmp_path: Path) -> None:
+    path = write_raw(tmp_path, [episode(0), episode(1)])
+    # Minari's writer refuses empty episodes, but other tools can write them.
+    with h5py.File(path / "data" / "main_data.hdf5", "a") as f:
+        group = f["episode_1"]
+        for key in ("actions", "rewards", "terminations", "truncations", "observations"):
+            old = group[key]
+            shape = (1, *old.shape[1:]) if key == "observations" else (0, *old.shape[1:])
+            del group[key]
+            group.create_dataset(key, data=np.zeros(shape, dtype=old.dtype))
+        group.attrs["total_steps"] = 0
+    with pytest.raises(DgacError, match=r"^episode 1 has no transitions; drop empty episodes"):
+        load_demonstrations(path)
+
+
+def test_nan_in_rewards(tmp_path: Path) -> None:
+    path = write_raw(tmp_path, [episode(rewards=[0.0, float("nan")])])
+    with pytest.raises(DgacError, match=r"^episode 0: rewards contains NaN or inf \(first at index \(1,\)\)"):
+        load_demonstrations(path)
+
+
+def test_inf_in_observations() -> None:
+    obs = np.zeros((3, 2))
+    obs[2, 1] = np.inf
+    with pytest.raises(DgacError, match=r"^episode 0: observations contains NaN or inf \(first at index \(2, 1\)\)"):
+        Demonstrations.from_arrays(
+            episodes=[{"observations": obs, "actions": np.zeros((2, 1)), "rewards": [0, 0],
+                       "terminations": [0, 1], "truncations": [0, 0]}],
+            observation_space=OBS_SPACE,
+            action_space=ACT_SPACE,
+        )
+
+
+def test_action_outside_bounds(tmp_path: Path) -> None:
+    path = write_raw(tmp_path, [episode(actions=np.array([[0.0], [2.5]], np.float32))])
+    with pytest.raises(DgacError, match=r"^episode 0: action 2.5 at step 1, dimension \(0,\) is outside the action bounds \[-2, 2\]"):
+        load_demonstrations(path)
+
+
+def test_observation_shape_mismatch_with_env(tmp_path: Path) -> None:
+    path = write_raw(tmp_path, [episode()])
+    env = gym.make("Hopper-v5")
+    with pytest.raises(DgacError, match=r"^the demonstrations' observation shape \(2,\) does not match Hopper-v5's \(11,\)"):
+        load_demonstrations(path, env=env)
+
+
+def test_action_shape_mismatch_with_env(tmp_path: Path) -> None:
+    path = write_raw(tmp_path, [episode()])
+    env = gym.make("MountainCarContinuous-v0")  # observation (2,) matches, action (1,) in [-1, 1]
+    with pytest.raises(DgacError, match=r"^the demonstrations' action bounds differ from MountainCarContinuous-v0's"):
+        load_demonstrations(path, env=env)
+    env = gym.make("Reacher-v5")
+    with pytest.raises(DgacError, match=r"observation shape \(2,\) does not match Reacher-v5's \(10,\)"):
+        load_demonstrations(path, env=env)
+
+
+def test_action_shape_mismatch_in_episode() -> None:
+    with pytest.raises(DgacError, match=r"^episode 0: action shape \(2,\) does not match the environment's \(1,\)"):
+        Demonstrations.from_arrays(
+            episodes=[{"observations": np.zeros((3, 2)), "actions": np.zeros((2, 2)), "rewards": [0, 0],
+                       "terminations": [0, 1], "truncations": [0, 0]}],
+            observation_space=OBS_SPACE,
+            action_space=ACT_SPACE,
+        )
+
+
+def test_termination_before_the_end() -> None:
+    with pytest.raises(DgacError, match=r"^episode 0: terminations is true at step 0 before the last of 2 steps"):
+        Demonstrations.from_arrays(
+            episodes=[{"observations": np.zeros((3, 2)), "actions": np.zeros((2, 1)), "rewards": [0, 0],
+                       "terminations": [1, 0], "truncations": [0, 0]}],
+            observation_space=OBS_SPACE,
+            action_space=ACT_SPACE,
+        )
