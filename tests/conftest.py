@@ -5,18 +5,24 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 
 from dgac.data import Demonstrations
+
+# Small networks run fastest on one thread, and CI has two cores for everything.
+torch.set_num_threads(1)
 
 OBS_SPACE = gym.spaces.Box(-np.inf, np.inf, (2,), np.float64)
 ACT_SPACE = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
 
 
-def three_step_episode(*, terminated: bool, rewards: tuple[float, ...] = (1.0, 2.0, 3.0)) -> dict[str, np.ndarray]:
-    """s_t = (t, 10 t), a_t = 0.5 t, rewards as given, ending terminal or truncated."""
+def three_step_episode(
+    *, terminated: bool, rewards: tuple[float, ...] = (1.0, 2.0, 3.0), offset: float = 0.0
+) -> dict[str, np.ndarray]:
+    """s_t = (t + offset, 10 t + offset), a_t = 0.5 t, rewards as given, ending terminal or truncated."""
     t = np.arange(4, dtype=np.float64)
     return {
-        "observations": np.stack([t, 10 * t], axis=1),
+        "observations": np.stack([t, 10 * t], axis=1) + offset,
         "actions": (0.5 * t[:3])[:, None],
         "rewards": np.asarray(rewards, dtype=np.float64),
         "terminations": np.array([False, False, terminated]),
@@ -28,7 +34,7 @@ def three_step_episode(*, terminated: bool, rewards: tuple[float, ...] = (1.0, 2
 def tiny_demos() -> Demonstrations:
     """Two 3-step episodes: the first terminal, the second truncated."""
     return Demonstrations.from_arrays(
-        episodes=[three_step_episode(terminated=True), three_step_episode(terminated=False, rewards=(-1.0, 0.0, 5.0))],
+        episodes=[three_step_episode(terminated=True), three_step_episode(terminated=False, rewards=(-1.0, 0.0, 5.0), offset=0.5)],
         observation_space=OBS_SPACE,
         action_space=ACT_SPACE,
     )

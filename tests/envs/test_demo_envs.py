@@ -132,7 +132,7 @@ def test_critic_env_sequential_targets(tiny_demos: Demonstrations) -> None:
     assert [i["return_to_go"] for i in infos[:3]] == [0.25, 2.5, 5.0]
     assert [i["bootstrap_discount"] for i in infos[:3]] == [0.125, 0.25, 0.5]
     assert [i["has_target"] for i in infos] == [True, True, True, False]
-    np.testing.assert_array_equal(infos[0]["final_observation"], [3.0, 30.0])
+    np.testing.assert_array_equal(infos[0]["final_observation"], [3.5, 30.5])
     assert (steps[-1][2], steps[-1][3]) == (False, True)
 
 

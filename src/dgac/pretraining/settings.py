@@ -54,8 +54,11 @@ class CriticPretrainSettings:
     """Gradient steps per round (the reference PPO's 80 value iterations)."""
     learning_rate: float = 1e-3
     """Adam learning rate of v' (Table A.1)."""
-    batch_size: int = 0
-    """Minibatch size; 0 means full batch, as in the reference PPO."""
+    batch_size: int = 256
+    """Minibatch size; 0 means full batch, as in the reference PPO.
+
+    Minibatches by default: full-batch Adam steps of 1e-3 move v' too little in
+    K_v x 80 steps to reach the scale of MuJoCo returns-to-go (hundreds)."""
     order: str = "shuffled"
     """Frame order of E_v: ``sequential`` episodes or ``shuffled`` frames."""
 

@@ -1,0 +1,64 @@
+"""Training runs: evaluations at 0 steps and at intervals, resuming after an interruption."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from dgac.errors import DgacError
+from dgac.experiments import training
+from dgac.experiments.training import TrainSettings, read_progress, train
+
+SETTINGS = TrainSettings(env_id="Pendulum-v1", steps=4096, eval_every=1024, eval_episodes=1, preset="sb3", seed=2)
+
+
+def test_progress_rows_start_at_zero_and_follow_the_interval(tmp_path: Path) -> None:
+    result = train(SETTINGS, tmp_path / "run")
+    steps = [int(r["timesteps"]) for r in result.progress]
+    assert steps == [0, 1024, 2048, 3072, 4096]
+    assert read_progress(tmp_path / "run" / "progress.csv") == result.progress
+    assert (tmp_path / "run" / "model.zip").exists()
+    assert (tmp_path / "run" / "train.monitor.csv").exists()
+    assert any((tmp_path / "run" / "tb").iterdir())
+    # A finished run is not trained again.
+    again = train(SETTINGS, tmp_path / "run")
+    assert again.progress == result.progress
+
+
+def test_interrupted_run_resumes_without_duplicates(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = {"n": 0}
+    real = training._Run.record
+
+    def record_then_crash(self, model):
+        real(self, model)
+        calls["n"] += 1
+        if calls["n"] == 3:  # after the evaluations at 0, 1024 and 2048 steps
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(training._Run, "record", record_then_crash)
+    with pytest.raises(KeyboardInterrupt):
+        train(SETTINGS, tmp_path / "run")
+    assert [int(r["timesteps"]) for r in read_progress(tmp_path / "run" / "progress.csv")] == [0, 1024, 2048]
+    assert not (tmp_path / "run" / "model.zip").exists()
+    monkeypatch.setattr(training._Run, "record", real)
+    result = train(SETTINGS, tmp_path / "run")
+    steps = [int(r["timesteps"]) for r in result.progress]
+    assert steps[:3] == [0, 1024, 2048]
+    assert steps == sorted(set(steps)) and steps[-1] >= 4096
+    walls = [r["wall_time_s"] for r in result.progress]
+    assert walls == sorted(walls)
+
+
+def test_other_settings_in_the_same_directory_are_refused(tmp_path: Path) -> None:
+    train(SETTINGS, tmp_path / "run")
+    other = TrainSettings(env_id="Pendulum-v1", steps=4096, eval_every=1024, eval_episodes=1, preset="sb3", seed=3)
+    with pytest.raises(DgacError, match=r"holds a run with other settings: seed=2 \(now 3\); use another --out"):
+        train(other, tmp_path / "run")
+
+
+def test_bad_settings() -> None:
+    with pytest.raises(DgacError, match=r"^steps must be positive, got 0$"):
+        TrainSettings(env_id="Pendulum-v1", steps=0)
+    with pytest.raises(DgacError, match=r"^unknown preset 'fast'; choose one of paper, sb3$"):
+        TrainSettings(env_id="Pendulum-v1", preset="fast")

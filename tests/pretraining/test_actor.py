@@ -1,0 +1,51 @@
+"""The actor phase runs SB3's PPO on E_pi; check its advantages against eq. 5 by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from dgac.data import Demonstrations
+from dgac.pretraining import ActorPretrainSettings, get_preset, policy_kwargs_for
+from dgac.pretraining.actor import build_actor_model, make_actor_env
+
+
+@pytest.mark.parametrize("episode", [0, 1])
+def test_gae_on_three_step_demo_matches_eq5(tiny_demos: Demonstrations, episode: int) -> None:
+    hp = get_preset("paper")  # gamma 0.99, lambda 0.97
+    settings = ActorPretrainSettings(steps_per_epoch=3, n_envs=1, sigma=0.5)
+    seed = next(s for s in range(100) if make_actor_env(tiny_demos, settings).reset(seed=s)[1]["demo_episode"] == episode)
+    model = build_actor_model(
+        tiny_demos, settings, hp, policy_kwargs_for(tiny_demos, hp, normalize_observations=False), seed=seed
+    )
+    model.env.seed(seed)
+    model._setup_learn(total_timesteps=3)
+    model.collect_rollouts(model.env, model._init_callback(None), model.rollout_buffer, n_rollout_steps=3)
+    buf = model.rollout_buffer
+    demo = tiny_demos.episodes[episode]
+    np.testing.assert_allclose(buf.observations[:, 0], demo.observations[:3], rtol=0, atol=1e-6)
+
+    with torch.no_grad():
+        values = model.policy.predict_values(torch.as_tensor(np.array(demo.observations), dtype=torch.float32)).numpy()[:, 0]
+    np.testing.assert_allclose(buf.values[:, 0], values[:3], rtol=1e-5, atol=1e-6)
+    # E_pi's reward for each sampled action: kernel(a_t, a^D_t) * minmax(r^D_t) (eq. 1).
+    env = make_actor_env(tiny_demos, settings)
+    clipped = np.clip(buf.actions[:, 0], -2, 2)
+    rewards = np.array(
+        [env.similarity(demo.observations[t], clipped[t], demo.actions[t]) * env.reward_transform(demo.rewards[t])
+         for t in range(3)]
+    )
+    gamma, lam = hp.gamma, hp.gae_lambda
+    if not demo.terminated:
+        rewards[2] += gamma * values[3]  # SB3 bootstraps a truncated end through the reward
+    np.testing.assert_allclose(buf.rewards[:, 0], rewards, rtol=1e-5)
+    # Eq. 5 by hand: delta_t = r_t + gamma V(s_{t+1}) - V(s_t), the episode's end has no successor.
+    next_values = np.array([values[1], values[2], 0.0])
+    deltas = rewards + gamma * next_values - values[:3]
+    advantages = np.array([
+        deltas[0] + gamma * lam * deltas[1] + (gamma * lam) ** 2 * deltas[2],
+        deltas[1] + gamma * lam * deltas[2],
+        deltas[2],
+    ])
+    np.testing.assert_allclose(buf.advantages[:, 0], advantages, rtol=1e-5, atol=1e-6)
