@@ -239,6 +239,36 @@ def _expert(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- package
+def _add_package(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("package", help="record an expert's demonstrations and write them with a manifest")
+    p.add_argument("--expert-dir", required=True, help="directory written by 'dgac expert'")
+    p.add_argument("--env", required=True, help="Gymnasium id of the environment")
+    p.add_argument("--episodes", type=int, default=20, help="episodes to record (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="episode i resets with seed SEED + i (default: %(default)s)")
+    p.add_argument("--out", required=True, help="package directory (expert.zip, dataset/, manifest.json)")
+    p.add_argument("--command", action="append", default=None, help="command to list in the manifest (repeatable)")
+    p.set_defaults(run=_package)
+
+
+def _package(args: argparse.Namespace) -> int:
+    from dgac.experiments.packaging import package_demos
+
+    manifest = package_demos(
+        expert_dir=args.expert_dir,
+        env_id=args.env,
+        out_dir=args.out,
+        episodes=args.episodes,
+        seed=args.seed,
+        commands=args.command,
+    )
+    _console().print(
+        f"packaged {args.episodes} episodes of {args.env} in {args.out}; expert return "
+        f"{_fmt(manifest['expert_mean_return'], manifest['expert_std_return'])}"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``dgac`` argument parser."""
     from dgac import __version__
@@ -251,7 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--threads", type=int, default=1, help="PyTorch CPU threads (default: %(default)s; small nets run best on 1)"
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_add_record, _add_pretrain, _add_train, _add_teach, _add_evaluate, _add_expert):
+    for add in (_add_record, _add_pretrain, _add_train, _add_teach, _add_evaluate, _add_expert, _add_package):
         add(sub)
     return parser
 
@@ -266,6 +296,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     # Minari nags about optional metadata and SB3 about full-batch sizes; neither is
     # actionable for a user of this CLI.
     warnings.filterwarnings("ignore", category=UserWarning, module=r"minari(\..*)?")
+    warnings.filterwarnings("ignore", message=r".*mini-batch size.*")
+    warnings.filterwarnings("ignore", message=r"rich is experimental")
     try:
         return int(args.run(args))
     except DgacError as exc:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 from stable_baselines3.common.base_class import BaseAlgorithm
 
@@ -36,12 +37,41 @@ def pretrain_model(
     tensorboard_log: str | None = None,
 ) -> tuple[BaseAlgorithm, PretrainedNets]:
     """Pre-train and return a target-env model initialised with pi' and v' (Algorithm 1, line 10)."""
-    nets = pretrain(demos, settings, progress_bar=progress_bar, tensorboard_log=tensorboard_log)
+    bar = _CriticProgress(settings.critic.epochs) if progress_bar else None
+    try:
+        nets = pretrain(
+            demos, settings, progress_bar=progress_bar, tensorboard_log=tensorboard_log, on_critic_epoch=bar
+        )
+    finally:
+        if bar is not None:
+            bar.close()
     adapter = get_adapter(algo)
     env = make_env(env_id)
     model = adapter.build(env, nets.hyperparams, nets.policy_kwargs, seed=settings.seed)
     adapter.transfer(model, nets)
     return model, nets
+
+
+class _CriticProgress:
+    """A progress bar for the critic phase, started lazily so it never overlaps SB3's actor-phase bar."""
+
+    def __init__(self, total: int) -> None:
+        self._total = total
+        self._progress: Any = None
+        self._task: Any = None
+
+    def __call__(self, epoch: int, mse: float) -> None:
+        if self._progress is None:
+            from rich.progress import Progress
+
+            self._progress = Progress(transient=True)
+            self._progress.start()
+            self._task = self._progress.add_task("critic pre-training", total=self._total)
+        self._progress.update(self._task, completed=epoch + 1, description=f"critic pre-training, MSE {mse:.4g}")
+
+    def close(self) -> None:
+        if self._progress is not None:
+            self._progress.stop()
 
 
 def scratch_model(env_id: str, *, algo: str, preset: str, seed: int) -> BaseAlgorithm:
@@ -87,7 +117,8 @@ def teach(
     """Pre-train from ``demos_source``, then train in the target env; resumable.
 
     ``out_dir/pretrained.zip`` is the pre-trained model (kept, so a rerun skips
-    pre-training) and ``out_dir`` is also the run directory of the training phase.
+    pre-training), ``out_dir`` is also the run directory of the training phase, and
+    ``out_dir/teach_summary.json`` records the returns that ``teach`` reports.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -114,6 +145,22 @@ def teach(
         seed=seed,
     )
     pretrained = evaluate(load_sb3_model(pretrained_path), env, episodes=ts.eval_episodes, seed=seed)
+    final = result.progress[-1]
+    _io.write_json(
+        out / "teach_summary.json",
+        {
+            "env_id": ts.env_id,
+            "seed": ts.seed,
+            "algo": ts.algo,
+            "preset": ts.preset,
+            "steps": int(final["timesteps"]),
+            "pretrained_initial_returns": pretrained.returns.tolist(),
+            "scratch_initial_returns": scratch.returns.tolist(),
+            "final_mean_return": final["eval_mean_return"],
+            "final_std_return": final["eval_std_return"],
+            "wall_time_s": final["wall_time_s"],
+        },
+    )
     return TeachResult(
         pretrained_initial=pretrained, scratch_initial=scratch, train=result, pretrained_path=pretrained_path
     )

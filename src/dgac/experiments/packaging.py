@@ -1,0 +1,94 @@
+"""Packaging an expert and its demonstrations with a manifest that says how they were made.
+
+A packaged directory holds ``expert.zip`` (the SB3 model), ``dataset/`` (the Minari
+dataset recorded from it) and ``manifest.json``: environment, algorithm, training
+steps and hyperparameters, the expert's mean and std return over the recorded
+episodes, the commands that made it, and a sha256 of every file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+from dgac import _io
+from dgac.data import save_demonstrations
+from dgac.data.recording import record_episodes, sb3_policy
+from dgac.errors import DgacError
+from dgac.experiments.experts import EXPERT, STATE
+
+
+def sha256(path: Path) -> str:
+    """Hex sha256 of a file."""
+    digest = hashlib.sha256()
+    with path.open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def package_demos(
+    *,
+    expert_dir: str | Path,
+    env_id: str,
+    out_dir: str | Path,
+    episodes: int = 20,
+    seed: int = 0,
+    commands: list[str] | None = None,
+) -> dict[str, Any]:
+    """Record ``episodes`` from ``expert_dir/expert.zip`` and package them in ``out_dir``.
+
+    Args:
+        expert_dir: Directory written by ``dgac expert`` (``expert.zip`` and its state).
+        env_id: The environment.
+        out_dir: Package directory to (re)write.
+        episodes: Episodes to record.
+        seed: Episode ``i`` resets with seed ``seed + i``.
+        commands: The commands that made the package, for the manifest.
+
+    Returns:
+        The manifest.
+    """
+    expert_dir, out = Path(expert_dir), Path(out_dir)
+    expert = expert_dir / EXPERT
+    if not expert.exists():
+        raise DgacError(f"no {EXPERT} in {expert_dir}; train one with 'dgac expert --out {expert_dir}'")
+    state = json.loads((expert_dir / STATE).read_text()) if (expert_dir / STATE).exists() else {}
+    env = gym.make(env_id)
+    demos = record_episodes(
+        sb3_policy(expert, env), env, episodes=episodes, seed=seed, env_id=env_id, metadata={"expert": EXPERT}
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    with _io.atomic_path(out / EXPERT, suffix=".zip") as tmp:
+        shutil.copyfile(expert, tmp)
+    save_demonstrations(
+        demos,
+        out / "dataset",
+        dataset_id=f"dgac/{env_id.lower().replace('-', '_').replace('_v', '-v')}-expert-v0",
+        algorithm_name=f"SB3 {state.get('settings', {}).get('algo', 'expert')}",
+    )
+    files = sorted(p for p in out.rglob("*") if p.is_file() and p.name != "manifest.json")
+    settings = state.get("settings", {})
+    manifest = {
+        "env_id": env_id,
+        "algorithm": settings.get("algo"),
+        "training_steps": state.get("num_timesteps"),
+        "hyperparameters": settings.get("hyperparams", {}),
+        "training_seed": settings.get("seed"),
+        "recorded_episodes": episodes,
+        "recording_seed": seed,
+        "recorded_steps": demos.num_transitions,
+        "expert_mean_return": demos.metadata["expert_mean_return"],
+        "expert_std_return": demos.metadata["expert_std_return"],
+        "episode_returns": [round(float(r), 3) for r in demos.episode_returns()],
+        "commands": commands or [" ".join(["dgac", *sys.argv[1:]])],
+        "sha256": {str(p.relative_to(out)): sha256(p) for p in files},
+    }
+    _io.write_json(out / "manifest.json", manifest)
+    return manifest
