@@ -6,8 +6,8 @@ from stable_baselines3.common.utils import update_learning_rate
 
 from dgac.data import Demonstrations
 from dgac.pretraining import get_preset, policy_kwargs_for
-from dgac.pretraining.policies import GroupScaledAdam
 from dgac.pretraining.pipeline import build_policy
+from dgac.pretraining.policies import GroupScaledAdam
 
 
 def test_group_scale_survives_sb3_learning_rate_updates() -> None:

@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
-from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from dgac.algorithms.base import AlgorithmAdapter, merge_state_dicts, register_adapter
@@ -31,15 +30,7 @@ class PPOAdapter(AlgorithmAdapter):
         seed: int,
         tensorboard_log: str | None,
     ) -> BaseAlgorithm:
-        return PPO(
-            hyperparams.policy_class(),
-            env,
-            seed=seed,
-            policy_kwargs=policy_kwargs,
-            tensorboard_log=tensorboard_log,
-            device="cpu",
-            **hyperparams.ppo_kwargs(),
-        )
+        return hyperparams.build_ppo(env, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
 
     def _transfer(self, model: BaseAlgorithm, nets: PretrainedNets) -> None:
         merge_state_dicts(model.policy, [(nets.actor, ACTOR_PREFIXES), (nets.critic, CRITIC_PREFIXES)])

@@ -12,6 +12,7 @@ import ast
 import dataclasses
 import functools
 import inspect
+import json
 import textwrap
 import types
 import typing
@@ -59,6 +60,16 @@ def _optional(convert: Callable[[str], Any]) -> Callable[[str], Any]:
 
     parse.__name__ = getattr(convert, "__name__", "value")
     return parse
+
+
+def _json_object(text: str) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"not valid JSON ({exc.msg}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object such as '{{\"gamma\": 0.9999}}', got {text!r}")
+    return value
 
 
 class DataclassArguments:
@@ -122,7 +133,7 @@ class DataclassArguments:
                 (item, *_rest) = typing.get_args(annotation)
                 kwargs.update(type=item, nargs="+")
             elif typing.get_origin(annotation) is dict or annotation is dict:
-                continue  # structured fields are not exposed on the command line
+                kwargs.update(type=_json_object, metavar="JSON")
             elif annotation in (int, float, str):
                 kwargs["type"] = _optional(annotation) if optional else annotation
                 kwargs["metavar"] = name.upper().replace("-", "_")

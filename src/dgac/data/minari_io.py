@@ -14,6 +14,7 @@ import contextlib
 import json
 import os
 import re
+import shutil
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -114,9 +115,11 @@ def save_demonstrations(
         metadata = json.loads(metadata_file.read_text())
         metadata[_METADATA_KEY] = {"env_id": demos.env_id, **demos.metadata}
         metadata_file.write_text(json.dumps(metadata, indent=2, sort_keys=True, default=_json_default))
-        for leftover in sorted(tmp_root.rglob("*"), reverse=True):
-            if leftover.is_dir() and leftover != data_dir and data_dir not in leftover.parents:
-                leftover.rmdir()
+        # Drop what else Minari wrote in its root (the emptied dataset directory,
+        # namespace metadata): the dataset directory holds only data/.
+        for leftover in tmp_root.iterdir():
+            if leftover != data_dir:
+                shutil.rmtree(leftover) if leftover.is_dir() else leftover.unlink()
     return out_dir
 
 

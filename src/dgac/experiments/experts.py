@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
@@ -53,6 +54,8 @@ class ExpertSettings:
     """Save model and replay buffer every this many env steps."""
     hyperparams: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments for the algorithm's constructor (e.g. ``{"gamma": 0.9999}``)."""
+    action_noise: float = 0.0
+    """Std of Gaussian exploration noise on actions (TD3 needs it; SB3's default is none)."""
 
     def __post_init__(self) -> None:
         if self.algo not in _algorithm_classes():
@@ -115,7 +118,20 @@ def train_expert(settings: ExpertSettings, out_dir: str | Path, *, progress_bar:
             model.load_replay_buffer(out_dir / REPLAY_BUFFER)
         done = int(model.num_timesteps)
     else:
-        model = algo_cls("MlpPolicy", env, seed=settings.seed, tensorboard_log=str(out_dir / "tb"), **settings.hyperparams)
+        extra: dict[str, Any] = {}
+        if settings.action_noise > 0:
+            from stable_baselines3.common.noise import NormalActionNoise
+
+            dim = int(np.prod(env.action_space.shape))
+            extra["action_noise"] = NormalActionNoise(np.zeros(dim), settings.action_noise * np.ones(dim))
+        model = algo_cls(
+            "MlpPolicy",
+            env,
+            seed=settings.seed,
+            tensorboard_log=str(out_dir / "tb"),
+            **extra,
+            **settings.hyperparams,
+        )
     remaining = settings.steps - done
     if remaining > 0:
         model.learn(

@@ -9,7 +9,6 @@ the paper uses as the GAE baseline (eq. 5) and is thrown away afterwards (sectio
 from __future__ import annotations
 
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 from stable_baselines3 import PPO
@@ -55,15 +54,7 @@ def build_actor_model(
     """
     hp = hyperparams.with_rollout(settings.steps_per_epoch // settings.n_envs, n_envs=settings.n_envs)
     env = DummyVecEnv([lambda: Monitor(make_actor_env(demos, settings))] * settings.n_envs)
-    model = PPO(
-        hp.policy_class(),
-        env,
-        seed=seed,
-        policy_kwargs=policy_kwargs,
-        tensorboard_log=tensorboard_log,
-        device="cpu",
-        **hp.ppo_kwargs(),
-    )
+    model = hp.build_ppo(env, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
     if SIMILARITIES[settings.similarity].needs_policy:
         # The exact eq. 1 pays pi'(a^D | s^D) under the *current* policy.
         env.env_method("set_policy", model.policy)
@@ -76,7 +67,6 @@ def pretrain_actor(
     *,
     progress_bar: bool = False,
     callback: Callable[..., Any] | None = None,
-    log_dir: Path | None = None,
 ) -> PPO:
     """Run K_pi PPO iterations of ``model`` in E_pi and return it."""
     model.learn(

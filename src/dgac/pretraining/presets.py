@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import torch
+from stable_baselines3 import PPO
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from dgac.errors import DgacError
@@ -96,6 +97,27 @@ class PPOHyperparams:
             "vf_coef": self.vf_coef,
             "max_grad_norm": self.max_grad_norm,
         }
+
+    def build_ppo(
+        self, env: Any, policy_kwargs: dict[str, Any], *, seed: int, tensorboard_log: str | None = None
+    ) -> PPO:
+        """A stock SB3 ``PPO`` model with these hyperparameters, on the CPU.
+
+        Args:
+            env: Environment or VecEnv.
+            policy_kwargs: SB3 policy keyword arguments (e.g. from :meth:`policy_kwargs`).
+            seed: Seed of the model and its env.
+            tensorboard_log: Directory for TensorBoard logs.
+        """
+        return PPO(
+            self.policy_class(),
+            env,
+            seed=seed,
+            policy_kwargs=policy_kwargs,
+            tensorboard_log=tensorboard_log,
+            device="cpu",
+            **self.ppo_kwargs(),
+        )
 
     def with_rollout(self, n_steps: int, *, n_envs: int = 1) -> PPOHyperparams:
         """A copy with ``n_steps`` per env per rollout (full-batch presets keep full batches)."""

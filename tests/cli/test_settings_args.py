@@ -1,0 +1,44 @@
+"""The CLI options are generated from the settings dataclasses."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from dgac.cli.settings_args import DataclassArguments, field_docs
+from dgac.experiments.training import TrainSettings
+from dgac.pretraining import ActorPretrainSettings, PretrainSettings
+
+
+def test_field_docs_are_the_attribute_docstrings() -> None:
+    docs = field_docs(ActorPretrainSettings)
+    assert docs["epochs"] == "K_pi: PPO iterations on E_pi (the paper finds 20-50 robust, Table 4)."
+    assert set(docs) == {"epochs", "steps_per_epoch", "n_envs", "similarity", "sigma", "reward_transform"}
+
+
+def test_nested_settings_round_trip() -> None:
+    parser = argparse.ArgumentParser()
+    spec = DataclassArguments(PretrainSettings)
+    spec.add_to(parser)
+    built = spec.build(parser.parse_args(["--actor-epochs", "7", "--critic-order", "sequential",
+                                          "--normalize-observations", "--seed", "4"]))
+    assert built.actor.epochs == 7 and built.critic.order == "sequential"
+    assert built.normalize_observations is True and built.seed == 4
+    assert built.actor.sigma == ActorPretrainSettings().sigma
+
+
+def test_defaults_build_the_default_settings() -> None:
+    parser = argparse.ArgumentParser()
+    spec = DataclassArguments(PretrainSettings)
+    spec.add_to(parser)
+    assert spec.build(parser.parse_args([])) == PretrainSettings()
+
+
+def test_required_and_renamed_fields() -> None:
+    parser = argparse.ArgumentParser()
+    spec = DataclassArguments(TrainSettings, renames={"env_id": "env"})
+    spec.add_to(parser)
+    with pytest.raises(SystemExit):
+        parser.parse_args([])
+    assert spec.build(parser.parse_args(["--env", "Hopper-v5"])).env_id == "Hopper-v5"

@@ -1,0 +1,77 @@
+"""Expert training resumes from its checkpoint; packaging writes a faithful manifest."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from stable_baselines3 import SAC
+
+from dgac.data import load_demonstrations
+from dgac.errors import DgacError
+from dgac.experiments import experts
+from dgac.experiments.experts import ExpertSettings, train_expert
+from dgac.experiments.packaging import package_demos, sha256
+
+SETTINGS = ExpertSettings(
+    env_id="Pendulum-v1",
+    algo="sac",
+    steps=300,
+    seed=0,
+    checkpoint_every=100,
+    hyperparams={"learning_starts": 50, "batch_size": 32, "buffer_size": 1000},
+)
+
+
+def test_expert_resumes_from_last_checkpoint(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    out = tmp_path / "expert"
+    real = experts.save_checkpoint
+    saved: list[int] = []
+
+    def save_then_stop(model, out_dir, settings):
+        real(model, out_dir, settings)
+        saved.append(model.num_timesteps)
+        if model.num_timesteps == 200:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(experts, "save_checkpoint", save_then_stop)
+    with pytest.raises(KeyboardInterrupt):
+        train_expert(SETTINGS, out)
+    assert saved == [100, 200]
+    assert json.loads((out / experts.STATE).read_text())["num_timesteps"] == 200
+    monkeypatch.setattr(experts, "save_checkpoint", real)
+    path = train_expert(SETTINGS, out)
+    model = SAC.load(path)
+    assert model.num_timesteps == 300
+    assert (out / experts.REPLAY_BUFFER).exists()
+
+
+def test_checkpoint_of_another_task_is_refused(tmp_path: Path) -> None:
+    train_expert(SETTINGS, tmp_path / "e")
+    other = ExpertSettings(env_id="MountainCarContinuous-v0", algo="sac", steps=10)
+    with pytest.raises(DgacError, match=r"holds a checkpoint of sac on Pendulum-v1; use another --out directory"):
+        train_expert(other, tmp_path / "e")
+
+
+def test_package_writes_manifest_with_hashes(tmp_path: Path) -> None:
+    expert_dir = tmp_path / "expert"
+    train_expert(ExpertSettings(env_id="Pendulum-v1", algo="sac", steps=60, checkpoint_every=60,
+                                hyperparams={"learning_starts": 50}), expert_dir)
+    manifest = package_demos(expert_dir=expert_dir, env_id="Pendulum-v1", out_dir=tmp_path / "pkg", episodes=2,
+                             commands=["dgac expert ...", "dgac package ..."])
+    written = json.loads((tmp_path / "pkg" / "manifest.json").read_text())
+    assert written == json.loads(json.dumps(manifest))
+    assert written["algorithm"] == "sac" and written["training_steps"] == 60
+    assert written["hyperparameters"] == {"learning_starts": 50}
+    assert written["recorded_episodes"] == 2 and len(written["episode_returns"]) == 2
+    demos = load_demonstrations(tmp_path / "pkg" / "dataset")
+    assert written["expert_mean_return"] == pytest.approx(demos.episode_returns().mean())
+    assert set(written["sha256"]) == {"expert.zip", "dataset/data/main_data.hdf5", "dataset/data/metadata.json"}
+    for name, digest in written["sha256"].items():
+        assert sha256(tmp_path / "pkg" / name) == digest
+
+
+def test_unknown_expert_algorithm() -> None:
+    with pytest.raises(DgacError, match=r"^unknown expert algorithm 'dqn'; use one of \['ppo', 'sac', 'td3', 'tqc'\]$"):
+        ExpertSettings(env_id="Pendulum-v1", algo="dqn")
