@@ -13,8 +13,9 @@ from dgac.pretraining.actor import build_actor_model, make_actor_env
 
 @pytest.mark.parametrize("episode", [0, 1])
 def test_gae_on_three_step_demo_matches_eq5(tiny_demos: Demonstrations, episode: int) -> None:
-    hp = get_preset("paper")  # gamma 0.99, lambda 0.97
-    settings = ActorPretrainSettings(steps_per_epoch=3, n_envs=1, sigma=0.5)
+    hp = get_preset("paper")  # lambda 0.97
+    # The paper's discount, so that eq. 5 is checked with every term alive.
+    settings = ActorPretrainSettings(steps_per_epoch=3, n_envs=1, sigma=0.5, gamma=0.99)
     seed = next(s for s in range(100) if make_actor_env(tiny_demos, settings).reset(seed=s)[1]["demo_episode"] == episode)
     model = build_actor_model(
         tiny_demos, settings, hp, policy_kwargs_for(tiny_demos, hp, normalize_observations=False), seed=seed
@@ -36,7 +37,7 @@ def test_gae_on_three_step_demo_matches_eq5(tiny_demos: Demonstrations, episode:
         [env.similarity(demo.observations[t], clipped[t], demo.actions[t]) * env.reward_transform(demo.rewards[t])
          for t in range(3)]
     )
-    gamma, lam = hp.gamma, hp.gae_lambda
+    gamma, lam = settings.gamma, hp.gae_lambda
     if not demo.terminated:
         rewards[2] += gamma * values[3]  # SB3 bootstraps a truncated end through the reward
     np.testing.assert_allclose(buf.rewards[:, 0], rewards, rtol=1e-5)
@@ -49,3 +50,11 @@ def test_gae_on_three_step_demo_matches_eq5(tiny_demos: Demonstrations, episode:
         deltas[2],
     ])
     np.testing.assert_allclose(buf.advantages[:, 0], advantages, rtol=1e-5, atol=1e-6)
+
+
+def test_actor_phase_uses_its_own_discount(tiny_demos: Demonstrations) -> None:
+    hp = get_preset("paper")
+    kwargs = policy_kwargs_for(tiny_demos, hp, normalize_observations=False)
+    model = build_actor_model(tiny_demos, ActorPretrainSettings(steps_per_epoch=8, n_envs=2), hp, kwargs, seed=0)
+    assert model.gamma == 0.0 and model.n_steps == 4 and model.batch_size == 8
+    assert model.gae_lambda == hp.gae_lambda and model.target_kl == hp.target_kl

@@ -9,6 +9,7 @@ the paper uses as the GAE baseline (eq. 5) and is thrown away afterwards (sectio
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 from stable_baselines3 import PPO
@@ -46,13 +47,17 @@ def build_actor_model(
     Args:
         demos: The demonstrations.
         settings: Actor-phase settings.
-        hyperparams: PPO preset; its rollout length is replaced by the epoch length.
+        hyperparams: PPO preset; its rollout length is replaced by the epoch length
+            and its discount by ``settings.gamma``.
         policy_kwargs: SB3 policy keyword arguments (shared with the target model so
             the weights transfer one to one).
         seed: Seed of PPO and of E_pi.
         tensorboard_log: Directory for TensorBoard logs.
     """
-    hp = hyperparams.with_rollout(settings.steps_per_epoch // settings.n_envs, n_envs=settings.n_envs)
+    hp = replace(
+        hyperparams.with_rollout(settings.steps_per_epoch // settings.n_envs, n_envs=settings.n_envs),
+        gamma=settings.gamma,
+    )
     env = DummyVecEnv([lambda: Monitor(make_actor_env(demos, settings))] * settings.n_envs)
     model = hp.build_ppo(env, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
     if SIMILARITIES[settings.similarity].needs_policy:

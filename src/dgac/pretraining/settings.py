@@ -32,10 +32,19 @@ class ActorPretrainSettings:
     """Width of the Gaussian kernel, per normalised action dimension."""
     reward_transform: str = "minmax"
     """g in eq. 1: ``minmax`` (expert rewards mapped to [0, 1]) or ``raw`` (the paper's)."""
+    gamma: float = 0.0
+    """Discount of E_pi's rewards in the GAE of eq. 5 (the paper uses the target's 0.99).
+
+    E_pi's next state does not depend on the action, so an action's true advantage
+    is its immediate reward minus the baseline whatever the discount: 0 gives the
+    same expected policy gradient as 0.99 without the variance of all the future
+    rewards, and imitates the expert several times faster (README, "Choices")."""
 
     def __post_init__(self) -> None:
         for name in ("epochs", "steps_per_epoch", "sigma", "n_envs"):
             _positive("actor", name, getattr(self, name))
+        if not 0.0 <= self.gamma <= 1.0:
+            raise DgacError(f"actor.gamma must be in [0, 1], got {self.gamma}")
         if self.steps_per_epoch % self.n_envs:
             raise DgacError(
                 f"actor.steps_per_epoch ({self.steps_per_epoch}) must be a multiple of actor.n_envs ({self.n_envs})"
