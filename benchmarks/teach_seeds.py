@@ -54,7 +54,7 @@ def report(out: Path, command: str) -> str:
         "Return before any target-environment step (deterministic policy, 5 evaluation episodes per seed)",
         f"and after {rows[0]['steps']} steps of {rows[0]['algo']} ({rows[0]['preset']} preset).",
         "",
-        "| seed | dgac pre-trained, initial | PPO from scratch, initial | dgac after fine-tuning | wall time (s) |",
+        "| seed | dgac pre-trained, initial | PPO from scratch, initial | dgac after fine-tuning | fine-tuning wall time (s) |",
         "|---:|---:|---:|---:|---:|",
     ]
     for r, p, s, f in zip(rows, pre, scratch, final, strict=True):

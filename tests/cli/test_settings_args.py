@@ -13,7 +13,7 @@ from dgac.pretraining import ActorPretrainSettings, PretrainSettings
 
 def test_field_docs_are_the_attribute_docstrings() -> None:
     docs = field_docs(ActorPretrainSettings)
-    assert docs["epochs"] == "K_pi: PPO iterations on E_pi (the paper finds 20-50 robust, Table 4)."
+    assert docs["epochs"].startswith("K_pi: PPO iterations on E_pi (the paper finds 20-50 robust, Table 4). 50 by")
     assert set(docs) == {"epochs", "steps_per_epoch", "n_envs", "similarity", "sigma", "reward_transform", "gamma"}
 
 

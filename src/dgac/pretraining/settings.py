@@ -16,8 +16,11 @@ def _positive(owner: str, name: str, value: float) -> None:
 class ActorPretrainSettings:
     """The actor phase: PPO on E_pi, policy pi' with an auxiliary value net (Algorithm 1, lines 2-5)."""
 
-    epochs: int = 20
-    """K_pi: PPO iterations on E_pi (the paper finds 20-50 robust, Table 4)."""
+    epochs: int = 50
+    """K_pi: PPO iterations on E_pi (the paper finds 20-50 robust, Table 4).
+
+    50 by default: on Hopper-v5 the pre-trained policy only holds the expert's gait
+    once it imitates it closely, which took 50 epochs (benchmarks/results)."""
     steps_per_epoch: int = 4000
     """E_pi steps per iteration (the paper's epoch is 4,000 steps)."""
     n_envs: int = 8
