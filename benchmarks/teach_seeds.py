@@ -13,6 +13,7 @@ under ``--out``; finished seeds are skipped on a rerun (``dgac teach`` resumes),
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import subprocess
 import sys
@@ -23,16 +24,21 @@ import numpy as np
 
 
 def run_seed(args: argparse.Namespace, seed: int, extra: list[str]) -> None:
-    out = Path(args.out) / f"seed{seed}"
-    if (out / "teach_summary.json").exists():
-        return
     dgac = str(Path(sys.executable).with_name("dgac"))
-    cmd = [dgac, "teach", "--demos", args.demos, "--env", args.env, "--seed", str(seed),
-           "--steps", str(args.steps), "--out", str(out), *extra]
-    log = Path(args.out) / f"seed{seed}.log"
-    log.parent.mkdir(parents=True, exist_ok=True)
-    with log.open("w") as handle:
-        subprocess.run(cmd, check=True, stdout=handle, stderr=subprocess.STDOUT)
+    out = Path(args.out) / f"seed{seed}"
+    common = ["--env", args.env, "--seed", str(seed), "--steps", str(args.steps)]
+    jobs = [(out / "teach_summary.json", [dgac, "teach", "--demos", args.demos, *common, "--out", str(out), *extra])]
+    if args.scratch:
+        # PPO from scratch with the same seed and budget, for the last column.
+        scratch = Path(args.out) / f"seed{seed}-scratch"
+        jobs.append((scratch / "model.zip", [dgac, "train", *common, "--out", str(scratch)]))
+    for done, cmd in jobs:
+        if done.exists():
+            continue
+        log = done.parent.with_suffix(".log")
+        log.parent.mkdir(parents=True, exist_ok=True)
+        with log.open("w") as handle:
+            subprocess.run(cmd, check=True, stdout=handle, stderr=subprocess.STDOUT)
 
 
 def report(out: Path, command: str) -> str:
@@ -41,6 +47,15 @@ def report(out: Path, command: str) -> str:
         rows.append(json.loads(path.read_text()))
     if not rows:
         raise SystemExit(f"no teach_summary.json under {out}")
+    scratch_final = []
+    for r in rows:
+        progress = out / f"seed{r['seed']}-scratch" / "progress.csv"
+        if progress.exists():
+            with progress.open() as handle:
+                scratch_final.append(float(list(csv.DictReader(handle))[-1]["eval_mean_return"]))
+        else:
+            scratch_final.append(float("nan"))
+    scratch_after = np.array(scratch_final)
     pre = np.array([np.mean(r["pretrained_initial_returns"]) for r in rows])
     scratch = np.array([np.mean(r["scratch_initial_returns"]) for r in rows])
     final = np.array([r["final_mean_return"] for r in rows])
@@ -54,14 +69,19 @@ def report(out: Path, command: str) -> str:
         "Return before any target-environment step (deterministic policy, 5 evaluation episodes per seed)",
         f"and after {rows[0]['steps']} steps of {rows[0]['algo']} ({rows[0]['preset']} preset).",
         "",
-        "| seed | dgac pre-trained, initial | PPO from scratch, initial | dgac after fine-tuning | fine-tuning wall time (s) |",
-        "|---:|---:|---:|---:|---:|",
+        "| seed | dgac pre-trained, initial | PPO from scratch, initial | dgac after fine-tuning "
+        "| PPO from scratch, same steps | fine-tuning wall time (s) |",
+        "|---:|---:|---:|---:|---:|---:|",
     ]
-    for r, p, s, f in zip(rows, pre, scratch, final, strict=True):
-        lines.append(f"| {r['seed']} | {p:.1f} | {s:.1f} | {f:.1f} | {r['wall_time_s']:.0f} |")
+    for r, p, s, f, a in zip(rows, pre, scratch, final, scratch_after, strict=True):
+        lines.append(f"| {r['seed']} | {p:.1f} | {s:.1f} | {f:.1f} | {a:.1f} | {r['wall_time_s']:.0f} |")
     lines += [
         f"| **mean ± std** | **{pre.mean():.1f} ± {pre.std():.1f}** | **{scratch.mean():.1f} ± {scratch.std():.1f}** "
-        f"| **{final.mean():.1f} ± {final.std():.1f}** | |",
+        f"| **{final.mean():.1f} ± {final.std():.1f}** | **{np.nanmean(scratch_after):.1f} ± "
+        f"{np.nanstd(scratch_after):.1f}** | |",
+        "",
+        "The last-but-one column is `dgac train` from scratch with the same seed and budget "
+        "(`--scratch`; nan where it was not run).",
         "",
     ]
     return "\n".join(lines)
@@ -75,6 +95,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20000)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", required=True)
+    parser.add_argument("--scratch", action="store_true", help="also train PPO from scratch per seed")
     args, extra = parser.parse_known_args()
     with ThreadPoolExecutor(args.jobs) as pool:
         list(pool.map(lambda s: run_seed(args, s, extra), args.seeds))
