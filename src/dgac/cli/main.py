@@ -30,13 +30,18 @@ def _fmt(mean: float, std: float) -> str:
     return f"{mean:.1f} ± {std:.1f}"
 
 
+def _add_episode_options(p: argparse.ArgumentParser, *, episodes: int, verb: str) -> None:
+    """``--env``, ``--episodes`` and ``--seed``, shared by the commands that run episodes."""
+    p.add_argument("--env", required=True, help="Gymnasium id of the environment")
+    p.add_argument("--episodes", type=int, default=episodes, help=f"episodes to {verb} (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="episode i resets with seed SEED + i (default: %(default)s)")
+
+
 # --------------------------------------------------------------------- record
 def _add_record(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("record", help="replay an SB3 expert and write a Minari dataset")
     p.add_argument("--expert", required=True, help="SB3 / sb3-contrib model zip to replay (deterministic actions)")
-    p.add_argument("--env", required=True, help="Gymnasium id of the environment")
-    p.add_argument("--episodes", type=int, default=20, help="episodes to record (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="episode i resets with seed SEED + i (default: %(default)s)")
+    _add_episode_options(p, episodes=20, verb="record")
     p.add_argument("--out", required=True, help="dataset directory to write")
     p.add_argument("--dataset-id", default=None, help="Minari dataset id (default: from the directory name)")
     p.set_defaults(run=_record)
@@ -194,9 +199,7 @@ def _teach(args: argparse.Namespace) -> int:
 def _add_evaluate(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("evaluate", help="mean and std of a model's return (deterministic actions)")
     p.add_argument("model", help="SB3 / sb3-contrib model zip")
-    p.add_argument("--env", required=True, help="Gymnasium id of the environment")
-    p.add_argument("--episodes", type=int, default=10, help="episodes (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="episode i resets with seed SEED + i (default: %(default)s)")
+    _add_episode_options(p, episodes=10, verb="evaluate")
     p.set_defaults(run=_evaluate)
 
 
@@ -243,9 +246,7 @@ def _expert(args: argparse.Namespace) -> int:
 def _add_package(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("package", help="record an expert's demonstrations and write them with a manifest")
     p.add_argument("--expert-dir", required=True, help="directory written by 'dgac expert'")
-    p.add_argument("--env", required=True, help="Gymnasium id of the environment")
-    p.add_argument("--episodes", type=int, default=20, help="episodes to record (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="episode i resets with seed SEED + i (default: %(default)s)")
+    _add_episode_options(p, episodes=20, verb="record")
     p.add_argument("--out", required=True, help="package directory (expert.zip, dataset/, manifest.json)")
     p.add_argument("--command", action="append", default=None, help="command to list in the manifest (repeatable)")
     p.set_defaults(run=_package)
