@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -28,6 +31,17 @@ def three_step_episode(
         "terminations": np.array([False, False, terminated]),
         "truncations": np.array([False, False, not terminated]),
     }
+
+
+@pytest.fixture(scope="session", autouse=True)
+def private_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """Keep the generated robot URDF out of the user's cache directory."""
+    from dgac.robot.urdf import CACHE_ENV_VAR
+
+    with pytest.MonkeyPatch.context() as patch:
+        path = tmp_path_factory.mktemp("dgac_cache")
+        patch.setenv(CACHE_ENV_VAR, str(path))
+        yield path
 
 
 @pytest.fixture

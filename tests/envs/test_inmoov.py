@@ -26,15 +26,6 @@ LOWER = np.array([low for low, _ in JOINT_LIMITS])
 UPPER = np.array([high for _, high in JOINT_LIMITS])
 
 
-@pytest.fixture(scope="module", autouse=True)
-def private_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
-    """Keep the generated URDF out of the user's cache directory."""
-    with pytest.MonkeyPatch.context() as patch:
-        path = tmp_path_factory.mktemp("dgac_cache")
-        patch.setenv("DGAC_CACHE_DIR", str(path))
-        yield path
-
-
 @pytest.fixture(scope="module")
 def env(private_cache: Path) -> Iterator[InMoovReachEnv]:
     environment = InMoovReachEnv()

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from pathlib import Path
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -13,15 +10,6 @@ from dgac.envs.inmoov import InMoovReachEnv, InMoovReachMovingEnv
 from dgac.errors import DgacError
 from dgac.robot import JOINT_NAMES, REST_POSITIONS, RIGHT_ARM_CHAIN
 from dgac.robot.teacher import IKReachTeacher
-
-
-@pytest.fixture(scope="module", autouse=True)
-def private_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
-    """Keep the generated URDF out of the user's cache directory."""
-    with pytest.MonkeyPatch.context() as patch:
-        path = tmp_path_factory.mktemp("dgac_cache")
-        patch.setenv("DGAC_CACHE_DIR", str(path))
-        yield path
 
 
 def final_distances(env: gym.Env, seeds: range) -> list[float]:

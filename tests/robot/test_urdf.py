@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from collections import Counter
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -14,15 +13,6 @@ from pybullet_utils import bullet_client
 
 from dgac.robot import urdf
 from dgac.robot.kinematics import RobotKinematics, joint_indices, load_robot
-
-
-@pytest.fixture(scope="module", autouse=True)
-def private_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
-    """Keep the generated URDF out of the user's cache directory."""
-    with pytest.MonkeyPatch.context() as patch:
-        path = tmp_path_factory.mktemp("dgac_cache")
-        patch.setenv(urdf.CACHE_ENV_VAR, str(path))
-        yield path
 
 
 @pytest.fixture(scope="module")

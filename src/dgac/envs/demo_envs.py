@@ -49,10 +49,13 @@ class _DemoReplayEnv(gym.Env[np.ndarray, np.ndarray]):
         self._episode = self.demos.episodes[int(self.np_random.integers(self.demos.num_episodes))]
         self._t = 0
 
-    def _advance(self) -> tuple[bool, bool]:
-        """Move one frame on; return ``(terminated, truncated)`` as the demo recorded them."""
+    def _require_running(self) -> None:
         if self._t >= self._episode.num_steps:
             raise DgacError("step() called after the demonstration episode ended; call reset() first")
+
+    def _advance(self) -> tuple[bool, bool]:
+        """Move one frame on; return ``(terminated, truncated)`` as the demo recorded them."""
+        self._require_running()
         self._t += 1
         if self._t < self._episode.num_steps:
             return False, False
@@ -115,9 +118,8 @@ class DemoActorEnv(_DemoReplayEnv):
         return self._observation(), self._info()
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self._require_running()
         t = self._t
-        if t >= self._episode.num_steps:
-            raise DgacError("step() called after the demonstration episode ended; call reset() first")
         reward = self.similarity(
             self._episode.observations[t], action, self._episode.actions[t]
         ) * self.reward_transform(self._episode.rewards[t])
@@ -198,8 +200,7 @@ class DemoCriticEnv(_DemoReplayEnv):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self.order == "sequential":
-            if self._t >= self._episode.num_steps:
-                raise DgacError("step() called after the demonstration episode ended; call reset() first")
+            self._require_running()
             reward = float(self._episode.rewards[self._t])
             terminated, truncated = self._advance()
             return self._observation(), reward, terminated, truncated, self._info()

@@ -8,7 +8,6 @@ the paper uses as the GAE baseline (eq. 5) and is thrown away afterwards (sectio
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -71,13 +70,11 @@ def pretrain_actor(
     settings: ActorPretrainSettings,
     *,
     progress_bar: bool = False,
-    callback: Callable[..., Any] | None = None,
 ) -> PPO:
     """Run K_pi PPO iterations of ``model`` in E_pi and return it."""
     model.learn(
         total_timesteps=settings.epochs * settings.steps_per_epoch,
         progress_bar=progress_bar,
-        callback=callback,
         tb_log_name="actor_pretraining",
         reset_num_timesteps=True,
     )
