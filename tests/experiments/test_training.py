@@ -62,3 +62,16 @@ def test_bad_settings() -> None:
         TrainSettings(env_id="Pendulum-v1", steps=0)
     with pytest.raises(DgacError, match=r"^unknown preset 'fast'; choose one of paper, sb3$"):
         TrainSettings(env_id="Pendulum-v1", preset="fast")
+
+
+def test_success_rate_column_is_written_only_when_every_row_has_it(tmp_path: Path) -> None:
+    row = {"timesteps": 0.0, "eval_mean_return": -1.5, "eval_std_return": 0.5, "eval_episodes": 2.0, "wall_time_s": 0.25}
+    path = tmp_path / "progress.csv"
+    training.write_progress(path, [row])
+    assert path.read_text().splitlines()[0] == "timesteps,eval_mean_return,eval_std_return,eval_episodes,wall_time_s"
+    training.write_progress(path, [{**row, "eval_success_rate": 0.5}])
+    assert path.read_text().splitlines() == [
+        "timesteps,eval_mean_return,eval_std_return,eval_episodes,wall_time_s,eval_success_rate",
+        "0,-1.5,0.5,2,0.25,0.5",
+    ]
+    assert read_progress(path) == [{**row, "eval_success_rate": 0.5}]

@@ -3,7 +3,8 @@
 A run directory holds:
 
 - ``progress.csv``: one row per evaluation (``timesteps, eval_mean_return,
-  eval_std_return, eval_episodes, wall_time_s``), the first at 0 steps, i.e. the
+  eval_std_return, eval_episodes, wall_time_s``, and ``eval_success_rate`` where
+  the environment reports ``info["is_success"]``), the first at 0 steps, i.e. the
   policy's return before any interaction with the target environment;
 - ``train.monitor.csv``: SB3's record of every training episode;
 - ``tb/``: TensorBoard logs;
@@ -37,6 +38,8 @@ from dgac.experiments.evaluation import evaluate, make_env
 from dgac.pretraining import get_preset
 
 PROGRESS_FIELDS = ("timesteps", "eval_mean_return", "eval_std_return", "eval_episodes", "wall_time_s")
+SUCCESS_FIELD = "eval_success_rate"
+"""Extra ``progress.csv`` column, written only for environments that report ``is_success``."""
 EVAL_SEED_OFFSET = 1_000_000
 """Evaluation episodes reset with seeds ``seed + EVAL_SEED_OFFSET + i``, apart from training's."""
 
@@ -93,11 +96,12 @@ def read_progress(path: Path) -> list[dict[str, float]]:
 
 def write_progress(path: Path, rows: list[dict[str, float]]) -> None:
     """Write ``progress.csv`` atomically."""
+    fields = PROGRESS_FIELDS + ((SUCCESS_FIELD,) if rows and all(SUCCESS_FIELD in r for r in rows) else ())
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=PROGRESS_FIELDS, lineterminator="\n")
+    writer = csv.DictWriter(buffer, fieldnames=fields, lineterminator="\n")
     writer.writeheader()
     for row in rows:
-        writer.writerow({k: (int(row[k]) if k in ("timesteps", "eval_episodes") else row[k]) for k in PROGRESS_FIELDS})
+        writer.writerow({k: (int(row[k]) if k in ("timesteps", "eval_episodes") else row[k]) for k in fields})
     _io.write_text(path, buffer.getvalue())
 
 
@@ -140,15 +144,16 @@ class _Run:
         result = evaluate(
             model, self.eval_env, episodes=self.settings.eval_episodes, seed=self.settings.seed + EVAL_SEED_OFFSET
         )
-        self.rows.append(
-            {
-                "timesteps": float(model.num_timesteps),
-                "eval_mean_return": result.mean,
-                "eval_std_return": result.std,
-                "eval_episodes": float(self.settings.eval_episodes),
-                "wall_time_s": self._elapsed_before + time.perf_counter() - self._started,
-            }
-        )
+        row = {
+            "timesteps": float(model.num_timesteps),
+            "eval_mean_return": result.mean,
+            "eval_std_return": result.std,
+            "eval_episodes": float(self.settings.eval_episodes),
+            "wall_time_s": self._elapsed_before + time.perf_counter() - self._started,
+        }
+        if result.success_rate is not None:
+            row[SUCCESS_FIELD] = result.success_rate
+        self.rows.append(row)
         # Checkpoint first, then the rows that it covers: a crash in between leaves a
         # checkpoint a little ahead of progress.csv, which resuming tolerates.
         _io.save_zip(self.out_dir / "checkpoint.zip", model.save)
