@@ -65,6 +65,16 @@ def test_loads_by_minari_id(tmp_path: Path, tiny_demos: Demonstrations, monkeypa
     assert load_demonstrations("mine-v1").num_episodes == 2
 
 
+def test_dataset_ids_follow_minari_grammar(tmp_path: Path, tiny_demos: Demonstrations) -> None:
+    from dgac.data.minari_io import dataset_id_for
+
+    assert dataset_id_for(tmp_path / "demos gain 0.3") == "demos-gain-0-3-v0"
+    assert dataset_id_for(tmp_path / "hopper-v2") == "hopper-v2"
+    assert load_demonstrations(save_demonstrations(tiny_demos, tmp_path / "gain-0.3")).num_episodes == 2
+    with pytest.raises(DgacError, match=r"^invalid dataset id 'a\.b-v0'; use the form"):
+        save_demonstrations(tiny_demos, tmp_path / "x", dataset_id="a.b-v0")
+
+
 def test_save_replaces_atomically(tmp_path: Path, tiny_demos: Demonstrations) -> None:
     save_demonstrations(tiny_demos, tmp_path / "d")
     save_demonstrations(tiny_demos, tmp_path / "d")

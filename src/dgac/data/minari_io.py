@@ -28,12 +28,13 @@ from dgac.data.demonstrations import Demonstrations, Episode
 from dgac.errors import DgacError
 
 _METADATA_KEY = "dgac"
-_DATASET_ID = re.compile(r"^(?:[\w.-]+/)?[\w.-]+-v\d+$")
+# Minari's own id grammar (minari.dataset.minari_dataset.DATASET_ID_RE): no dots.
+_DATASET_ID = re.compile(r"^(?:[\w-]+/)?[\w-]+-v\d+$")
 
 
 def dataset_id_for(out_dir: str | os.PathLike[str]) -> str:
     """Derive a valid Minari dataset id (``name-vN``) from a directory name."""
-    name = re.sub(r"[^\w.-]+", "-", Path(out_dir).name).strip("-") or "demos"
+    name = re.sub(r"[^\w-]+", "-", Path(out_dir).name).strip("-") or "demos"
     return name if _DATASET_ID.match(name) else f"{name}-v0"
 
 
