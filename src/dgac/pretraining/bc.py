@@ -1,0 +1,119 @@
+"""Plain behaviour cloning of the actor: the baseline the paper contrasts with.
+
+Section 1 of the paper calls pre-training the policy by supervised learning on the
+demonstrations "the most common way" of using them, and argues that it leaves the
+critic untrained. The ``bc`` benchmark method is exactly that: the actor's mean
+action is regressed onto the expert's actions, the value net is left at its
+initialisation, and PPO fine-tunes from there with the same preset, network and
+seed as ``dgac``, so that only the pre-training differs.
+
+Loss: mean squared error between the policy's mean action and the expert's, both
+mapped from the action bounds onto ``[-1, 1]`` as E_pi's Gaussian kernel maps them
+(``dgac.envs.rewards.GaussianKernel``), so that every joint counts alike whatever
+its range. We chose MSE over the Gaussian negative log-likelihood because the
+deterministic evaluation (Table 2's initial return) acts with the mean, which is
+what MSE fits, and because the NLL would also shrink the log-std towards the
+residual of 20 near-deterministic expert episodes, collapsing the exploration that
+PPO starts fine-tuning with; the log-std stays at the preset's initial value, as
+it does for PPO from scratch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from dgac.data import Demonstrations
+from dgac.errors import DgacError
+
+
+@dataclass(frozen=True, kw_only=True)
+class BCSettings:
+    """Behaviour cloning of the actor's mean action."""
+
+    epochs: int = 100
+    """Passes over every demonstration frame (20 Hopper episodes: 100 x 79 Adam steps)."""
+    batch_size: int = 256
+    """Frames per Adam step."""
+    learning_rate: float = 1e-3
+    """Adam learning rate (the usual supervised-learning rate for 64x64 networks)."""
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size", "learning_rate"):
+            if not getattr(self, name) > 0:
+                raise DgacError(f"bc.{name} must be positive, got {getattr(self, name)}")
+
+
+def actor_parameters(policy: ActorCriticPolicy) -> Iterator[torch.nn.Parameter]:
+    """The parameters the mean action depends on, and only those (no value net, no log-std)."""
+    if not policy.share_features_extractor:
+        yield from policy.pi_features_extractor.parameters()
+    elif any(True for _ in policy.features_extractor.parameters()):
+        # A trainable shared extractor would move the value net too; ours have none
+        # (flatten, or the fixed observation normaliser whose statistics are buffers).
+        raise DgacError("behaviour cloning needs separate or parameter-free feature extractors")
+    yield from policy.mlp_extractor.policy_net.parameters()
+    yield from policy.action_net.parameters()
+
+
+def _action_scale(policy: ActorCriticPolicy) -> np.ndarray:
+    """Per-dimension factor mapping an action difference onto the ``[-1, 1]`` scale."""
+    low = policy.action_space.low.astype(np.float64)
+    high = policy.action_space.high.astype(np.float64)
+    bounded = np.isfinite(low) & np.isfinite(high) & (high > low)
+    # Unbounded dimensions are compared unscaled, as in E_pi's kernel.
+    return np.where(bounded, 2.0 / np.where(bounded, high - low, 1.0), 1.0)
+
+
+def mean_action(policy: ActorCriticPolicy, observations: torch.Tensor) -> torch.Tensor:
+    """The Gaussian policy's mean action (what deterministic evaluation plays, before clipping)."""
+    features = policy.extract_features(observations, policy.pi_features_extractor)
+    return policy.action_net(policy.mlp_extractor.forward_actor(features))
+
+
+def clone_actor(policy: ActorCriticPolicy, demos: Demonstrations, settings: BCSettings, *, seed: int) -> list[float]:
+    """Fit ``policy``'s mean action to the demonstrations' actions, in place.
+
+    Only :func:`actor_parameters` are updated; the value net and the log-std keep
+    their values.
+
+    Args:
+        policy: An SB3 actor-critic policy with a Box action space.
+        demos: The demonstrations (every frame is used, in a seeded shuffled order).
+        settings: Epochs, batch size, learning rate.
+        seed: Seed of the minibatch order.
+
+    Returns:
+        The mean normalised-action MSE of each epoch (over its minibatches).
+    """
+    observations = torch.as_tensor(demos.all_observations(), dtype=torch.float32)
+    actions = torch.as_tensor(demos.all_actions(), dtype=torch.float32)
+    scale = torch.as_tensor(_action_scale(policy), dtype=torch.float32)
+    params = list(actor_parameters(policy))
+    optimizer = torch.optim.Adam(params, lr=settings.learning_rate)
+    rng = np.random.default_rng(seed)
+    n = len(observations)
+    losses: list[float] = []
+    policy.set_training_mode(True)
+    try:
+        for _ in range(settings.epochs):
+            order = torch.as_tensor(rng.permutation(n))
+            total = 0.0
+            batches = 0
+            for start in range(0, n, settings.batch_size):
+                index = order[start : start + settings.batch_size]
+                error = (mean_action(policy, observations[index]) - actions[index]) * scale
+                loss = torch.mean(error**2)
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+                total += float(loss.detach())
+                batches += 1
+            losses.append(total / batches)
+    finally:
+        policy.set_training_mode(False)
+    return losses
