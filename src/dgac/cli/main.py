@@ -270,6 +270,64 @@ def _package(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- bench
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    from dgac.experiments.bench import BenchSettings
+
+    p = sub.add_parser("bench", help="run a benchmark grid (envs x methods x algos x seeds) on Ray; resumable")
+    p.add_argument("--name", default="mujoco", help="grid name: results go to RESULTS_ROOT/NAME (default: %(default)s)")
+    p.add_argument("--results-root", default="benchmarks/results", help="committed result files (default: %(default)s)")
+    p.add_argument("--runs-root", default="runs/bench", help="run directories, not committed (default: %(default)s)")
+    p.add_argument("--cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
+    p.add_argument("--cpus-per-run", type=int, default=1, help="CPUs (and torch threads) per run (default: %(default)s)")
+    p.add_argument("--address", default=None, help="an existing Ray cluster to submit to (default: start Ray here)")
+    spec = DataclassArguments(BenchSettings, exclude=("pretrain.preset", "pretrain.seed"))
+    spec.add_to(p)
+    p.set_defaults(run=_bench, bench_spec=spec)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from dgac.experiments.bench import run_bench
+
+    settings = args.bench_spec.build(args)
+    console = _console()
+    outcome = run_bench(
+        settings,
+        results_dir=Path(args.results_root) / args.name,
+        runs_dir=Path(args.runs_root) / args.name,
+        cpus=args.cpus,
+        cpus_per_run=args.cpus_per_run,
+        address=args.address,
+        on_event=console.print,
+    )
+    if outcome.failed:
+        raise DgacError(
+            f"{len(outcome.failed)} run(s) failed ({', '.join(name for name, _ in outcome.failed)}); "
+            "fix the cause and run the same command again to resume"
+        )
+    console.print(f"grid {args.name}: all runs finished; results in {Path(args.results_root) / args.name}")
+    return 0
+
+
+# --------------------------------------------------------------------- report
+def _add_report(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("report", help="turn a grid's result files into REPORT.md and plots (deterministic)")
+    p.add_argument("--results", default="benchmarks/results/mujoco", help="a grid's result directory (default: %(default)s)")
+    p.add_argument("--out", default="benchmarks/REPORT.md", help="report to write (default: %(default)s)")
+    p.add_argument("--figures", default=None, help="plot directory (default: OUT's directory/figures)")
+    p.set_defaults(run=_report)
+
+
+def _report(args: argparse.Namespace) -> int:
+    from dgac.experiments.report import write_report
+
+    out = Path(args.out)
+    figures = Path(args.figures) if args.figures else out.parent / "figures"
+    written = write_report(args.results, out, figures)
+    _console().print(f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``dgac`` argument parser."""
     from dgac import __version__
@@ -282,7 +340,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--threads", type=int, default=1, help="PyTorch CPU threads (default: %(default)s; small nets run best on 1)"
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_add_record, _add_pretrain, _add_train, _add_teach, _add_evaluate, _add_expert, _add_package):
+    commands = (_add_record, _add_pretrain, _add_train, _add_teach, _add_evaluate, _add_expert, _add_package)
+    for add in (*commands, _add_bench, _add_report):
         add(sub)
     return parser
 

@@ -1,0 +1,178 @@
+"""The benchmark grid: planning, run keys, skip-finished, resume after a kill, and one real Ray grid."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from dgac.data import Demonstrations, save_demonstrations
+from dgac.errors import DgacError
+from dgac.experiments import bench
+from dgac.experiments.bench import BenchSettings, plan, read_result, run_bench, run_one, training_episodes
+from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings
+from dgac.pretraining.bc import BCSettings
+
+TINY_PRETRAIN = PretrainSettings(
+    actor=ActorPretrainSettings(epochs=1, steps_per_epoch=256, n_envs=2),
+    critic=CriticPretrainSettings(epochs=1, steps_per_epoch=256, iterations=2),
+)
+
+
+def _settings(**kwargs: object) -> BenchSettings:
+    base: dict[str, object] = {
+        "envs": ("Pendulum-v1",),
+        "methods": ("scratch",),
+        "seeds": (0,),
+        "steps": 512,
+        "eval_every": 256,
+        "eval_episodes": 1,
+        "preset": "sb3",
+        "pretrain": TINY_PRETRAIN,
+        "bc": BCSettings(epochs=2),
+    }
+    base.update(kwargs)
+    return BenchSettings(**base)  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def demos_root(tmp_path_factory: pytest.TempPathFactory, pendulum_demos: Demonstrations) -> Path:
+    root = tmp_path_factory.mktemp("demos")
+    save_demonstrations(pendulum_demos, root / "Pendulum-v1" / "dataset")
+    return root
+
+
+def test_plan_names_every_run_once_in_a_fixed_order(tmp_path: Path, demos_root: Path) -> None:
+    settings = _settings(
+        methods=("ppo", "bc", "dgac", "scratch"), seeds=(1, 0, 1), actor_epochs=(20, 5), demos_root=str(demos_root)
+    )
+    specs = plan(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")
+    assert [s.name for s in specs] == [
+        "ppo-scratch-seed1", "ppo-scratch-seed0", "ppo-bc-seed1", "ppo-bc-seed0",
+        "ppo-dgac-ep20-seed1", "ppo-dgac-ep20-seed0", "ppo-dgac-ep5-seed1", "ppo-dgac-ep5-seed0",
+    ]  # fmt: skip
+    by_name = {s.name: s for s in specs}
+    assert by_name["ppo-dgac-ep5-seed0"].pretrain.actor.epochs == 5  # type: ignore[union-attr]
+    assert by_name["ppo-dgac-ep5-seed0"].pretrain.seed == 0 and by_name["ppo-dgac-ep5-seed0"].pretrain.preset == "sb3"  # type: ignore[union-attr]
+    assert "demos" not in by_name["ppo-scratch-seed0"].config and "bc" in by_name["ppo-bc-seed0"].config
+    demos = by_name["ppo-bc-seed0"].config["demos"]
+    assert demos["episodes"] == 3 and demos["transitions"] == 600 and len(demos["sha256"]) == 64
+    assert by_name["ppo-bc-seed0"].result_path == str(tmp_path / "res" / "Pendulum-v1" / "ppo-bc-seed0.json")
+    assert by_name["ppo-bc-seed0"].run_dir == str(tmp_path / "runs" / "Pendulum-v1" / "ppo-bc-seed0")
+
+
+def test_missing_demos_is_one_line_naming_the_dataset_and_the_command(tmp_path: Path) -> None:
+    with pytest.raises(DgacError) as info:
+        plan(_settings(methods=("dgac",), demos_root=str(tmp_path)), results_dir=tmp_path, runs_dir=tmp_path)
+    message = str(info.value)
+    assert "\n" not in message
+    assert f"no demonstrations for Pendulum-v1 at {tmp_path}/Pendulum-v1/dataset" in message
+    assert f"dgac package --expert-dir data/experts/Pendulum-v1 --env Pendulum-v1 --out {tmp_path}/Pendulum-v1" in message
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"methods": ("ppo", "sarsa")}, "unknown method 'sarsa'"),
+        ({"algos": ("nope",)}, "unknown algorithm 'nope'"),
+        ({"seeds": ()}, "seeds must not be empty"),
+        ({"steps": 0}, "steps must be positive, got 0"),
+        ({"actor_epochs": (0,)}, "actor_epochs must be positive"),
+    ],
+)
+def test_bad_settings_are_one_line_errors(kwargs: dict[str, object], message: str) -> None:
+    with pytest.raises(DgacError, match=message):
+        _settings(**kwargs)
+
+
+def test_finished_runs_are_skipped_and_others_settings_refused(tmp_path: Path) -> None:
+    (spec,) = plan(_settings(), results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")
+    assert not bench.is_finished(spec)
+    bench.write_result(spec.result_path, {"schema": bench.RESULT_SCHEMA, "config": spec.config, "marker": 1})
+    assert bench.is_finished(spec)
+    # run_one returns the recorded result without touching the run directory.
+    assert run_one(spec)["marker"] == 1 and not Path(spec.run_dir).exists()
+    outcome = run_bench(_settings(), results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")
+    assert outcome.skipped == ["Pendulum-v1/ppo-scratch-seed0"] and not outcome.completed
+    (other,) = plan(_settings(steps=1024), results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")
+    with pytest.raises(DgacError, match=r"records a run with other settings \(train.steps=512 \(now 1024\)\)"):
+        bench.is_finished(other)
+
+
+def test_a_killed_run_resumes_without_lost_or_duplicated_rows(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from dgac.experiments import training
+
+    settings = _settings(steps=2048, eval_every=256)
+    (spec,) = plan(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")
+    original = training.EvaluationCallback._on_step
+
+    def killed_at_700(self: training.EvaluationCallback) -> bool:
+        if self.num_timesteps == 700:
+            raise KeyboardInterrupt  # a kill 188 steps after the 512-step checkpoint
+        return original(self)
+
+    monkeypatch.setattr(training.EvaluationCallback, "_on_step", killed_at_700)
+    with pytest.raises(KeyboardInterrupt):
+        run_one(spec)
+    run_dir = Path(spec.run_dir)
+    before = training.read_progress(run_dir / "progress.csv")
+    assert [int(r["timesteps"]) for r in before] == [0, 256, 512]
+    assert read_result(spec.result_path) is None
+    monkeypatch.setattr(training.EvaluationCallback, "_on_step", original)
+
+    result = run_one(spec)
+    # The resumed learn() rolls out 2,048-step batches from 512, so it ends at 2,560.
+    end = result["env_steps"]
+    assert end == 2560
+    assert result["eval"]["timesteps"] == list(range(0, end + 1, 256))
+    assert result["eval"]["eval_mean_return"][:3] == [r["eval_mean_return"] for r in before]
+    episodes = result["train_episodes"]
+    # Pendulum's episodes last 200 steps. The killed segment's episodes ending at
+    # 200 and 400 are kept, the one ending at 600 (after the checkpoint) is dropped
+    # because the resume trains those steps again from 512, with a fresh reset.
+    assert episodes["length"] == [200] * len(episodes["length"])
+    assert episodes["end_step"] == [200, 400, *range(712, end + 1, 200)]
+    assert json.loads((run_dir / "segments.json").read_text()) == [
+        {"file": "segment0.monitor.csv", "start": 0, "cut": 512}
+    ]
+    assert training_episodes(run_dir) == episodes
+    assert read_result(spec.result_path) == json.loads(json.dumps(result))
+
+
+def test_interrupted_set_aside_is_completed(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / bench.MONITOR).write_text('#{"t_start": 0}\nr,l,t\n1.0,10,0.1\n')
+    (run / bench.SEGMENTS).write_text(json.dumps([{"file": "segment0.monitor.csv", "start": 0, "cut": 10}]))
+    bench._set_aside_monitor(run)
+    assert not (run / bench.MONITOR).exists() and (run / "segment0.monitor.csv").exists()
+    assert training_episodes(run) == {"end_step": [10], "return": [1.0], "length": [10]}
+
+
+def test_importing_dgac_does_not_import_ray() -> None:
+    code = "import sys, dgac, dgac.experiments.bench, dgac.experiments.report, dgac.cli.main; print('ray' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_grid_on_ray_end_to_end(tmp_path: Path, demos_root: Path) -> None:
+    pytest.importorskip("ray")
+    settings = _settings(methods=("ppo", "bc", "dgac"), demos_root=str(demos_root))
+    events: list[str] = []
+    kwargs = {"results_dir": tmp_path / "res", "runs_dir": tmp_path / "runs", "cpus": 1}
+    outcome = run_bench(settings, on_event=events.append, **kwargs)  # type: ignore[arg-type]
+    assert not outcome.failed and len(outcome.completed) == 3
+    assert events[0] == "3 runs in the grid: 0 finished already, 3 to run"
+    for name in ("ppo-scratch-seed0", "ppo-bc-seed0", "ppo-dgac-ep1-seed0"):
+        result = read_result(tmp_path / "res" / "Pendulum-v1" / f"{name}.json")
+        assert result is not None and result["name"] == name
+        assert result["eval"]["timesteps"][0] == 0 and result["env_steps"] == 2048
+        assert result["env_steps_per_s"] > 0 and set(result["versions"]) >= {"torch", "stable-baselines3"}
+        assert (result["pretrain_time_s"] is None) == (name == "ppo-scratch-seed0")
+    # The bc model's value net is the scratch model's (same seed): only the actor was cloned.
+    again = run_bench(replace(settings), **kwargs)  # type: ignore[arg-type]
+    assert len(again.skipped) == 3 and not again.completed
