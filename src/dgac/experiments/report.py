@@ -1,0 +1,571 @@
+"""``dgac report``: benchmark result files -> ``REPORT.md`` and plots, deterministically.
+
+Everything comes from the result files written by :mod:`dgac.experiments.bench`
+(nothing from run directories), every table sits beside the paper's numbers
+(:mod:`dgac.experiments.paper_results`), and a task or method without results is
+printed as "not run yet", never filled in. Re-running on the same files gives the
+same bytes: files are read in sorted order, the bootstrap has a fixed seed, and
+the plots are PNGs written by matplotlib's Agg backend without a timestamp or
+software tag.
+
+Definitions (per task, over the runs of one grid):
+
+- *curve* of a group of runs: the mean over seeds of the deterministic evaluation
+  return at each evaluation step;
+- *PPO's maximum*: the maximum of PPO-from-scratch's curve within the budget;
+- *steps to x %*: the first evaluation step at which a curve reaches x times PPO's
+  maximum (Table 1 divides a method's by PPO's, as the paper's Table 1 does);
+- *initial return*: the first evaluation, at 0 target-env steps (for bc and dgac:
+  the pre-trained policy before any target-env interaction); *final*: the last;
+- mean +- std over seeds uses the sample std (ddof 1).
+
+Aggregate over tasks: the interquartile mean (IQM) with 95 % stratified-bootstrap
+confidence intervals, as recommended by Agarwal et al. (2021, "Deep RL at the edge
+of the statistical precipice") and implemented by their ``rliable`` library. We
+compute them here with numpy and ``scipy.stats.trim_mean`` (the function rliable's
+``aggregate_iqm`` calls) rather than through rliable itself: rliable 1.2 needs
+``arch<8`` (whose 7.x breaks on pandas 3) and its stratified bootstrap draws from
+numpy's *global* random state, ignoring its ``random_state`` argument, so it could
+only be made reproducible by global seeding. The test suite checks our IQM against
+rliable's where rliable is installed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dgac import _io
+from dgac.errors import DgacError
+from dgac.experiments import paper_results as paper
+from dgac.experiments.bench import METHODS, RESULT_SCHEMA
+from dgac.pretraining import ActorPretrainSettings
+
+TASKS: tuple[str, ...] = tuple(paper.PAPER_ENVS)
+"""The paper's six tasks, always listed (as "not run yet" until they are)."""
+METHOD_LABELS = {"scratch": "from scratch", "bc": "bc", "dgac": "dgac"}
+BOOTSTRAP_REPS = 2000
+BOOTSTRAP_SEED = 0
+DEFAULT_K_PI = ActorPretrainSettings().epochs
+NOT_RUN = "not run yet"
+
+
+@dataclass(frozen=True, kw_only=True)
+class Run:
+    """One result file, as the report uses it.
+
+    Attributes:
+        env_id: Task.
+        algo: Target algorithm.
+        method: ``scratch``, ``bc`` or ``dgac``.
+        seed: Seed.
+        k_pi: Actor pre-training epochs (dgac only).
+        steps: The run's budget.
+        timesteps: Evaluation steps.
+        returns: Mean evaluation return at each of them.
+        expert_return: Mean return of the demonstrations (bc and dgac only).
+        wall_time_s: Training wall-clock time (with evaluations).
+        steps_per_s: Env steps per second of wall-clock training time.
+        pretrain_time_s: Pre-training wall-clock time (bc and dgac).
+    """
+
+    env_id: str
+    algo: str
+    method: str
+    seed: int
+    k_pi: int | None
+    steps: int
+    timesteps: np.ndarray
+    returns: np.ndarray
+    expert_return: float | None
+    wall_time_s: float
+    steps_per_s: float | None
+    pretrain_time_s: float | None
+
+
+def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
+    """Every bench result file under ``results_dir``, sorted by (env, algo, method, K_pi, seed)."""
+    root = Path(results_dir)
+    if not root.is_dir():
+        raise DgacError(f"no result directory at {root}; run 'dgac bench' first")
+    runs = []
+    for path in sorted(root.rglob("*.json")):
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise DgacError(f"{path} is not valid JSON ({exc.msg})") from None
+        if not isinstance(data, dict) or data.get("schema") != RESULT_SCHEMA:
+            continue
+        config = data["config"]
+        runs.append(
+            Run(
+                env_id=config["env_id"],
+                algo=config["algo"],
+                method=config["method"],
+                seed=int(config["seed"]),
+                k_pi=int(config["pretrain"]["actor"]["epochs"]) if config["method"] == "dgac" else None,
+                # The env steps it really ran (a rollout-length multiple at or above the budget).
+                steps=int(data["eval"]["timesteps"][-1]),
+                timesteps=np.asarray(data["eval"]["timesteps"], dtype=np.int64),
+                returns=np.asarray(data["eval"]["eval_mean_return"], dtype=np.float64),
+                expert_return=config.get("demos", {}).get("expert_mean_return"),
+                wall_time_s=float(data["wall_time_s"]),
+                steps_per_s=data.get("env_steps_per_s"),
+                pretrain_time_s=data.get("pretrain_time_s"),
+            )
+        )
+    return sorted(runs, key=lambda r: (r.env_id, r.algo, METHODS.index(r.method), r.k_pi or 0, r.seed))
+
+
+# ------------------------------------------------------------------ metrics
+def steps_to_threshold(timesteps: Sequence[int] | np.ndarray, curve: Sequence[float] | np.ndarray, threshold: float) -> int | None:
+    """The first evaluation step at which ``curve`` reaches ``threshold``; ``None`` if it never does."""
+    hits = np.flatnonzero(np.asarray(curve, dtype=np.float64) >= threshold)
+    return int(np.asarray(timesteps)[hits[0]]) if hits.size else None
+
+
+def mean_curve(runs: Sequence[Run]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(timesteps, mean, std)`` over seeds, on the evaluation steps every run has."""
+    common = set(runs[0].timesteps.tolist())
+    for run in runs[1:]:
+        common &= set(run.timesteps.tolist())
+    steps = np.array(sorted(common), dtype=np.int64)
+    values = np.stack([r.returns[np.searchsorted(r.timesteps, steps)] for r in runs])
+    std = values.std(axis=0, ddof=1) if len(runs) > 1 else np.full(len(steps), np.nan)
+    return steps, values.mean(axis=0), std
+
+
+def iqm(values: np.ndarray) -> float:
+    """Interquartile mean: the mean of the middle 50 % (rliable's ``aggregate_iqm``)."""
+    from scipy.stats import trim_mean
+
+    return float(trim_mean(np.asarray(values, dtype=np.float64).ravel(), proportiontocut=0.25))
+
+
+def stratified_bootstrap_ci(
+    per_task: Sequence[np.ndarray], *, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED, level: float = 0.95
+) -> tuple[float, float, float]:
+    """IQM of all scores with a percentile confidence interval from a stratified bootstrap.
+
+    Each replicate resamples the runs of every task with replacement (keeping each
+    task's run count), as rliable's ``StratifiedBootstrap`` does.
+
+    Args:
+        per_task: One array of per-run scores for each task.
+        reps: Bootstrap replicates.
+        seed: Seed of the replicates' draws.
+        level: Confidence level.
+
+    Returns:
+        ``(iqm, low, high)``.
+    """
+    from scipy.stats import trim_mean
+
+    rng = np.random.default_rng(seed)
+    arrays = [np.asarray(a, dtype=np.float64) for a in per_task]
+    point = iqm(np.concatenate(arrays))
+    # All replicates at once: row i is replicate i's resampled runs of every task.
+    resampled = np.concatenate([a[rng.integers(len(a), size=(reps, len(a)))] for a in arrays], axis=1)
+    samples = trim_mean(resampled, proportiontocut=0.25, axis=1)
+    alpha = (1.0 - level) / 2.0
+    low, high = np.quantile(samples, [alpha, 1.0 - alpha])
+    return point, float(low), float(high)
+
+
+# ------------------------------------------------------------------ formatting
+def _num(value: float | None, digits: int = 1) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "n/a"
+    return f"{value:.{digits}f}"
+
+
+def _mean_std(values: Sequence[float]) -> str:
+    if not values:
+        return NOT_RUN
+    arr = np.asarray(values, dtype=np.float64)
+    std = f"{arr.std(ddof=1):.1f}" if len(arr) > 1 else "n/a"
+    return f"{arr.mean():.1f} ± {std} (n={len(arr)})"
+
+
+def _paper_pair(pair: tuple[float, float] | None) -> str:
+    return "—" if pair is None else f"{pair[0]:g} ± {pair[1]:g}"
+
+
+def _table(header: Sequence[str], rows: Iterable[Sequence[str]], align: Sequence[str] | None = None) -> list[str]:
+    align = align or ["---"] + ["---:"] * (len(header) - 1)
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return lines + [""]
+
+
+# ------------------------------------------------------------------ the report
+class _Grid:
+    """The runs of one grid, grouped."""
+
+    def __init__(self, runs: list[Run]) -> None:
+        self.runs = runs
+        present = sorted({r.env_id for r in runs} - set(TASKS))
+        self.envs = [*TASKS, *present]
+        self.algos = sorted({r.algo for r in runs}, key=lambda a: (a != "ppo", a))
+
+    def group(self, env_id: str, method: str, *, algo: str = "ppo", k_pi: int | None = None) -> list[Run]:
+        runs = [r for r in self.runs if r.env_id == env_id and r.algo == algo and r.method == method]
+        if method == "dgac":
+            k = k_pi if k_pi is not None else self.main_k_pi(env_id, algo)
+            runs = [r for r in runs if r.k_pi == k]
+        return runs
+
+    def main_k_pi(self, env_id: str, algo: str) -> int | None:
+        """The dgac variant of Tables 1-3: the K_pi with most runs, ties to the default, then the smaller."""
+        counts: dict[int, int] = {}
+        for r in self.runs:
+            if r.env_id == env_id and r.algo == algo and r.method == "dgac" and r.k_pi is not None:
+                counts[r.k_pi] = counts.get(r.k_pi, 0) + 1
+        if not counts:
+            return None
+        return min(counts, key=lambda k: (-counts[k], k != DEFAULT_K_PI, k))
+
+    def ppo_max(self, env_id: str, algo: str = "ppo") -> float | None:
+        scratch = self.group(env_id, "scratch", algo=algo)
+        return float(mean_curve(scratch)[1].max()) if scratch else None
+
+    def expert_return(self, env_id: str) -> float | None:
+        values = sorted({r.expert_return for r in self.runs if r.env_id == env_id and r.expert_return is not None})
+        return values[-1] if values else None
+
+
+def _steps_at(grid: _Grid, env_id: str, method: str, level: float, *, algo: str = "ppo") -> tuple[str, int | None]:
+    """(why missing or "", steps) for a method's curve to reach ``level`` x PPO's maximum."""
+    runs = grid.group(env_id, method, algo=algo)
+    maximum = grid.ppo_max(env_id, algo)
+    if not runs or maximum is None:
+        return NOT_RUN, None
+    if maximum <= 0:
+        return "n/a (max ≤ 0)", None
+    steps, curve, _ = mean_curve(runs)
+    reached = steps_to_threshold(steps, curve, level * maximum)
+    return ("not reached" if reached is None else ""), reached
+
+
+def _table1(grid: _Grid) -> list[str]:
+    lines = [
+        "## Table 1: steps to reach x % of PPO's maximum, as a ratio to PPO's",
+        "",
+        "Ratio of the env steps a method's mean curve needs to first reach x % of the maximum of PPO's "
+        "mean curve within the budget, to the steps PPO's own curve needs (below 1: fewer steps than PPO). "
+        "0 means the pre-trained policy starts above the level; '—' where PPO itself starts above it.",
+        "",
+    ]
+    rows = []
+    for env_id in grid.envs:
+        ref = paper.TABLE1_STEP_RATIO.get(paper.PAPER_ENVS.get(env_id, ""), {})
+        for level in paper.TABLE1_LEVELS:
+            why_ppo, ppo_steps = _steps_at(grid, env_id, "scratch", level)
+            cells = []
+            for method in ("dgac", "bc"):
+                why, steps = _steps_at(grid, env_id, method, level)
+                if why_ppo:
+                    cells.append(why_ppo)
+                elif why:
+                    cells.append(why)
+                elif ppo_steps == 0:
+                    cells.append("—")
+                else:
+                    assert steps is not None and ppo_steps is not None
+                    cells.append(f"{steps / ppo_steps:.2f}")
+            ppo_cell = why_ppo or f"{ppo_steps:,}"
+            rows.append([env_id, f"{int(level * 100)} %", ppo_cell, *cells, _num(ref.get(level), 2) if ref else "—"])
+    lines += _table(["task", "level", "PPO's steps", "dgac / PPO", "bc / PPO", "paper (Ours / PPO)"], rows)
+    return lines
+
+
+def _returns_table(grid: _Grid, *, final: bool) -> list[str]:
+    number, title, ref_table = (3, "final return", paper.TABLE3_FINAL) if final else (2, "initial return", paper.TABLE2_INITIAL)
+    if final:
+        intro = (
+            "Last evaluation, after the whole budget. The paper's Table 3 is after its full training "
+            "(40M steps, Fig. 4's caption), ours after the budget stated above, so only the ordering compares."
+        )
+    else:
+        intro = (
+            "First evaluation, at 0 target-env steps: for bc and dgac the pre-trained policy before "
+            "any interaction with the target environment."
+        )
+    rows = []
+    for env_id in grid.envs:
+        ref = ref_table.get(paper.PAPER_ENVS.get(env_id, ""), {})
+        cells = []
+        for method in METHODS:
+            runs = grid.group(env_id, method)
+            cells.append(_mean_std([float(r.returns[-1] if final else r.returns[0]) for r in runs]))
+        rows.append([env_id, *cells, _paper_pair(ref.get("ppo")), _paper_pair(ref.get("dgac"))])
+    header = ["task", "PPO from scratch", "bc", "dgac", "paper: PPO", "paper: Ours"]
+    return [f"## Table {number}: {title} (mean ± std over seeds)", "", intro, "", *_table(header, rows)]
+
+
+def _table4(grid: _Grid) -> list[str]:
+    env_id = "Ant-v5"
+    present = {r.k_pi for r in grid.runs if r.env_id == env_id and r.method == "dgac" and r.algo == "ppo"}
+    epochs = sorted(set(paper.TABLE4_ANT_EPOCHS) | {k for k in present if k is not None})
+    rows = []
+    for k in epochs:
+        runs = grid.group(env_id, "dgac", k_pi=k)
+        ref = paper.TABLE4_ANT_EPOCHS.get(k, {})
+        rows.append(
+            [
+                str(k),
+                _mean_std([float(r.returns[0]) for r in runs]),
+                _paper_pair(ref.get("early")),
+                _mean_std([float(r.returns[-1]) for r in runs]),
+                _paper_pair(ref.get("final")),
+            ]
+        )
+    header = ["K_pi (actor epochs)", "early (initial) return", "paper: early", "final return", "paper: final"]
+    return [
+        "## Table 4: Ant-v5, actor pre-training epochs (ablation)",
+        "",
+        "dgac on Ant-v5 with K_pi actor epochs ('early' is the return before any target-env step, "
+        "which is what the paper's 20-epoch column equals, Table 2). Run with "
+        "`dgac bench --envs Ant-v5 --methods dgac --actor-epochs 20 50 100 200 500`.",
+        "",
+        *_table(header, rows),
+    ]
+
+
+def _normalised(grid: _Grid, env_id: str, value: float) -> float | None:
+    """0 = PPO's untrained policy (its mean initial return), 1 = the expert's mean demo return."""
+    scratch = grid.group(env_id, "scratch")
+    expert = grid.expert_return(env_id)
+    if not scratch or expert is None:
+        return None
+    base = float(np.mean([r.returns[0] for r in scratch]))
+    return (value - base) / (expert - base) if expert != base else None
+
+
+def aggregate_scores(grid: _Grid) -> tuple[list[str], dict[str, dict[str, list[np.ndarray]]]]:
+    """The tasks every method has runs for, and per metric and method one score array per task."""
+    tasks = [
+        e
+        for e in grid.envs
+        if all(grid.group(e, m) for m in METHODS) and grid.expert_return(e) is not None and grid.ppo_max(e)
+    ]
+    metrics: dict[str, dict[str, list[np.ndarray]]] = {
+        "normalised initial return": {},
+        "normalised final return": {},
+        "fraction of budget to 50 % of PPO's max": {},
+        "fraction of budget to 80 % of PPO's max": {},
+    }
+    for method in METHODS:
+        for name in metrics:
+            metrics[name][method] = []
+        for env_id in tasks:
+            runs = grid.group(env_id, method)
+            maximum = grid.ppo_max(env_id)
+            assert maximum is not None
+            metrics["normalised initial return"][method].append(
+                np.array([_normalised(grid, env_id, float(r.returns[0])) for r in runs], dtype=np.float64)
+            )
+            metrics["normalised final return"][method].append(
+                np.array([_normalised(grid, env_id, float(r.returns[-1])) for r in runs], dtype=np.float64)
+            )
+            for level in (0.5, 0.8):
+                fractions = []
+                for r in runs:
+                    hit = steps_to_threshold(r.timesteps, r.returns, level * maximum) if maximum > 0 else None
+                    # A run that never reaches the level is counted as needing the whole budget.
+                    fractions.append(1.0 if hit is None else hit / r.steps)
+                metrics[f"fraction of budget to {int(level * 100)} % of PPO's max"][method].append(np.array(fractions))
+    return tasks, metrics
+
+
+def _aggregate(grid: _Grid) -> list[str]:
+    tasks, metrics = aggregate_scores(grid)
+    lines = [
+        "## Aggregate over tasks (IQM, 95 % stratified-bootstrap CI)",
+        "",
+        "Interquartile mean over all runs of all tasks, with a 95 % percentile confidence interval from "
+        f"{BOOTSTRAP_REPS} stratified bootstrap replicates (runs resampled within each task; seed {BOOTSTRAP_SEED}), "
+        "because mean ± std over a few seeds is weak evidence (Agarwal et al., 2021). Normalised return: 0 is "
+        "PPO's untrained policy (its mean initial return on the task), 1 the expert's mean demonstration "
+        "return. Fractions of the budget: per run, steps until its evaluation first reaches x % of the maximum "
+        "of PPO's mean curve, over the budget; runs that never get there count as 1.",
+        "",
+    ]
+    if not tasks:
+        return [*lines, f"{NOT_RUN}: no task has runs of every method.", ""]
+    lines += [f"Tasks: {', '.join(tasks)}.", ""]
+    rows = []
+    for name, per_method in metrics.items():
+        for method in METHODS:
+            point, low, high = stratified_bootstrap_ci(per_method[method])
+            digits = 3
+            rows.append([name, METHOD_LABELS[method], f"{point:.{digits}f}", f"[{low:.{digits}f}, {high:.{digits}f}]"])
+    lines += _table(["metric", "method", "IQM", "95 % CI"], rows, ["---", "---", "---:", "---:"])
+    return lines
+
+
+def _timing(grid: _Grid) -> list[str]:
+    rows = []
+    for env_id in grid.envs:
+        for algo in grid.algos:
+            for method in METHODS:
+                runs = [r for r in grid.runs if r.env_id == env_id and r.algo == algo and r.method == method]
+                if not runs:
+                    continue
+                rates = [r.steps_per_s for r in runs if r.steps_per_s is not None]
+                pre = [r.pretrain_time_s for r in runs if r.pretrain_time_s is not None]
+                rows.append(
+                    [
+                        env_id,
+                        algo,
+                        METHOD_LABELS[method],
+                        str(len(runs)),
+                        f"{runs[0].steps:,}",
+                        _num(float(np.mean([r.wall_time_s for r in runs])), 0),
+                        _num(float(np.mean(rates)) if rates else None, 0),
+                        _num(float(np.mean(pre)) if pre else None, 0),
+                    ]
+                )
+    header = ["task", "algo", "method", "runs", "budget", "train time (s)", "env steps/s", "pre-training (s)"]
+    intro = (
+        "Means over runs (all K_pi for dgac). Training time is wall-clock and includes the evaluations; "
+        "env steps/s is the budget over it. Each run used one core unless the grid said otherwise."
+    )
+    align = ["---", "---", "---", *["---:"] * 5]
+    return ["## Runs and wall-clock time", "", intro, "", *_table(header, rows or [["—"] * len(header)], align)]
+
+
+def _per_algo(grid: _Grid) -> list[str]:
+    if grid.algos == ["ppo"] or not grid.algos:
+        return []
+    lines = [
+        "## Per algorithm: from scratch vs dgac",
+        "",
+        "For each target algorithm: initial return, env steps for the mean curve to first reach 50 % and 80 % "
+        "of the maximum of the same algorithm's from-scratch curve, and final return.",
+        "",
+    ]
+    for algo in grid.algos:
+        rows = []
+        for env_id in grid.envs:
+            for method in ("scratch", "dgac"):
+                runs = grid.group(env_id, method, algo=algo)
+                if not runs:
+                    continue
+                cells = []
+                for level in (0.5, 0.8):
+                    why, steps = _steps_at(grid, env_id, method, level, algo=algo)
+                    cells.append(why or f"{steps:,}")
+                rows.append(
+                    [
+                        env_id,
+                        METHOD_LABELS[method],
+                        _mean_std([float(r.returns[0]) for r in runs]),
+                        *cells,
+                        _mean_std([float(r.returns[-1]) for r in runs]),
+                    ]
+                )
+        header = ["task", "method", "initial return", "steps to 50 %", "steps to 80 %", "final return"]
+        lines += [f"### {algo}", "", *_table(header, rows or [[NOT_RUN] + [""] * 5])]
+    return lines
+
+
+def _plot_curves(grid: _Grid, path: Path) -> bool:
+    """Figures 3-4: a learning curve per task, every method, mean and ±1 std band over seeds."""
+    envs = [e for e in grid.envs if any(r.env_id == e and r.algo == "ppo" for r in grid.runs)]
+    if not envs:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colors = {"scratch": "tab:gray", "bc": "tab:orange", "dgac": "tab:blue"}
+    ncols = min(3, len(envs))
+    nrows = math.ceil(len(envs) / ncols)
+    with matplotlib.rc_context({"svg.hashsalt": "dgac", "font.size": 9}):
+        fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.2 * nrows), squeeze=False)
+        for ax, env_id in zip(axes.flat, envs, strict=False):
+            for method in METHODS:
+                runs = grid.group(env_id, method)
+                if not runs:
+                    continue
+                steps, mean, std = mean_curve(runs)
+                label = f"{METHOD_LABELS[method]} (n={len(runs)})"
+                ax.plot(steps, mean, color=colors[method], label=label, linewidth=1.5)
+                if len(runs) > 1:
+                    ax.fill_between(steps, mean - std, mean + std, color=colors[method], alpha=0.2, linewidth=0)
+            ax.set_title(env_id)
+            ax.set_xlabel("env steps")
+            ax.set_ylabel("evaluation return")
+            ax.grid(alpha=0.3)
+            ax.legend(loc="best", fontsize=8)
+        for ax in list(axes.flat)[len(envs) :]:
+            ax.axis("off")
+        fig.tight_layout()
+        with _io.atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(tmp, format="png", dpi=100, metadata={"Software": None})
+        plt.close(fig)
+    return True
+
+
+def build_report(results_dir: str | os.PathLike[str], out: str | os.PathLike[str], figures_dir: str | os.PathLike[str]) -> tuple[str, list[Path]]:
+    """The report's markdown and the plots it links (the plots are written; the markdown is returned)."""
+    runs = load_runs(results_dir)
+    out_path = Path(out)
+    figures = Path(figures_dir)
+    grid = _Grid(runs)
+    rel_results = Path(os.path.relpath(Path(results_dir).absolute(), out_path.absolute().parent)).as_posix()
+    budgets = sorted({r.steps for r in runs})
+    seeds = sorted({r.seed for r in runs})
+    lines = [
+        "# dgac benchmark report",
+        "",
+        f"Generated by `dgac report` from the {len(runs)} result files in [{rel_results}]({rel_results}) "
+        "(one per run, written by `dgac bench`); do not edit by hand, re-run `dgac report` instead.",
+        "",
+        f"Budget: {', '.join(f'{b:,}' for b in budgets) or NOT_RUN} env steps per run; seeds: "
+        f"{', '.join(map(str, seeds)) or NOT_RUN}. Methods, with the same PPO preset and seeds: PPO from "
+        "scratch; bc (actor behaviour-cloned on the demonstrations, value net at its initialisation); dgac "
+        "(E_pi + E_v pre-training, Algorithm 1). The paper's numbers are for the -v2 tasks, 10 seeds "
+        "(Table 4: 5), PPO trained for far longer; they are context, not the same experiment.",
+        "",
+    ]
+    written: list[Path] = []
+    curves = figures / "learning_curves.png"
+    if _plot_curves(grid, curves):
+        written.append(curves)
+        rel = Path(os.path.relpath(curves.absolute(), out_path.absolute().parent)).as_posix()
+        lines += [
+            "## Figures 3-4: learning curves",
+            "",
+            "Deterministic evaluation return against env steps, mean over seeds with a ±1 std band.",
+            "",
+            f"![learning curves]({rel})",
+            "",
+        ]
+    else:
+        lines += ["## Figures 3-4: learning curves", "", f"{NOT_RUN}.", ""]
+    lines += _table1(grid)
+    lines += _returns_table(grid, final=False)
+    lines += _returns_table(grid, final=True)
+    lines += _table4(grid)
+    lines += _aggregate(grid)
+    lines += _per_algo(grid)
+    lines += _timing(grid)
+    text = "\n".join(lines).rstrip("\n") + "\n"
+    return text, written
+
+
+def write_report(results_dir: str | os.PathLike[str], out: str | os.PathLike[str], figures_dir: str | os.PathLike[str]) -> list[Path]:
+    """Write ``out`` (markdown) and its plots from the result files alone; return the paths written."""
+    text, written = build_report(results_dir, out, figures_dir)
+    _io.write_text(out, text)
+    return [Path(out), *written]

@@ -1,0 +1,135 @@
+"""The report: exact metrics on hand-made curves, "not run yet", byte-identical re-runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from dgac.experiments.bench import RESULT_SCHEMA, write_result
+from dgac.experiments.report import iqm, load_runs, steps_to_threshold, stratified_bootstrap_ci, write_report
+
+STEPS = [0, 10, 20, 30]
+
+
+def _result(env: str, method: str, seed: int, returns: list[float], *, algo: str = "ppo", k_pi: int = 50) -> dict[str, Any]:
+    config: dict[str, Any] = {
+        "env_id": env, "method": method, "algo": algo, "seed": seed,
+        "train": {"env_id": env, "steps": STEPS[-1], "seed": seed, "algo": algo, "preset": "paper",
+                  "eval_every": 10, "eval_episodes": 5},
+    }  # fmt: skip
+    if method != "scratch":
+        config["demos"] = {"path": "d", "sha256": "0", "episodes": 20, "transitions": 1, "expert_mean_return": 200.0}
+    if method == "dgac":
+        config["pretrain"] = {"actor": {"epochs": k_pi}}
+    return {
+        "schema": RESULT_SCHEMA,
+        "name": f"{algo}-{method}-seed{seed}",
+        "config": config,
+        "eval": {"timesteps": STEPS, "eval_mean_return": returns, "eval_std_return": [0.0] * 4,
+                 "eval_episodes": [5] * 4, "wall_time_s": [1.0, 2.0, 3.0, 4.0], "eval_success_rate": [0.0] * 4},
+        "train_episodes": {"end_step": [30], "return": [1.0], "length": [30]},
+        "wall_time_s": 4.0, "env_steps": 30, "env_steps_per_s": 7.5,
+        "pretrain_time_s": None if method == "scratch" else 2.0, "pretrain": {}, "versions": {},
+    }  # fmt: skip
+
+
+@pytest.fixture
+def results(tmp_path: Path) -> Path:
+    root = tmp_path / "benchmarks" / "results" / "grid"
+    curves = {
+        # PPO's mean curve [0, 10, 50, 100] (maximum 100); dgac's [60, 80, 90, 100]; bc's [0, 0, 40, 90].
+        "scratch": ([0, 0, 40, 90], [0, 20, 60, 110]),
+        "dgac": ([50, 70, 90, 100], [70, 90, 90, 100]),
+        "bc": ([0, 0, 30, 80], [0, 0, 50, 100]),
+    }
+    for method, per_seed in curves.items():
+        for seed, returns in enumerate(per_seed):
+            write_result(root / "Hopper-v5" / f"ppo-{method}-seed{seed}.json", _result("Hopper-v5", method, seed, list(map(float, returns))))
+    (root / "notes.json").write_text('{"not": "a result"}\n')
+    return root
+
+
+def test_steps_to_threshold_is_the_first_evaluation_at_or_above() -> None:
+    assert steps_to_threshold(STEPS, [0, 10, 50, 100], 50) == 20
+    assert steps_to_threshold(STEPS, [0, 10, 50, 100], 100) == 30
+    assert steps_to_threshold(STEPS, [60, 10, 50, 100], 30) == 0
+    assert steps_to_threshold(STEPS, [0, 10, 50, 100], 100.5) is None
+
+
+def test_iqm_of_known_numbers() -> None:
+    assert iqm(np.arange(1.0, 9.0)) == 4.5  # mean of 3, 4, 5, 6
+    assert iqm(np.array([[1.0, 100.0], [2.0, 3.0]])) == 2.5
+
+
+def test_iqm_matches_rliable() -> None:
+    metrics = pytest.importorskip("rliable.metrics")
+    scores = np.random.default_rng(3).normal(size=(7, 4))
+    assert iqm(scores) == pytest.approx(float(metrics.aggregate_iqm(scores)))
+
+
+def test_stratified_bootstrap_is_seeded_and_brackets_the_iqm() -> None:
+    tasks = [np.array([0.1, 0.5, 0.9]), np.array([1.0, 2.0, 3.0, 4.0])]
+    first = stratified_bootstrap_ci(tasks, reps=500, seed=1)
+    assert first == stratified_bootstrap_ci(tasks, reps=500, seed=1)
+    point, low, high = first
+    assert point == iqm(np.concatenate(tasks)) and low <= point <= high and low < high
+    assert stratified_bootstrap_ci([np.array([2.0, 2.0])], reps=50) == (2.0, 2.0, 2.0)
+
+
+def test_load_runs_reads_only_result_files(results: Path) -> None:
+    runs = load_runs(results)
+    assert [(r.method, r.seed) for r in runs] == [(m, s) for m in ("scratch", "bc", "dgac") for s in (0, 1)]
+    assert runs[0].returns.tolist() == [0.0, 0.0, 40.0, 90.0] and runs[-1].k_pi == 50
+
+
+def test_report_tables_are_exact_and_rerun_byte_identical(results: Path, tmp_path: Path) -> None:
+    out = results.parent.parent / "REPORT.md"
+    figures = out.parent / "figures"
+    written = write_report(results, out, figures)
+    assert written == [out, figures / "learning_curves.png"]
+    text = out.read_text()
+    snapshot = {p: p.read_bytes() for p in written}
+    write_report(results, out, figures)
+    assert {p: p.read_bytes() for p in written} == snapshot
+
+    assert "from the 6 result files in [results/grid](results/grid)" in text
+    # Table 1: PPO reaches 80/50/30 of its maximum 100 at steps 30/20/20; dgac at 10/0/0; bc at 30/30/20.
+    assert "| Hopper-v5 | 80 % | 30 | 0.33 | 1.00 | 5.27 |" in text
+    assert "| Hopper-v5 | 50 % | 20 | 0.00 | 1.50 | 1.50 |" in text
+    assert "| Hopper-v5 | 30 % | 20 | 0.00 | 1.00 | 0.13 |" in text
+    assert "| Ant-v5 | 80 % | not run yet | not run yet | not run yet | 0.71 |" in text
+    # Tables 2 and 3: sample std over the two seeds.
+    assert "| Hopper-v5 | 0.0 ± 0.0 (n=2) | 0.0 ± 0.0 (n=2) | 60.0 ± 14.1 (n=2) | 14.1 ± 5.48 | 243 ± 95.1 |" in text
+    assert "| Hopper-v5 | 100.0 ± 14.1 (n=2) | 90.0 ± 14.1 (n=2) | 100.0 ± 0.0 (n=2) | 2785 ± 708 | 2362 ± 604 |" in text
+    assert "| Swimmer-v5 | not run yet | not run yet | not run yet | -2.14 ± 17.4 | 25 ± 1.72 |" in text
+    assert "| 20 | not run yet | 35.1 ± 20.4 | not run yet | 5891 ± 130 |" in text
+    # Normalised final return of dgac: (100 - 0) / (200 - 0) on both seeds.
+    assert "| normalised final return | dgac | 0.500 | [0.500, 0.500] |" in text
+    assert "Per algorithm" not in text
+
+
+def test_per_algorithm_section_appears_with_other_algorithms(results: Path, tmp_path: Path) -> None:
+    for method, returns in (("scratch", [0.0, 50.0, 80.0, 100.0]), ("dgac", [60.0, 90.0, 100.0, 120.0])):
+        write_result(results / "Hopper-v5" / f"sac-{method}-seed0.json", _result("Hopper-v5", method, 0, returns, algo="sac"))
+    out = tmp_path / "REPORT.md"
+    write_report(results, out, tmp_path / "figures")
+    text = out.read_text()
+    assert "## Per algorithm: from scratch vs dgac" in text and "### sac" in text
+    assert "| Hopper-v5 | from scratch | 0.0 ± n/a (n=1) | 10 | 20 | 100.0 ± n/a (n=1) |" in text
+    assert "| Hopper-v5 | dgac | 60.0 ± n/a (n=1) | 0 | 10 | 120.0 ± n/a (n=1) |" in text
+    # Tables 1-3 stay PPO's.
+    assert "| Hopper-v5 | 80 % | 30 | 0.33 | 1.00 | 5.27 |" in text
+
+
+def test_ablation_table_uses_each_k_pi(results: Path, tmp_path: Path) -> None:
+    for k, returns in ((20, [5.0, 6.0, 7.0, 8.0]), (500, [9.0, 9.0, 9.0, 3.0])):
+        write_result(results / "Ant-v5" / f"ppo-dgac-ep{k}-seed0.json", _result("Ant-v5", "dgac", 0, returns, k_pi=k))
+    out = tmp_path / "REPORT.md"
+    write_report(results, out, tmp_path / "figures")
+    text = out.read_text()
+    assert "| 20 | 5.0 ± n/a (n=1) | 35.1 ± 20.4 | 8.0 ± n/a (n=1) | 5891 ± 130 |" in text
+    assert "| 500 | 9.0 ± n/a (n=1) | 623 ± 77 | 3.0 ± n/a (n=1) | 1879 ± 47 |" in text
+    assert "| 50 | not run yet | 319 ± 102 | not run yet | 5916 ± 157 |" in text
