@@ -15,6 +15,8 @@ Definitions (per task, over the runs of one grid):
 - *PPO's maximum*: the maximum of PPO-from-scratch's curve within the budget;
 - *steps to x %*: the first evaluation step at which a curve reaches x times PPO's
   maximum (Table 1 divides a method's by PPO's, as the paper's Table 1 does);
+- every curve stops at its first evaluation at or past the run's budget (a run
+  resumed after a kill may have trained a little past it);
 - *initial return*: the first evaluation, at 0 target-env steps (for bc and dgac:
   the pre-trained policy before any target-env interaction); *final*: the last;
 - mean +- std over seeds uses the sample std (ddof 1).
@@ -67,8 +69,8 @@ class Run:
         method: ``scratch``, ``bc`` or ``dgac``.
         seed: Seed.
         k_pi: Actor pre-training epochs (dgac only).
-        steps: The run's budget.
-        timesteps: Evaluation steps.
+        steps: The steps of its last evaluation within the budget (the budget, or a rollout past it).
+        timesteps: Evaluation steps, up to the first at or past the budget.
         returns: Mean evaluation return at each of them.
         expert_return: Mean return of the demonstrations (bc and dgac only).
         wall_time_s: Training wall-clock time (with evaluations).
@@ -104,6 +106,15 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
         if not isinstance(data, dict) or data.get("schema") != RESULT_SCHEMA:
             continue
         config = data["config"]
+        timesteps = np.asarray(data["eval"]["timesteps"], dtype=np.int64)
+        returns = np.asarray(data["eval"]["eval_mean_return"], dtype=np.float64)
+        # A resumed run may end past its budget (the resumed learn() rounds up to
+        # whole rollouts): cut every curve at its first evaluation at or past the
+        # budget, so that all runs are compared over the same steps.
+        budget = int(config["train"]["steps"])
+        past = np.flatnonzero(timesteps >= budget)
+        if past.size:
+            timesteps, returns = timesteps[: past[0] + 1], returns[: past[0] + 1]
         runs.append(
             Run(
                 env_id=config["env_id"],
@@ -111,10 +122,9 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
                 method=config["method"],
                 seed=int(config["seed"]),
                 k_pi=int(config["pretrain"]["actor"]["epochs"]) if config["method"] == "dgac" else None,
-                # The env steps it really ran (a rollout-length multiple at or above the budget).
-                steps=int(data["eval"]["timesteps"][-1]),
-                timesteps=np.asarray(data["eval"]["timesteps"], dtype=np.int64),
-                returns=np.asarray(data["eval"]["eval_mean_return"], dtype=np.float64),
+                steps=int(timesteps[-1]),
+                timesteps=timesteps,
+                returns=returns,
                 expert_return=config.get("demos", {}).get("expert_mean_return"),
                 wall_time_s=float(data["wall_time_s"]),
                 steps_per_s=data.get("env_steps_per_s"),
