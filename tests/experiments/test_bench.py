@@ -103,6 +103,17 @@ def test_finished_runs_are_skipped_and_others_settings_refused(tmp_path: Path) -
         bench.is_finished(other)
 
 
+def test_a_dataset_read_from_elsewhere_is_the_same_run_but_other_data_is_not(tmp_path: Path, demos_root: Path) -> None:
+    (spec,) = plan(_settings(methods=("bc",), demos_root=str(demos_root)), results_dir=tmp_path, runs_dir=tmp_path)
+    moved = {**spec.config, "demos": {**spec.config["demos"], "path": "/elsewhere/Pendulum-v1/dataset"}}
+    bench.write_result(spec.result_path, {"schema": bench.RESULT_SCHEMA, "config": moved})
+    assert bench.is_finished(spec)
+    other = {**spec.config, "demos": {**spec.config["demos"], "sha256": "0"}}
+    bench.write_result(spec.result_path, {"schema": bench.RESULT_SCHEMA, "config": other})
+    with pytest.raises(DgacError, match=r"demos.sha256='0'"):
+        bench.is_finished(spec)
+
+
 def test_a_killed_run_resumes_without_lost_or_duplicated_rows(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from dgac.experiments import training
 
@@ -173,6 +184,7 @@ def test_grid_on_ray_end_to_end(tmp_path: Path, demos_root: Path) -> None:
         assert result["eval"]["timesteps"][0] == 0 and result["env_steps"] == 2048
         assert result["env_steps_per_s"] > 0 and set(result["versions"]) >= {"torch", "stable-baselines3"}
         assert (result["pretrain_time_s"] is None) == (name == "ppo-scratch-seed0")
+        assert result["threads"] == 1
     # The bc model's value net is the scratch model's (same seed): only the actor was cloned.
     again = run_bench(replace(settings), **kwargs)  # type: ignore[arg-type]
     assert len(again.skipped) == 3 and not again.completed

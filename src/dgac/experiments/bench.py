@@ -275,13 +275,20 @@ def is_finished(spec: RunSpec) -> bool:
     data = read_result(spec.result_path)
     if data is None:
         return False
-    if data["config"] != spec.config:
-        changed = _diff(data["config"], spec.config)
+    if _identity(data["config"]) != _identity(spec.config):
+        changed = _diff(_identity(data["config"]), _identity(spec.config))
         raise DgacError(
             f"{spec.result_path} records a run with other settings ({changed}); "
             "run the grid under another --name, or move that file away to run it again"
         )
     return True
+
+
+def _identity(config: dict[str, Any]) -> dict[str, Any]:
+    """What makes two configs the same run: all of it but where the dataset was read from (its digest counts)."""
+    if "demos" not in config:
+        return config
+    return {**config, "demos": {k: v for k, v in config["demos"].items() if k != "path"}}
 
 
 def _diff(old: Any, new: Any, prefix: str = "") -> str:
@@ -308,7 +315,7 @@ def run_one(spec: RunSpec, *, threads: int = 1) -> dict[str, Any]:
         init = _initial_model(spec, run_dir)
         _set_aside_monitor(run_dir)
         train(spec.train, run_dir, init=init)
-        result = collect(spec, run_dir)
+        result = {**collect(spec, run_dir), "threads": max(1, threads)}
     except BaseException:
         _io.write_text(run_dir / "error.log", traceback.format_exc())
         raise
