@@ -30,6 +30,7 @@ def record_episodes(
     env_id: str | None = None,
     metadata: dict[str, Any] | None = None,
     progress: Callable[[int], None] | None = None,
+    stop: Callable[[], bool] | None = None,
 ) -> Demonstrations:
     """Run ``policy`` in ``env`` for ``episodes`` episodes and return them.
 
@@ -42,6 +43,9 @@ def record_episodes(
         metadata: Extra facts to store; the mean and std of the episode returns are
             added as ``expert_mean_return`` and ``expert_std_return``.
         progress: Called with the number of episodes done after each one.
+        stop: Asked after each episode; True ends the recording there, keeping the
+            episodes so far (a person who has shown enough). ``episodes`` in the
+            metadata is the number actually recorded.
     """
     if episodes <= 0:
         raise DgacError(f"episodes must be positive, got {episodes}")
@@ -71,12 +75,14 @@ def record_episodes(
         )
         if progress is not None:
             progress(i + 1)
+        if stop is not None and stop():
+            break
     returns = np.array([e.episode_return for e in recorded])
     info = dict(metadata or {})
     info.update(
         expert_mean_return=float(returns.mean()),
         expert_std_return=float(returns.std()),
-        episodes=episodes,
+        episodes=len(recorded),
         seed=seed,
     )
     return Demonstrations(

@@ -53,6 +53,9 @@ class IKTeacher:
         ik_rounds: Rounds of inverse kinematics per call.
     """
 
+    name = "ik-core"
+    """The teacher's registered name (``dgac record --teacher NAME``)."""
+
     def __init__(
         self,
         env: Any,
@@ -99,6 +102,15 @@ class IKTeacher:
         """Where the fingertip should go, given a validated observation (world xyz, m)."""
         raise NotImplementedError
 
+    def wrap(self, env: Any) -> Any:
+        """The environment to record this teacher in: ``env`` itself unless the teacher needs episode events."""
+        return env
+
+    @property
+    def stop_requested(self) -> bool:
+        """Whether the teacher asked to stop recording after the current episode (a script never does)."""
+        return False
+
     def close(self) -> None:
         """Release the private kinematics client."""
         self.kinematics.close()
@@ -111,7 +123,7 @@ class IKTeacher:
 
 
 class IKReachTeacher(IKTeacher):
-    """The scripted expert: follow the fruit, whose position is the observation's last three values.
+    """The scripted expert (registered as ``ik``): follow the fruit, the observation's last three values.
 
     Args:
         env: The environment (wrappers are looked through with ``.unwrapped``).
@@ -119,6 +131,8 @@ class IKReachTeacher(IKTeacher):
         gain: Fraction of the remaining joint error to close per step (before clipping).
         ik_rounds: Rounds of inverse kinematics per call.
     """
+
+    name = "ik"
 
     def _goal(self, observation: np.ndarray) -> np.ndarray:
         return observation[NUM_JOINTS:]
