@@ -1,4 +1,4 @@
-"""``dgac``: record, pretrain, train, teach, evaluate, expert.
+"""``dgac``: record, pretrain, train, teach, evaluate, expert, package, robot.
 
 User errors (:class:`~dgac.errors.DgacError`) print one line and exit with status
 2; an interrupted command exits 130 and says how to resume.
@@ -38,40 +38,57 @@ def _add_episode_options(p: argparse.ArgumentParser, *, episodes: int, verb: str
 
 
 # --------------------------------------------------------------------- record
+def _teleop_arguments() -> DataclassArguments:
+    from dgac.robot.teleop import TeleopSettings
+
+    return DataclassArguments(TeleopSettings, renames={"step": "teleop_step", "view_path": "view"})
+
+
 def _add_record(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("record", help="replay an SB3 expert and write a Minari dataset")
-    p.add_argument("--expert", required=True, help="SB3 / sb3-contrib model zip to replay (deterministic actions)")
+    p = sub.add_parser("record", help="record demonstrations (an SB3 expert or a teacher) into a Minari dataset")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--expert", default=None, help="SB3 / sb3-contrib model zip to replay (deterministic actions)")
+    who.add_argument(
+        "--teacher",
+        default=None,
+        help="a registered teacher of the robot envs: 'ik' (scripted inverse kinematics) or 'keyboard' (teleoperation)",
+    )
     _add_episode_options(p, episodes=20, verb="record")
     p.add_argument("--out", required=True, help="dataset directory to write")
     p.add_argument("--dataset-id", default=None, help="Minari dataset id (default: from the directory name)")
-    p.set_defaults(run=_record)
+    teleop = p.add_argument_group("keyboard teacher")
+    spec = _teleop_arguments()
+    spec.add_to(teleop)  # type: ignore[arg-type]
+    p.set_defaults(run=_record, teleop_spec=spec)
 
 
 def _record(args: argparse.Namespace) -> int:
     from rich.progress import Progress
 
-    from dgac.data import save_demonstrations
-    from dgac.data.recording import record_episodes, sb3_policy
-    from dgac.experiments.evaluation import make_env
+    from dgac.experiments.teachers import record_demonstrations
 
-    env = make_env(args.env)
-    policy = sb3_policy(args.expert, env)
-    with Progress(console=_console(), transient=True) as progress:
-        task = progress.add_task("recording", total=args.episodes)
-        demos = record_episodes(
-            policy,
-            env,
-            episodes=args.episodes,
-            seed=args.seed,
-            env_id=args.env,
-            metadata={"expert": os.path.basename(args.expert)},
-            progress=lambda done: progress.update(task, completed=done),
-        )
-    save_demonstrations(demos, args.out, dataset_id=args.dataset_id, algorithm_name=f"SB3 expert {args.expert}")
+    teleop = args.teleop_spec.build(args)
+    common: dict[str, Any] = {
+        "expert": args.expert,
+        "teacher": args.teacher,
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "dataset_id": args.dataset_id,
+        "teleop": teleop,
+    }
+    if args.teacher == "keyboard":
+        # The person watches the teleoperation status line; a progress bar would overwrite it.
+        demos = record_demonstrations(args.env, args.out, **common)
+    else:
+        with Progress(console=_console(), transient=True) as progress:
+            task = progress.add_task("recording", total=args.episodes)
+            demos = record_demonstrations(
+                args.env, args.out, progress=lambda done: progress.update(task, completed=done), **common
+            )
     m = demos.metadata
     _console().print(
-        f"recorded {demos.num_episodes} episodes ({demos.num_transitions} steps) of {args.env} to {args.out}; "
-        f"expert return {_fmt(m['expert_mean_return'], m['expert_std_return'])}"
+        f"recorded {demos.num_episodes} episodes ({demos.num_transitions} steps) of {args.env} by "
+        f"{args.teacher or 'the expert'} to {args.out}; return {_fmt(m['expert_mean_return'], m['expert_std_return'])}"
     )
     return 0
 
@@ -270,6 +287,53 @@ def _package(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------- robot
+def _add_robot(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("robot", help="the humanoid: write its URDF, watch it act (PNG or GIF)")
+    robot = p.add_subparsers(dest="robot_command", required=True, metavar="ROBOT_COMMAND")
+    urdf = robot.add_parser("urdf", help="write the generated 53-joint humanoid URDF")
+    urdf.add_argument("--out", required=True, help="URDF file to write")
+    urdf.set_defaults(run=_robot_urdf)
+    render = robot.add_parser("render", help="run one episode and write the camera image (.png) or animation (.gif)")
+    render.add_argument("--env", default="dgac/InMoovReach-v0", help="robot environment (default: %(default)s)")
+    who = render.add_mutually_exclusive_group()
+    who.add_argument("--model", default=None, help="SB3 model zip to act (default: the robot holds its rest pose)")
+    who.add_argument("--teacher", default=None, help="a registered teacher to act: 'ik' or 'keyboard'")
+    render.add_argument("--out", required=True, help="image to write: .png (last frame) or .gif (every K-th step)")
+    render.add_argument("--steps", type=int, default=100, help="steps to run (default: %(default)s)")
+    render.add_argument("--every", type=int, default=4, help="steps between GIF frames (default: %(default)s)")
+    render.add_argument("--seed", type=int, default=0, help="seed of the reset (default: %(default)s)")
+    render.add_argument("--width", type=int, default=320, help="image width in pixels (default: %(default)s)")
+    render.add_argument("--height", type=int, default=240, help="image height in pixels (default: %(default)s)")
+    render.set_defaults(run=_robot_render)
+
+
+def _robot_urdf(args: argparse.Namespace) -> int:
+    from dgac.robot import NUM_JOINTS, write_humanoid_urdf
+
+    path = write_humanoid_urdf(args.out)
+    _console().print(f"wrote the {NUM_JOINTS}-joint humanoid to {path}")
+    return 0
+
+
+def _robot_render(args: argparse.Namespace) -> int:
+    from dgac.experiments.teachers import render_robot
+
+    path = render_robot(
+        args.env,
+        args.out,
+        model=args.model,
+        teacher=args.teacher,
+        steps=args.steps,
+        every=args.every,
+        seed=args.seed,
+        width=args.width,
+        height=args.height,
+    )
+    _console().print(f"wrote {path} ({args.env}, {args.model or args.teacher or 'rest pose'}, {args.steps} steps)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``dgac`` argument parser."""
     from dgac import __version__
@@ -282,7 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--threads", type=int, default=1, help="PyTorch CPU threads (default: %(default)s; small nets run best on 1)"
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_add_record, _add_pretrain, _add_train, _add_teach, _add_evaluate, _add_expert, _add_package):
+    for add in (_add_record, _add_pretrain, _add_train, _add_teach, _add_evaluate, _add_expert, _add_package, _add_robot):
         add(sub)
     return parser
 

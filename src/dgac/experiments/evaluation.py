@@ -47,12 +47,12 @@ class EvaluationResult:
         return None if self.successes is None else float(np.mean(self.successes))
 
 
-def make_env(env_id: str) -> gym.Env:
-    """``gymnasium.make`` with a one-line error for an unknown id."""
+def make_env(env_id: str, **kwargs: Any) -> gym.Env:
+    """``gymnasium.make(env_id, **kwargs)`` with a one-line error for an unknown id."""
     import dgac.envs  # noqa: F401  (registers the dgac/ environments)
 
     try:
-        return gym.make(env_id)
+        return gym.make(env_id, **kwargs)
     except gym.error.Error as exc:
         raise DgacError(f"cannot make environment {env_id!r}: {exc}") from None
 

@@ -111,6 +111,11 @@ class IKTeacher:
         """Whether the teacher asked to stop recording after the current episode (a script never does)."""
         return False
 
+    @property
+    def metadata(self) -> dict[str, object]:
+        """Facts about this teacher to store with its recordings (``teacher``: its name)."""
+        return {"teacher": self.name}
+
     def close(self) -> None:
         """Release the private kinematics client."""
         self.kinematics.close()

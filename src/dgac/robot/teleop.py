@@ -293,6 +293,11 @@ class Teleoperator(IKTeacher):
         """Whether the person pressed ``Q`` (stop recording after this episode)."""
         return self._stop
 
+    @property
+    def metadata(self) -> dict[str, object]:
+        """``teacher: keyboard`` and the step size (``teleop_step_m``)."""
+        return {**super().metadata, "teleop_step_m": self.settings.step}
+
     def start_episode(self) -> None:
         """Put the target at the fingertip (call after each reset; :meth:`wrap` does)."""
         if not self._opened:
@@ -407,7 +412,7 @@ def record_teleop(
     """
     from dgac.data.recording import record_episodes
 
-    info = {"teacher": teleop.name, "teleop_step_m": teleop.settings.step, **(metadata or {})}
+    info = {**teleop.metadata, **(metadata or {})}
     return record_episodes(
         teleop,
         teleop.wrap(env),

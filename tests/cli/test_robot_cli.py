@@ -1,0 +1,85 @@
+"""The robot's commands: record with each kind of teacher, write the URDF, render PNG and GIF."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+from PIL import Image
+from stable_baselines3 import PPO
+
+import dgac.envs  # noqa: F401  (registers the robot envs)
+from dgac.cli.main import main
+from dgac.data import load_demonstrations
+from dgac.robot import humanoid_urdf
+
+ENV = "dgac/InMoovReach-v0"
+
+
+def test_record_with_the_ik_teacher(tmp_path: Path) -> None:
+    out = tmp_path / "ik"
+    assert main(["record", "--teacher", "ik", "--env", ENV, "--episodes", "1", "--out", str(out)]) == 0
+    demos = load_demonstrations(out)
+    assert demos.num_episodes == 1 and demos.num_transitions == 200
+    assert demos.metadata["teacher"] == "ik" and demos.env_id == ENV
+    assert -demos.episodes[0].rewards[-1] < 0.03  # the teacher reached the fruit
+
+
+def test_record_with_an_rl_expert_of_the_robot(tmp_path: Path) -> None:
+    # An (untrained) PPO of the robot env stands for one from 'dgac expert --env dgac/InMoovReach-v0 --algo ppo'.
+    env = gym.make(ENV)
+    PPO("MlpPolicy", env, seed=0, n_steps=64, batch_size=64).save(tmp_path / "expert.zip")
+    env.close()
+    out = tmp_path / "expert"
+    argv = ["record", "--expert", str(tmp_path / "expert.zip"), "--env", ENV, "--episodes", "1", "--out", str(out)]
+    assert main(argv) == 0
+    demos = load_demonstrations(out)
+    assert demos.metadata["teacher"] == "expert" and demos.metadata["expert"] == "expert.zip"
+    assert demos.num_transitions == 200
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["record", "--teacher", "ik", "--env", "Pendulum-v1", "--out", "x"], "dgac: error: teacher 'ik' needs a robot reaching env"),
+        (["record", "--teacher", "nope", "--env", ENV, "--out", "x"], "dgac: error: unknown teacher 'nope'"),
+        (["record", "--teacher", "keyboard", "--env", ENV, "--out", "x"], "dgac: error: the keyboard teacher needs an interactive terminal"),
+        (["record", "--teacher", "keyboard", "--env", ENV, "--out", "x", "--teleop-step", "0"], "dgac: error: step must be in (0, 0.1]"),
+        (["robot", "render", "--env", "Pendulum-v1", "--out", "x.png"], "dgac: error: dgac robot render needs a robot reaching env"),
+        (["robot", "render", "--out", "x.jpg"], "dgac: error: cannot write x.jpg"),
+    ],
+)
+def test_user_errors_are_one_line(
+    argv: list[str], message: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)  # pytest's stdin is no TTY
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(message), err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+@pytest.mark.parametrize("extra", [[], ["--expert", "e.zip", "--teacher", "ik"]])
+def test_record_needs_exactly_one_teacher(extra: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["record", "--env", ENV, "--out", "x", *extra])
+    assert exit_info.value.code == 2 and "--expert" in capsys.readouterr().err
+
+
+def test_robot_urdf(tmp_path: Path) -> None:
+    assert main(["robot", "urdf", "--out", str(tmp_path / "robot.urdf")]) == 0
+    assert (tmp_path / "robot.urdf").read_text(encoding="utf-8") == humanoid_urdf()
+
+
+def test_robot_render_gif_is_deterministic_and_png_is_a_still(tmp_path: Path) -> None:
+    small = ["--width", "64", "--height", "48", "--seed", "1"]
+    for name in ("a.gif", "b.gif"):
+        argv = ["robot", "render", "--teacher", "ik", "--out", str(tmp_path / name), "--steps", "8", "--every", "4", *small]
+        assert main(argv) == 0
+    assert (tmp_path / "a.gif").read_bytes() == (tmp_path / "b.gif").read_bytes()
+    with Image.open(tmp_path / "a.gif") as image:
+        assert image.n_frames == 3 and image.size == (64, 48)
+    assert main(["robot", "render", "--out", str(tmp_path / "rest.png"), "--steps", "0", *small]) == 0
+    with Image.open(tmp_path / "rest.png") as image:
+        assert image.format == "PNG" and image.size == (64, 48)
