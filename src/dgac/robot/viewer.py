@@ -95,7 +95,8 @@ def save_frames(frames: Sequence[np.ndarray], path: str | os.PathLike[str], *, f
                 format="GIF",
                 save_all=True,
                 append_images=paletted[1:],
-                duration=max(20, round(1000 * frame_seconds)),
+                # GIF stores durations in hundredths of a second.
+                duration=10 * max(2, round(100 * frame_seconds)),
                 loop=0,
                 optimize=False,
             )
