@@ -83,3 +83,30 @@ def test_robot_render_gif_is_deterministic_and_png_is_a_still(tmp_path: Path) ->
     assert main(["robot", "render", "--out", str(tmp_path / "rest.png"), "--steps", "0", *small]) == 0
     with Image.open(tmp_path / "rest.png") as image:
         assert image.format == "PNG" and image.size == (64, 48)
+
+
+def test_keyboard_teacher_through_the_registry(tmp_path: Path) -> None:
+    from dgac.experiments.teachers import TEACHERS, record_demonstrations
+    from dgac.robot.teleop import ScriptedKeys, TeleopSettings
+
+    assert sorted(TEACHERS) == ["ik", "keyboard"]
+    keys = ScriptedKeys(["r", "r", "w", "q", "f", "Q"])  # episode 0: 4 steps; episode 1: 2 steps, then stop
+    demos = record_demonstrations(
+        ENV,
+        tmp_path / "hand",
+        teacher="keyboard",
+        episodes=5,
+        seed=0,
+        teleop=TeleopSettings(key_timeout=0.0),
+        teacher_options={"keys": keys, "display": None},
+    )
+    assert [len(e.actions) for e in demos.episodes] == [4, 2]
+    loaded = load_demonstrations(tmp_path / "hand")
+    assert loaded.metadata["teacher"] == "keyboard" and loaded.metadata["episodes"] == 2
+    assert loaded.metadata["teleop_step_m"] == 0.01
+
+
+def test_keyboard_options_are_refused_for_other_teachers(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["record", "--teacher", "ik", "--env", ENV, "--out", str(tmp_path / "x"), "--view", "v.png"]
+    assert main(argv) == 2
+    assert "are for --teacher keyboard" in capsys.readouterr().err

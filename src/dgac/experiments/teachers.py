@@ -48,8 +48,14 @@ def make_teacher(name: str, env: gym.Env, **options: Any) -> IKTeacher:
     return TEACHERS[name](env, **options)
 
 
-def _teacher_options(name: str, teleop: TeleopSettings | None) -> dict[str, Any]:
-    return {"settings": teleop} if name == Teleoperator.name and teleop is not None else {}
+def _teacher_options(name: str, teleop: TeleopSettings | None, extra: dict[str, Any] | None) -> dict[str, Any]:
+    if name != Teleoperator.name:
+        if teleop is not None and teleop != TeleopSettings():
+            raise DgacError(
+                f"the keyboard options (--teleop-step, --key-timeout, --view, ...) are for --teacher keyboard, not {name!r}"
+            )
+        return dict(extra or {})
+    return {**({"settings": teleop} if teleop is not None else {}), **(extra or {})}
 
 
 def _check_one_source(expert: str | os.PathLike[str] | None, teacher: str | None) -> None:
@@ -67,6 +73,7 @@ def record_demonstrations(
     seed: int,
     dataset_id: str | None = None,
     teleop: TeleopSettings | None = None,
+    teacher_options: dict[str, Any] | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> Demonstrations:
     """Record ``episodes`` episodes of ``env_id`` by an expert model or a named teacher into a Minari dataset.
@@ -80,6 +87,8 @@ def record_demonstrations(
         seed: Episode ``i`` resets with seed ``seed + i``.
         dataset_id: Minari id; derived from ``out`` if omitted.
         teleop: Settings of the ``keyboard`` teacher.
+        teacher_options: More keyword arguments of the teacher's class (e.g. the
+            keyboard teacher's ``keys`` source or ``display``).
         progress: Called with the number of episodes done after each one.
 
     Returns:
@@ -87,6 +96,7 @@ def record_demonstrations(
         (``expert``, ``ik`` or ``keyboard``).
     """
     _check_one_source(expert, teacher)
+    options = _teacher_options(teacher or EXPERT_TEACHER, teleop, teacher_options)
     if episodes <= 0:
         raise DgacError(f"episodes must be positive, got {episodes}")
     watching = teacher == Teleoperator.name and teleop is not None and teleop.view_path is not None
@@ -106,7 +116,7 @@ def record_demonstrations(
             algorithm = f"SB3 expert {expert}"
         else:
             assert teacher is not None
-            with make_teacher(teacher, env, **_teacher_options(teacher, teleop)) as policy:
+            with make_teacher(teacher, env, **options) as policy:
                 metadata = policy.metadata
                 demos = record_episodes(
                     policy,
