@@ -18,9 +18,9 @@ from dgac.errors import DgacError
 from dgac.robot.teleop import (
     KEY_MOVES,
     ScriptedKeys,
+    Teleoperator,
     TeleopSettings,
     TeleopStatus,
-    Teleoperator,
     TerminalKeys,
     move_target,
     record_teleop,

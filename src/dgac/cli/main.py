@@ -7,7 +7,6 @@ User errors (:class:`~dgac.errors.DgacError`) print one line and exit with statu
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import warnings
 from collections.abc import Callable, Sequence
