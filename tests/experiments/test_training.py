@@ -33,19 +33,19 @@ def test_interrupted_run_resumes_without_duplicates(tmp_path: Path, monkeypatch:
     def record_then_crash(self, model):
         real(self, model)
         calls["n"] += 1
-        if calls["n"] == 3:  # after the evaluations at 0, 1024 and 2048 steps
+        if calls["n"] == 2:  # after the evaluations at 0 and 1024 steps, mid-rollout
             raise KeyboardInterrupt
 
     monkeypatch.setattr(training._Run, "record", record_then_crash)
     with pytest.raises(KeyboardInterrupt):
         train(SETTINGS, tmp_path / "run")
-    assert [int(r["timesteps"]) for r in read_progress(tmp_path / "run" / "progress.csv")] == [0, 1024, 2048]
+    assert [int(r["timesteps"]) for r in read_progress(tmp_path / "run" / "progress.csv")] == [0, 1024]
     assert not (tmp_path / "run" / "model.zip").exists()
     monkeypatch.setattr(training._Run, "record", real)
     result = train(SETTINGS, tmp_path / "run")
-    steps = [int(r["timesteps"]) for r in result.progress]
-    assert steps[:3] == [0, 1024, 2048]
-    assert steps == sorted(set(steps)) and steps[-1] >= 4096
+    # The 3,072 remaining steps are one and a half 2,048-step rollouts: the run
+    # still stops at its budget.
+    assert [int(r["timesteps"]) for r in result.progress] == [0, 1024, 2048, 3072, 4096]
     walls = [r["wall_time_s"] for r in result.progress]
     assert walls == sorted(walls)
 

@@ -121,7 +121,9 @@ class EvaluationCallback(BaseCallback):
         if self.num_timesteps >= self._next:
             self._run.record(self.model)
             self._next += self._run.settings.eval_every
-        return True
+        # Stop at the budget exactly: a resumed run's remaining steps need not be a
+        # whole number of rollouts, and SB3 only checks the budget between rollouts.
+        return self.num_timesteps < self._run.settings.steps
 
 
 class _Run:
