@@ -12,7 +12,7 @@ from dgac.data import load_demonstrations
 from dgac.errors import DgacError
 from dgac.experiments import experts
 from dgac.experiments.experts import ExpertSettings, train_expert
-from dgac.experiments.packaging import package_demos, sha256
+from dgac.experiments.packaging import package_demos, package_teacher_demos, sha256
 
 SETTINGS = ExpertSettings(
     env_id="Pendulum-v1",
@@ -70,6 +70,18 @@ def test_package_writes_manifest_with_hashes(tmp_path: Path) -> None:
     assert set(written["sha256"]) == {"expert.zip", "dataset/data/main_data.hdf5", "dataset/data/metadata.json"}
     for name, digest in written["sha256"].items():
         assert sha256(tmp_path / "pkg" / name) == digest
+
+
+def test_package_teacher_demos_writes_dataset_and_manifest(tmp_path: Path) -> None:
+    manifest = package_teacher_demos(
+        teacher="ik", env_id="dgac/InMoovReach-v0", out_dir=tmp_path / "pkg", episodes=1, commands=["dgac package ..."]
+    )
+    assert json.loads((tmp_path / "pkg" / "manifest.json").read_text()) == json.loads(json.dumps(manifest))
+    assert manifest["teacher"] == "ik" and manifest["recorded_steps"] == 200 and manifest["commands"] == ["dgac package ..."]
+    demos = load_demonstrations(tmp_path / "pkg" / "dataset")
+    assert demos.metadata["teacher"] == "ik"
+    assert manifest["expert_mean_return"] == pytest.approx(demos.episode_returns().mean())
+    assert set(manifest["sha256"]) == {"dataset/data/main_data.hdf5", "dataset/data/metadata.json"}
 
 
 def test_unknown_expert_algorithm() -> None:

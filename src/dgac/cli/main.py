@@ -260,27 +260,26 @@ def _expert(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------- package
 def _add_package(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("package", help="record an expert's demonstrations and write them with a manifest")
-    p.add_argument("--expert-dir", required=True, help="directory written by 'dgac expert'")
+    p = sub.add_parser("package", help="record an expert's or a teacher's demonstrations and write them with a manifest")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--expert-dir", default=None, help="directory written by 'dgac expert'")
+    who.add_argument("--teacher", default=None, help="a registered teacher of the robot envs, e.g. 'ik'")
     _add_episode_options(p, episodes=20, verb="record")
-    p.add_argument("--out", required=True, help="package directory (expert.zip, dataset/, manifest.json)")
+    p.add_argument("--out", required=True, help="package directory (expert.zip for an expert, dataset/, manifest.json)")
     p.add_argument("--command", action="append", default=None, help="command to list in the manifest (repeatable)")
     p.set_defaults(run=_package)
 
 
 def _package(args: argparse.Namespace) -> int:
-    from dgac.experiments.packaging import package_demos
+    from dgac.experiments.packaging import package_demos, package_teacher_demos
 
-    manifest = package_demos(
-        expert_dir=args.expert_dir,
-        env_id=args.env,
-        out_dir=args.out,
-        episodes=args.episodes,
-        seed=args.seed,
-        commands=args.command,
-    )
+    common = {"env_id": args.env, "out_dir": args.out, "episodes": args.episodes, "seed": args.seed}
+    if args.teacher is not None:
+        manifest = package_teacher_demos(teacher=args.teacher, commands=args.command, **common)
+    else:
+        manifest = package_demos(expert_dir=args.expert_dir, commands=args.command, **common)
     _console().print(
-        f"packaged {args.episodes} episodes of {args.env} in {args.out}; expert return "
+        f"packaged {args.episodes} episodes of {args.env} in {args.out}; {args.teacher or 'expert'} return "
         f"{_fmt(manifest['expert_mean_return'], manifest['expert_std_return'])}"
     )
     return 0

@@ -18,10 +18,11 @@ from typing import Any
 import gymnasium as gym
 
 from dgac import _io
-from dgac.data import save_demonstrations
+from dgac.data import Demonstrations, save_demonstrations
 from dgac.data.recording import record_episodes, sb3_policy
 from dgac.errors import DgacError
 from dgac.experiments.experts import EXPERT, STATE
+from dgac.experiments.teachers import record_demonstrations
 
 
 def sha256(path: Path) -> str:
@@ -73,15 +74,70 @@ def package_demos(
         dataset_id=f"dgac/{env_id.lower().replace('-', '_').replace('_v', '-v')}-expert-v0",
         algorithm_name=f"SB3 {state.get('settings', {}).get('algo', 'expert')}",
     )
-    files = sorted(p for p in out.rglob("*") if p.is_file() and p.name != "manifest.json")
     settings = state.get("settings", {})
+    return _write_manifest(
+        out,
+        demos,
+        env_id=env_id,
+        seed=seed,
+        commands=commands,
+        source={
+            "algorithm": settings.get("algo"),
+            "training_steps": state.get("num_timesteps"),
+            "hyperparameters": settings.get("hyperparams", {}),
+            "training_seed": settings.get("seed"),
+        },
+    )
+
+
+def package_teacher_demos(
+    *,
+    teacher: str,
+    env_id: str,
+    out_dir: str | Path,
+    episodes: int = 20,
+    seed: int = 0,
+    commands: list[str] | None = None,
+) -> dict[str, Any]:
+    """Record ``episodes`` by a registered teacher (e.g. the robot's ``ik``) and package them in ``out_dir``.
+
+    The package is ``dataset/`` and ``manifest.json`` (no model: the teacher is code).
+
+    Args:
+        teacher: A name in :data:`dgac.experiments.teachers.TEACHERS`.
+        env_id: The environment.
+        out_dir: Package directory to (re)write.
+        episodes: Episodes to record.
+        seed: Episode ``i`` resets with seed ``seed + i``.
+        commands: The commands that made the package, for the manifest.
+
+    Returns:
+        The manifest.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    dataset_id = f"dgac/{env_id.split('/')[-1].lower()}-{teacher}-v0"
+    demos = record_demonstrations(
+        env_id, out / "dataset", teacher=teacher, episodes=episodes, seed=seed, dataset_id=dataset_id
+    )
+    return _write_manifest(out, demos, env_id=env_id, seed=seed, commands=commands, source={"teacher": teacher})
+
+
+def _write_manifest(
+    out: Path,
+    demos: Demonstrations,
+    *,
+    env_id: str,
+    seed: int,
+    commands: list[str] | None,
+    source: dict[str, Any],
+) -> dict[str, Any]:
+    """Write ``out/manifest.json``: who made the demonstrations, their returns, the commands, every file's sha256."""
+    files = sorted(p for p in out.rglob("*") if p.is_file() and p.name != "manifest.json")
     manifest = {
         "env_id": env_id,
-        "algorithm": settings.get("algo"),
-        "training_steps": state.get("num_timesteps"),
-        "hyperparameters": settings.get("hyperparams", {}),
-        "training_seed": settings.get("seed"),
-        "recorded_episodes": episodes,
+        **source,
+        "recorded_episodes": demos.num_episodes,
         "recording_seed": seed,
         "recorded_steps": demos.num_transitions,
         "expert_mean_return": demos.metadata["expert_mean_return"],
