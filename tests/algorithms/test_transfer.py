@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -10,6 +11,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+
+import dgac
 
 from dgac.algorithms import get_adapter
 from dgac.data import Demonstrations
@@ -51,6 +54,11 @@ def test_actor_and_critic_outputs_equal_exactly(pretrained, pendulum_demos: Demo
     assert not torch.equal(value, outputs(nets.actor, obs)[2])
 
 
+def same_dgac_env() -> dict[str, str]:
+    """The environment for a subprocess that imports this dgac (where a dgac policy class is saved)."""
+    return {**os.environ, "PYTHONPATH": str(Path(dgac.__file__).resolve().parents[1])}
+
+
 def test_saved_model_loads_with_plain_ppo_load(pretrained, pendulum_demos: Demonstrations, tmp_path: Path) -> None:
     nets, model = pretrained
     path = tmp_path / "model.zip"
@@ -67,12 +75,12 @@ def test_saved_model_loads_with_plain_ppo_load(pretrained, pendulum_demos: Demon
         "    value = m.policy.predict_values(obs)\n"
         f"np.save({str(tmp_path / 'out.npy')!r}, torch.cat([mean, value], 1).numpy())\n"
     )
-    subprocess.run([sys.executable, "-c", script], check=True, cwd=tmp_path)
+    subprocess.run([sys.executable, "-c", script], check=True, cwd=tmp_path, env=same_dgac_env())
     ref_mean, _, _ = outputs(nets.actor, torch.as_tensor(obs))
     _, _, ref_value = outputs(nets.critic, torch.as_tensor(obs))
     np.testing.assert_array_equal(np.load(tmp_path / "out.npy"), torch.cat([ref_mean, ref_value], 1).numpy())
 
 
 def test_unknown_algorithm_is_a_one_line_error() -> None:
-    with pytest.raises(DgacError, match=r"^unknown algorithm 'dqn'; choose one of ppo$"):
+    with pytest.raises(DgacError, match=r"^unknown algorithm 'dqn'; choose one of a2c, ppo, sac, td3, trpo$"):
         get_adapter("dqn")

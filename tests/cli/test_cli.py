@@ -66,6 +66,10 @@ def test_teach_prints_both_initial_returns(tmp_path: Path, expert: Path, capsys:
         (["train", "--env", "NoSuchEnv-v0", "--out", "x"], "dgac: error: cannot make environment 'NoSuchEnv-v0'"),
         (["pretrain", "--demos", "nowhere", "--env", "Pendulum-v1", "--out", "m.zip"], "dgac: error: no Minari dataset at 'nowhere'"),
         (["train", "--env", "Pendulum-v1", "--out", "x", "--steps", "-5"], "dgac: error: steps must be positive, got -5"),
+        (["train", "--env", "Pendulum-v1", "--out", "x", "--algo", "sac", "--preset", "paper"],
+         "dgac: error: preset 'paper' does not apply to sac; choose one of sb3"),
+        (["train", "--env", "Pendulum-v1", "--out", "x", "--replay-demos", "d"],
+         "dgac: error: ppo has no replay buffer to seed with demonstrations; use one of sac, td3"),
     ],
 )
 def test_user_errors_are_one_line(
@@ -84,3 +88,44 @@ def test_demos_for_another_env_are_refused(tmp_path: Path, expert: Path, capsys:
     capsys.readouterr()
     assert main(["pretrain", "--demos", str(demos), "--env", "Hopper-v5", "--out", str(tmp_path / "m.zip")]) == 2
     assert "does not match Hopper-v5's (11,)" in capsys.readouterr().err
+
+
+TINY_OFF_POLICY = ["--actor-off-policy-steps", "128", "--actor-off-policy-gradient-steps", "1"]
+
+
+@pytest.mark.parametrize("algo", ["a2c", "trpo", "sac", "td3"])
+def test_pretrain_and_train_every_algorithm(
+    algo: str, tmp_path: Path, expert: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    demos = tmp_path / "demos"
+    main(["record", "--expert", str(expert), "--env", "Pendulum-v1", "--episodes", "1", "--out", str(demos)])
+    model = tmp_path / "pre.zip"
+    preset = ["--preset", "sb3"] if algo in ("a2c", "trpo") else []
+    args = ["pretrain", "--demos", str(demos), "--env", "Pendulum-v1", "--algo", algo, "--out", str(model), *preset]
+    assert main([*args, *TINY_PRETRAIN, *TINY_OFF_POLICY]) == 0
+    assert f"pre-trained {algo} on 1 demonstrations" in capsys.readouterr().out
+    run = tmp_path / "run"
+    # sac / td3 have only sb3 presets, their default; a2c / trpo take the sb3 one for shorter rollouts.
+    preset = ["--preset", "sb3"] if algo in ("a2c", "trpo") else []
+    train = ["train", "--env", "Pendulum-v1", "--algo", algo, "--init", str(model), "--out", str(run), *preset]
+    assert main([*train, "--steps", "256", "--eval-every", "128", "--eval-episodes", "1"]) == 0
+    with (run / "progress.csv").open() as handle:
+        assert [int(r["timesteps"]) for r in csv.DictReader(handle)][:1] == [0]
+    assert (run / "model.zip").exists() and not (run / "replay_buffer.pkl").exists()
+
+
+def test_teach_sac_with_a_seeded_replay_buffer(tmp_path: Path, expert: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    demos = tmp_path / "demos"
+    main(["record", "--expert", str(expert), "--env", "Pendulum-v1", "--episodes", "1", "--out", str(demos)])
+    out = tmp_path / "teach"
+    argv = ["teach", "--demos", str(demos), "--env", "Pendulum-v1", "--algo", "sac", "--out", str(out), "--seed-replay-buffer",
+            "--steps", "128", "--eval-every", "128", "--eval-episodes", "1", *TINY_PRETRAIN, *TINY_OFF_POLICY]
+    assert main(argv) == 0
+    assert "sac from scratch" in capsys.readouterr().out
+    assert '"replay_demos"' in (out / "run.json").read_text()
+
+
+def test_algorithm_choices_are_the_registered_adapters(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    assert "one of a2c, ppo, sac, td3, trpo" in " ".join(capsys.readouterr().out.split())

@@ -13,8 +13,11 @@ from dgac.pretraining import ActorPretrainSettings, PretrainSettings
 
 def test_field_docs_are_the_attribute_docstrings() -> None:
     docs = field_docs(ActorPretrainSettings)
-    assert docs["epochs"].startswith("K_pi: PPO iterations on E_pi (the paper finds 20-50 robust, Table 4). 50 by")
-    assert set(docs) == {"epochs", "steps_per_epoch", "n_envs", "similarity", "sigma", "reward_transform", "gamma"}
+    assert docs["epochs"].startswith("K_pi: iterations on E_pi (the paper finds 20-50 robust, Table 4); on-policy")
+    assert set(docs) == {
+        "epochs", "steps_per_epoch", "n_envs", "similarity", "sigma", "reward_transform", "gamma",
+        "off_policy_steps", "off_policy_gradient_steps",
+    }
 
 
 def test_nested_settings_round_trip() -> None:

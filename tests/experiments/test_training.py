@@ -62,3 +62,47 @@ def test_bad_settings() -> None:
         TrainSettings(env_id="Pendulum-v1", steps=0)
     with pytest.raises(DgacError, match=r"^unknown preset 'fast'; choose one of paper, sb3$"):
         TrainSettings(env_id="Pendulum-v1", preset="fast")
+
+
+def test_the_preset_defaults_to_the_algorithms_own() -> None:
+    assert TrainSettings(env_id="Pendulum-v1").preset == "paper"
+    assert TrainSettings(env_id="Pendulum-v1", algo="td3").preset == "sb3"
+
+
+def test_an_init_model_of_another_algorithm_is_refused(tmp_path: Path) -> None:
+    from stable_baselines3 import SAC
+
+    SAC("MlpPolicy", "Pendulum-v1", seed=0).save(tmp_path / "sac.zip")
+    with pytest.raises(DgacError, match=r"^the --init model is a SAC model, --algo is ppo; train with the algorithm"):
+        train(SETTINGS, tmp_path / "run", init=tmp_path / "sac.zip")
+
+
+def test_an_off_policy_run_resumes_with_its_replay_buffer(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    settings = TrainSettings(env_id="Pendulum-v1", algo="sac", steps=300, eval_every=150, eval_episodes=1)
+    real = training._Run.record
+    sizes = []
+
+    def record_then_crash(self, model):
+        real(self, model)
+        if model.num_timesteps == 150:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(training._Run, "record", record_then_crash)
+    with pytest.raises(KeyboardInterrupt):
+        train(settings, tmp_path / "run")
+    assert (tmp_path / "run" / "replay_buffer.pkl").exists()
+    monkeypatch.setattr(training._Run, "record", real)
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+    real_load = OffPolicyAlgorithm.load_replay_buffer
+
+    def load_and_note(self, path, **kwargs):
+        real_load(self, path, **kwargs)
+        sizes.append(self.replay_buffer.pos)
+
+    monkeypatch.setattr(OffPolicyAlgorithm, "load_replay_buffer", load_and_note)
+    result = train(settings, tmp_path / "run")
+    # The resumed model starts with the transitions it had (SB3 calls back before storing the 150th).
+    assert sizes == [149]
+    assert int(result.progress[-1]["timesteps"]) >= 300
+    assert not (tmp_path / "run" / "replay_buffer.pkl").exists()

@@ -2,7 +2,21 @@
 
 from __future__ import annotations
 
-from dgac.algorithms.base import ADAPTERS, AlgorithmAdapter, get_adapter, register_adapter
-from dgac.algorithms.on_policy import PPOAdapter
+from dgac.algorithms.base import ADAPTERS, AlgorithmAdapter, get_adapter, merge_state_dicts, register_adapter
+from dgac.algorithms.off_policy import OffPolicyAdapter, SACAdapter, TD3Adapter
+from dgac.algorithms.on_policy import A2CAdapter, OnPolicyAdapter, PPOAdapter, TRPOAdapter
 
-__all__ = ["ADAPTERS", "AlgorithmAdapter", "PPOAdapter", "get_adapter", "register_adapter"]
+__all__ = [
+    "ADAPTERS",
+    "A2CAdapter",
+    "AlgorithmAdapter",
+    "OffPolicyAdapter",
+    "OnPolicyAdapter",
+    "PPOAdapter",
+    "SACAdapter",
+    "TD3Adapter",
+    "TRPOAdapter",
+    "get_adapter",
+    "merge_state_dicts",
+    "register_adapter",
+]

@@ -3,7 +3,10 @@
 An adapter knows how to build the target algorithm's model and where that model
 keeps its actor and its critic, so that pre-trained weights can be loaded into them
 (Algorithm 1, line 10). Everything else is shared; adding an algorithm is one
-adapter class registered in :data:`ADAPTERS`.
+adapter class registered in :data:`ADAPTERS`, beside its hyperparameter class and
+presets in :mod:`dgac.pretraining.presets` (they live there because the actor
+phase builds the same algorithm on E_pi, and imports flow from pretraining to
+algorithms).
 """
 
 from __future__ import annotations
@@ -14,23 +17,40 @@ import gymnasium as gym
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from dgac.data import Demonstrations
 from dgac.errors import DgacError
-from dgac.pretraining import PPOHyperparams, PretrainedNets
+from dgac.pretraining import Hyperparams, PretrainedNets, default_preset, get_preset
 
 
 class AlgorithmAdapter:
     """Builds a target model and loads pre-trained weights into it.
 
-    Subclasses set :attr:`name` and implement :meth:`_build` and
-    :meth:`_transfer`.
+    Subclasses set :attr:`name` (which is also the key of the algorithm's presets)
+    and implement :meth:`_transfer`; :meth:`_seed_replay_buffer` where the
+    algorithm has a replay buffer.
     """
 
     name: ClassVar[str] = ""
 
+    @property
+    def family(self) -> str:
+        """``on_policy`` or ``off_policy``: which pre-trainer the algorithm's presets use."""
+        return get_preset(None, self.name).family
+
+    @property
+    def algorithm_class(self) -> type[BaseAlgorithm]:
+        """The SB3 / sb3-contrib class of the models this adapter builds."""
+        return get_preset(None, self.name).algorithm_class()
+
+    @property
+    def default_preset(self) -> str:
+        """The preset used when none is named."""
+        return default_preset(self.name)
+
     def build(
         self,
         env: gym.Env | Any,
-        hyperparams: PPOHyperparams,
+        hyperparams: Hyperparams,
         policy_kwargs: dict[str, Any],
         *,
         seed: int,
@@ -40,7 +60,7 @@ class AlgorithmAdapter:
 
         Args:
             env: The target environment (or a VecEnv).
-            hyperparams: The hyperparameter preset.
+            hyperparams: The hyperparameter preset (one of this algorithm's).
             policy_kwargs: SB3 policy keyword arguments (as used in pre-training).
             seed: Seed of the model and its env.
             tensorboard_log: Directory for TensorBoard logs.
@@ -50,22 +70,42 @@ class AlgorithmAdapter:
     def _build(
         self,
         env: gym.Env | Any,
-        hyperparams: PPOHyperparams,
+        hyperparams: Hyperparams,
         policy_kwargs: dict[str, Any],
         *,
         seed: int,
         tensorboard_log: str | None,
     ) -> BaseAlgorithm:
-        raise NotImplementedError
+        if hyperparams.algo != self.name:
+            raise DgacError(
+                f"{self.name} cannot be built from {hyperparams.algo} hyperparameters; "
+                f"pre-train with --algo {self.name}"
+            )
+        return hyperparams.build_model(env, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
 
     def transfer(self, model: BaseAlgorithm, nets: PretrainedNets) -> BaseAlgorithm:
         """Load the pre-trained actor and critic into ``model`` (in place) and return it."""
+        if nets.hyperparams.algo != self.name:
+            raise DgacError(
+                f"the networks were pre-trained for {nets.hyperparams.algo}, not {self.name}; "
+                f"pre-train with --algo {self.name}"
+            )
         with torch.no_grad():
             self._transfer(model, nets)
         return model
 
     def _transfer(self, model: BaseAlgorithm, nets: PretrainedNets) -> None:
         raise NotImplementedError
+
+    def seed_replay_buffer(self, model: BaseAlgorithm, demos: Demonstrations) -> int:
+        """Add every demonstration transition to ``model``'s replay buffer; return how many.
+
+        Only off-policy algorithms have one; the others raise a one-line error.
+        """
+        return self._seed_replay_buffer(model, demos)
+
+    def _seed_replay_buffer(self, model: BaseAlgorithm, demos: Demonstrations) -> int:
+        raise DgacError(f"{self.name} has no replay buffer to seed with demonstrations; use sac or td3")
 
 
 def merge_state_dicts(

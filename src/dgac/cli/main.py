@@ -77,17 +77,22 @@ def _record(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------- pretrain
+def _algo_choices() -> dict[str, list[str]]:
+    from dgac.algorithms import ADAPTERS
+
+    return {"algo": sorted(ADAPTERS)}
+
+
 def _pretrain_arguments(exclude: Sequence[str] = ()) -> DataclassArguments:
     from dgac.pretraining import PretrainSettings
 
-    return DataclassArguments(PretrainSettings, exclude=exclude)
+    return DataclassArguments(PretrainSettings, exclude=exclude, choices=_algo_choices())
 
 
 def _add_pretrain(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("pretrain", help="pre-train actor and critic from demonstrations (Algorithm 1)")
     p.add_argument("--demos", required=True, help="Minari dataset directory or local Minari id")
     p.add_argument("--env", required=True, help="Gymnasium id of the target environment")
-    p.add_argument("--algo", default="ppo", help="target algorithm (default: %(default)s)")
     p.add_argument("--out", required=True, help="model zip to write (loads with the algorithm's plain .load)")
     spec = _pretrain_arguments()
     spec.add_to(p)
@@ -104,12 +109,12 @@ def _pretrain(args: argparse.Namespace) -> int:
     demos = load_for_env(args.demos, args.env)
     out = Path(args.out)
     model, nets = pretrain_model(
-        demos, args.env, settings, algo=args.algo, progress_bar=True, tensorboard_log=str(out.with_suffix("")) + "_tb"
+        demos, args.env, settings, progress_bar=True, tensorboard_log=str(out.with_suffix("")) + "_tb"
     )
     _io.save_zip(out, model.save)
     result = evaluate(model, make_env(args.env), episodes=5, seed=settings.seed + EVAL_SEED_OFFSET)
     _console().print(
-        f"pre-trained on {demos.num_episodes} demonstrations ({demos.num_transitions} steps); saved {out}; "
+        f"pre-trained {settings.algo} on {demos.num_episodes} demonstrations ({demos.num_transitions} steps); saved {out}; "
         f"return before any {args.env} step: {_fmt(result.mean, result.std)} (5 episodes); "
         f"critic MSE {nets.critic_losses[0][0]:.4g} -> {nets.critic_losses[-1][1]:.4g}"
     )
@@ -120,13 +125,18 @@ def _pretrain(args: argparse.Namespace) -> int:
 def _train_arguments() -> DataclassArguments:
     from dgac.experiments.training import TrainSettings
 
-    return DataclassArguments(TrainSettings, renames={"env_id": "env"})
+    return DataclassArguments(TrainSettings, renames={"env_id": "env"}, choices=_algo_choices())
 
 
 def _add_train(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train in the target environment, from scratch or from --init")
     p.add_argument("--init", default=None, help="pre-trained model zip from 'dgac pretrain' (default: from scratch)")
     p.add_argument("--out", required=True, help="run directory (rerun the same command to resume)")
+    p.add_argument(
+        "--replay-demos",
+        default=None,
+        help="Minari dataset directory or id whose transitions seed the replay buffer (sac, td3; default: none)",
+    )
     spec = _train_arguments()
     spec.add_to(p)
     p.set_defaults(run=_train, train_spec=spec)
@@ -151,7 +161,7 @@ def _train(args: argparse.Namespace) -> int:
     from dgac.experiments.training import train
 
     settings = args.train_spec.build(args)
-    result = train(settings, args.out, init=args.init, progress_bar=True)
+    result = train(settings, args.out, init=args.init, progress_bar=True, replay_demos=args.replay_demos)
     _print_progress(result.progress, f"{settings.algo} on {settings.env_id} (seed {settings.seed})")
     _console().print(f"model: {result.model_path}; evaluations: {Path(args.out) / 'progress.csv'}")
     return 0
@@ -164,8 +174,14 @@ def _add_teach(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="run directory (rerun the same command to resume)")
     train_spec = _train_arguments()
     train_spec.add_to(p)
-    pretrain_spec = _pretrain_arguments(exclude=("preset", "seed"))
+    pretrain_spec = _pretrain_arguments(exclude=("algo", "preset", "seed"))
     pretrain_spec.add_to(p)
+    p.add_argument(
+        "--seed-replay-buffer",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="add the demonstrations' transitions to the replay buffer before training (sac, td3; default: %(default)s)",
+    )
     p.set_defaults(run=_teach, train_spec=train_spec, pretrain_spec=pretrain_spec)
 
 
@@ -177,6 +193,7 @@ def _teach(args: argparse.Namespace) -> int:
     settings = TeachSettings(
         train=args.train_spec.build(args),
         pretrain=args.pretrain_spec.build(args),
+        seed_replay_buffer=args.seed_replay_buffer,
     )
     result = teach(args.demos, settings, args.out, progress_bar=True)
     ts = settings.train

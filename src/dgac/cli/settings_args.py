@@ -16,7 +16,7 @@ import json
 import textwrap
 import types
 import typing
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 
@@ -81,6 +81,7 @@ class DataclassArguments:
         exclude: Field names not to expose (they keep their defaults or are given
             to :meth:`build`).
         renames: Option names to use instead of a field's (e.g. ``env_id -> env``).
+        choices: Allowed values of a field's option, by field name (listed in its help).
     """
 
     def __init__(
@@ -90,11 +91,13 @@ class DataclassArguments:
         prefix: str = "",
         exclude: Iterable[str] = (),
         renames: dict[str, str] | None = None,
+        choices: dict[str, Sequence[str]] | None = None,
     ) -> None:
         self.cls = cls
         self.prefix = prefix
         self.exclude = set(exclude)
         self.renames = renames or {}
+        self.choices = choices or {}
         self._children: dict[str, DataclassArguments] = {}
         self._dests: dict[str, str] = {}
 
@@ -139,6 +142,9 @@ class DataclassArguments:
                 kwargs["metavar"] = name.upper().replace("-", "_")
             else:
                 continue
+            if f.name in self.choices:
+                kwargs["choices"] = list(self.choices[f.name])
+                kwargs["help"] += f"; one of {', '.join(kwargs['choices'])}"
             parser.add_argument(flag, **kwargs)
 
     def build(self, namespace: argparse.Namespace, **overrides: Any) -> Any:

@@ -146,7 +146,9 @@ def _algorithm_of(data: dict[str, Any], path: str) -> type:
             name = "trpo"
         elif "clip_range" in data:
             name = "ppo"
-        elif "rms_prop_eps" in data or "use_rms_prop" in data:
+        elif "n_steps" in data and "n_epochs" not in data:
+            # A2C keeps no setting of its own (not even rms_prop_eps); it is the
+            # on-policy algorithm with rollouts but neither PPO's epochs nor TRPO's CG.
             name = "a2c"
     for package in (stable_baselines3, sb3_contrib):
         for attr in dir(package):

@@ -148,6 +148,8 @@ class DemoCriticEnv(_DemoReplayEnv):
     truncated, else 0) and ``final_observation`` (``s_T``), so that
     ``target = return_to_go + bootstrap_discount * V(final_observation)``.
     ``has_target`` is false for an episode's final state, which has no target.
+    ``expert_action`` is the expert's action ``a^D_t`` at the observation (zeros
+    where there is no target), which a Q(s, a) critic is regressed at.
 
     Args:
         demos: The demonstrations, or a dataset path / Minari id to load.
@@ -176,6 +178,7 @@ class DemoCriticEnv(_DemoReplayEnv):
         self._discounts = [bootstrap_discounts(e.num_steps, gamma, e.terminated) for e in self.demos.episodes]
         # Shuffled order walks a permutation of (episode, step) pairs.
         self._frames = np.array([(i, t) for i, e in enumerate(self.demos.episodes) for t in range(e.num_steps)])
+        self._no_action = np.zeros(self.demos.action_space.shape, dtype=self.demos.action_space.dtype)
         self._permutation = np.arange(len(self._frames))
         self._position = 0
         self._pass_done = False
@@ -227,4 +230,5 @@ class DemoCriticEnv(_DemoReplayEnv):
             "return_to_go": float(self._returns[i][t]) if has_target else 0.0,
             "bootstrap_discount": float(self._discounts[i][t]) if has_target else 0.0,
             "final_observation": self._episode.observations[-1].copy(),
+            "expert_action": self._episode.actions[t].copy() if has_target else self._no_action.copy(),
         }

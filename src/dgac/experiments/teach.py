@@ -15,7 +15,7 @@ from dgac.data import Demonstrations, load_demonstrations
 from dgac.data.recording import load_sb3_model
 from dgac.experiments.evaluation import EvaluationResult, evaluate, make_env
 from dgac.experiments.training import EVAL_SEED_OFFSET, TrainResult, TrainSettings, train
-from dgac.pretraining import PretrainedNets, PretrainSettings, get_preset, pretrain
+from dgac.pretraining import PretrainedNets, PretrainSettings, default_preset, get_preset, pretrain
 
 
 def load_for_env(demos_source: str | os.PathLike[str], env_id: str) -> Demonstrations:
@@ -32,11 +32,24 @@ def pretrain_model(
     env_id: str,
     settings: PretrainSettings,
     *,
-    algo: str = "ppo",
+    algo: str | None = None,
     progress_bar: bool = False,
     tensorboard_log: str | None = None,
 ) -> tuple[BaseAlgorithm, PretrainedNets]:
-    """Pre-train and return a target-env model initialised with pi' and v' (Algorithm 1, line 10)."""
+    """Pre-train and return a target-env model initialised with pi' and v' (Algorithm 1, line 10).
+
+    Args:
+        demos: Validated demonstrations.
+        env_id: The target environment.
+        settings: Pre-training settings.
+        algo: The target algorithm; ``None`` means ``settings.algo``. Given, it
+            replaces ``settings.algo`` (and a preset left unnamed in the settings
+            becomes that algorithm's default).
+        progress_bar: Show progress bars.
+        tensorboard_log: Directory for the actor phase's TensorBoard logs.
+    """
+    if algo is not None and algo != settings.algo:
+        settings = _for_algo(settings, algo)
     bar = _CriticProgress(settings.critic.epochs) if progress_bar else None
     try:
         nets = pretrain(
@@ -45,11 +58,17 @@ def pretrain_model(
     finally:
         if bar is not None:
             bar.close()
-    adapter = get_adapter(algo)
+    adapter = get_adapter(settings.algo)
     env = make_env(env_id)
     model = adapter.build(env, nets.hyperparams, nets.policy_kwargs, seed=settings.seed)
     adapter.transfer(model, nets)
     return model, nets
+
+
+def _for_algo(settings: PretrainSettings, algo: str) -> PretrainSettings:
+    """``settings`` for ``algo``; a default preset follows the algorithm, a named one stays."""
+    preset = None if settings.preset == default_preset(settings.algo) else settings.preset
+    return replace(settings, algo=algo, preset=preset)
 
 
 class _CriticProgress:
@@ -74,9 +93,9 @@ class _CriticProgress:
             self._progress.stop()
 
 
-def scratch_model(env_id: str, *, algo: str, preset: str, seed: int) -> BaseAlgorithm:
-    """The untrained model that training from scratch would start with."""
-    hyperparams = get_preset(preset)
+def scratch_model(env_id: str, *, algo: str, preset: str | None, seed: int) -> BaseAlgorithm:
+    """The untrained model that training from scratch would start with (``preset`` None: the algorithm's default)."""
+    hyperparams = get_preset(preset, algo)
     return get_adapter(algo).build(make_env(env_id), hyperparams, hyperparams.policy_kwargs(), seed=seed)
 
 
@@ -102,9 +121,11 @@ class TeachSettings:
     """Pre-training followed by training."""
 
     pretrain: PretrainSettings = field(default_factory=PretrainSettings)
-    """Pre-training settings (their ``preset`` and ``seed`` are taken from ``train``)."""
+    """Pre-training settings (their ``algo``, ``preset`` and ``seed`` are taken from ``train``)."""
     train: TrainSettings
     """Training settings."""
+    seed_replay_buffer: bool = False
+    """Add the demonstrations' transitions to the replay buffer before training (sac, td3)."""
 
 
 def teach(
@@ -119,6 +140,8 @@ def teach(
     ``out_dir/pretrained.zip`` is the pre-trained model (kept, so a rerun skips
     pre-training), ``out_dir`` is also the run directory of the training phase, and
     ``out_dir/teach_summary.json`` records the returns that ``teach`` reports.
+    With ``settings.seed_replay_buffer`` the training phase starts with the
+    demonstrations in its replay buffer.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -129,13 +152,13 @@ def teach(
         model, _ = pretrain_model(
             demos,
             ts.env_id,
-            replace(settings.pretrain, preset=ts.preset, seed=ts.seed),
-            algo=ts.algo,
+            replace(settings.pretrain, algo=ts.algo, preset=ts.preset, seed=ts.seed),
             progress_bar=progress_bar,
             tensorboard_log=str(out / "tb"),
         )
         _io.save_zip(pretrained_path, model.save)
-    result = train(ts, out, init=pretrained_path, progress_bar=progress_bar)
+    replay = os.fspath(demos_source) if settings.seed_replay_buffer else None
+    result = train(ts, out, init=pretrained_path, progress_bar=progress_bar, replay_demos=replay)
     seed = ts.seed + EVAL_SEED_OFFSET
     env = make_env(ts.env_id)
     scratch = evaluate(
@@ -153,6 +176,7 @@ def teach(
             "seed": ts.seed,
             "algo": ts.algo,
             "preset": ts.preset,
+            "seed_replay_buffer": settings.seed_replay_buffer,
             "steps": int(final["timesteps"]),
             "pretrained_initial_returns": pretrained.returns.tolist(),
             "scratch_initial_returns": scratch.returns.tolist(),

@@ -7,7 +7,8 @@ A run directory holds:
   policy's return before any interaction with the target environment;
 - ``train.monitor.csv``: SB3's record of every training episode;
 - ``tb/``: TensorBoard logs;
-- ``checkpoint.zip`` and ``run.json``: the state to resume from, written at each evaluation;
+- ``checkpoint.zip`` and ``run.json``: the state to resume from, written at each evaluation
+  (off-policy models also write ``replay_buffer.pkl`` beside the checkpoint);
 - ``model.zip``: the final model, once the run is complete.
 
 Running the same command again resumes from the last checkpoint; rows recorded
@@ -30,11 +31,14 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
 from dgac import _io
-from dgac.algorithms import get_adapter
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+from dgac.algorithms import ADAPTERS, get_adapter
+from dgac.data import load_demonstrations
 from dgac.data.recording import load_sb3_model
 from dgac.errors import DgacError
 from dgac.experiments.evaluation import evaluate, make_env
-from dgac.pretraining import get_preset
+from dgac.pretraining import default_preset, get_preset
 
 PROGRESS_FIELDS = ("timesteps", "eval_mean_return", "eval_std_return", "eval_episodes", "wall_time_s")
 EVAL_SEED_OFFSET = 1_000_000
@@ -52,9 +56,12 @@ class TrainSettings:
     seed: int = 0
     """Seed of the model, the training env and the evaluation episodes."""
     algo: str = "ppo"
-    """Target algorithm."""
-    preset: str = "paper"
-    """Hyperparameter preset: ``paper`` (Table A.1) or ``sb3``."""
+    """Target algorithm: ppo, a2c (A3C's synchronous form), trpo (sb3-contrib), sac or td3."""
+    preset: str | None = None
+    """Hyperparameter preset: ``paper`` (Table A.1; ppo, a2c, trpo) or ``sb3`` (SB3's defaults).
+
+    None means the algorithm's default: ``paper`` for ppo, a2c and trpo, ``sb3`` for
+    sac and td3."""
     eval_every: int = 10_000
     """Evaluate (deterministically, on a separate env) every this many steps."""
     eval_episodes: int = 5
@@ -64,8 +71,11 @@ class TrainSettings:
         for name in ("steps", "eval_every", "eval_episodes"):
             if getattr(self, name) <= 0:
                 raise DgacError(f"{name} must be positive, got {getattr(self, name)}")
-        get_preset(self.preset)
         get_adapter(self.algo)
+        if self.preset is None:
+            # Resolved here, so run.json always names the preset the run used.
+            object.__setattr__(self, "preset", default_preset(self.algo))
+        get_preset(self.preset, self.algo)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -151,12 +161,27 @@ class _Run:
         )
         # Checkpoint first, then the rows that it covers: a crash in between leaves a
         # checkpoint a little ahead of progress.csv, which resuming tolerates.
-        _io.save_zip(self.out_dir / "checkpoint.zip", model.save)
+        _save_checkpoint(self.out_dir, model)
         write_progress(self.out_dir / "progress.csv", self.rows)
 
 
-def _state(settings: TrainSettings, init: str | None) -> dict[str, Any]:
-    return {"settings": asdict(settings), "init": init}
+def _state(settings: TrainSettings, init: str | None, replay_demos: str | None = None) -> dict[str, Any]:
+    state: dict[str, Any] = {"settings": asdict(settings), "init": init}
+    if replay_demos is not None:
+        # Only when used, so the run.json of every other run stays as it was.
+        state["replay_demos"] = replay_demos
+    return state
+
+
+REPLAY_BUFFER = "replay_buffer.pkl"
+"""An off-policy run's replay buffer, saved with each checkpoint (a resumed run needs it)."""
+
+
+def _save_checkpoint(out_dir: Path, model: BaseAlgorithm) -> None:
+    _io.save_zip(out_dir / "checkpoint.zip", model.save)
+    if isinstance(model, OffPolicyAlgorithm):
+        with _io.atomic_path(out_dir / REPLAY_BUFFER) as tmp:
+            model.save_replay_buffer(tmp)
 
 
 def build_model(settings: TrainSettings, env: Any, *, init: str | None, tensorboard_log: str | None) -> BaseAlgorithm:
@@ -166,11 +191,16 @@ def build_model(settings: TrainSettings, env: Any, *, init: str | None, tensorbo
     observation normaliser) comes from ``init``, whose weights are loaded whole.
     """
     adapter = get_adapter(settings.algo)
-    hyperparams = get_preset(settings.preset)
+    hyperparams = get_preset(settings.preset, settings.algo)
     policy_kwargs = hyperparams.policy_kwargs()
     source = None
     if init is not None:
         source = load_sb3_model(init)
+        if not isinstance(source, adapter.algorithm_class):
+            raise DgacError(
+                f"the --init model is a {type(source).__name__} model, --algo is {settings.algo}; "
+                "train with the algorithm it was pre-trained for"
+            )
         for key in ("features_extractor_class", "features_extractor_kwargs"):
             if key in source.policy_kwargs:
                 policy_kwargs[key] = source.policy_kwargs[key]
@@ -197,6 +227,7 @@ def train(
     *,
     init: str | os.PathLike[str] | None = None,
     progress_bar: bool = False,
+    replay_demos: str | os.PathLike[str] | None = None,
 ) -> TrainResult:
     """Train (or resume) a run in ``out_dir``.
 
@@ -206,20 +237,29 @@ def train(
         init: A pre-trained model zip (from ``dgac pretrain``) to start from; from
             scratch if ``None``.
         progress_bar: Show a progress bar.
+        replay_demos: Demonstrations (dataset directory or Minari id) whose
+            transitions are added to the replay buffer before learning (off-policy
+            algorithms only); none if ``None``.
     """
     started = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     init_str = os.fspath(init) if init is not None else None
+    replay_str = os.fspath(replay_demos) if replay_demos is not None else None
+    if replay_str is not None and get_adapter(settings.algo).family != "off_policy":
+        raise DgacError(
+            f"{settings.algo} has no replay buffer to seed with demonstrations; "
+            f"use one of {', '.join(a for a in sorted(ADAPTERS) if get_adapter(a).family == 'off_policy')}"
+        )
     state_file = out / "run.json"
-    state = _state(settings, init_str)
+    state = _state(settings, init_str, replay_str)
     started_before = (out / "progress.csv").exists() or (out / "checkpoint.zip").exists()
     if state_file.exists() and started_before:
         previous = json.loads(state_file.read_text())
         current = json.loads(json.dumps(state))
         if previous != current:
-            differ = {**previous["settings"], "init": previous["init"]}
-            now = {**current["settings"], "init": current["init"]}
+            differ = {**previous["settings"], "init": previous["init"], "replay_demos": previous.get("replay_demos")}
+            now = {**current["settings"], "init": current["init"], "replay_demos": current.get("replay_demos")}
             changed = ", ".join(f"{k}={differ.get(k)!r} (now {now.get(k)!r})" for k in now if differ.get(k) != now[k])
             raise DgacError(
                 f"{out} holds a run with other settings: {changed}; "
@@ -234,6 +274,8 @@ def train(
     env = Monitor(make_env(settings.env_id), filename=str(out / "train"), override_existing=not resuming)
     if resuming:
         model = load_sb3_model(out / "checkpoint.zip")
+        if isinstance(model, OffPolicyAlgorithm) and (out / REPLAY_BUFFER).exists():
+            model.load_replay_buffer(out / REPLAY_BUFFER)
         model.set_env(env)
         model.tensorboard_log = str(out / "tb")
         # Steps the checkpoint has beyond the last row are simply trained again.
@@ -242,6 +284,9 @@ def train(
         if run.rows:
             run.rows.clear()
         model = build_model(settings, env, init=init_str, tensorboard_log=str(out / "tb"))
+        if replay_str is not None:
+            demos = load_demonstrations(replay_str, env=env)
+            get_adapter(settings.algo).seed_replay_buffer(model, demos)
     remaining = settings.steps - run.done
     if remaining > 0:
         model.learn(
@@ -253,5 +298,6 @@ def train(
         )
     run.record(model)
     _io.save_zip(out / "model.zip", model.save)
+    (out / REPLAY_BUFFER).unlink(missing_ok=True)  # only resuming needs it, and it can be large
     env.close()
     return TrainResult(model_path=out / "model.zip", progress=run.rows, seconds=time.perf_counter() - started)

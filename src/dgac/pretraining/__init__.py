@@ -2,12 +2,49 @@
 
 from __future__ import annotations
 
-from dgac.pretraining.pipeline import PretrainedNets, build_policy, policy_kwargs_for, pretrain
-from dgac.pretraining.presets import PRESETS, PPOHyperparams, get_preset
+from dgac.pretraining.pipeline import (
+    PRETRAINERS,
+    Pretrainer,
+    PretrainedNets,
+    build_policy,
+    get_pretrainer,
+    policy_kwargs_for,
+    pretrain,
+)
+from dgac.pretraining.presets import (
+    ALGORITHM_PRESETS,
+    OFF_POLICY,
+    ON_POLICY,
+    PRESETS,
+    A2CHyperparams,
+    Hyperparams,
+    OffPolicyHyperparams,
+    OnPolicyHyperparams,
+    PPOHyperparams,
+    SACHyperparams,
+    TD3Hyperparams,
+    TRPOHyperparams,
+    default_preset,
+    get_preset,
+)
 from dgac.pretraining.settings import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings
 
 __all__ = [
+    "ALGORITHM_PRESETS",
+    "OFF_POLICY",
+    "ON_POLICY",
     "PRESETS",
+    "PRETRAINERS",
+    "A2CHyperparams",
+    "Hyperparams",
+    "OffPolicyHyperparams",
+    "OnPolicyHyperparams",
+    "Pretrainer",
+    "SACHyperparams",
+    "TD3Hyperparams",
+    "TRPOHyperparams",
+    "default_preset",
+    "get_pretrainer",
     "ActorPretrainSettings",
     "CriticPretrainSettings",
     "PPOHyperparams",

@@ -27,16 +27,18 @@ class CriticBatch:
         returns_to_go: ``(N,)`` float32 ``G_t`` to the end of each frame's episode.
         bootstrap_discounts: ``(N,)`` float32 weight of ``V(s_T)`` (0 for terminal episodes).
         final_observations: ``(N, *obs_shape)`` float32 ``s_T`` of each frame's episode.
+        actions: ``(N, *action_shape)`` float32 expert actions ``a^D_t`` (for Q(s, a) critics).
     """
 
     observations: np.ndarray
     returns_to_go: np.ndarray
     bootstrap_discounts: np.ndarray
     final_observations: np.ndarray
+    actions: np.ndarray
 
     def __post_init__(self) -> None:
         n = self.observations.shape[0]
-        for name in ("returns_to_go", "bootstrap_discounts", "final_observations"):
+        for name in ("returns_to_go", "bootstrap_discounts", "final_observations", "actions"):
             if getattr(self, name).shape[0] != n:
                 raise ValueError(f"CriticBatch.{name} has {getattr(self, name).shape[0]} rows, expected {n}")
 
@@ -50,7 +52,7 @@ class CriticFrameSampler:
 
     def sample(self, n: int) -> CriticBatch:
         """Collect ``n`` frames that have targets, resetting E_v at each episode end."""
-        obs, rtg, disc, final = [], [], [], []
+        obs, rtg, disc, final, actions = [], [], [], [], []
         empty = np.zeros(0, dtype=np.float32)
         while len(obs) < n:
             if self._info["has_target"]:
@@ -58,6 +60,7 @@ class CriticFrameSampler:
                 rtg.append(self._info["return_to_go"])
                 disc.append(self._info["bootstrap_discount"])
                 final.append(self._info["final_observation"])
+                actions.append(self._info["expert_action"])
             self._obs, _, terminated, truncated, self._info = self._env.step(empty)
             if terminated or truncated:
                 self._obs, self._info = self._env.reset()
@@ -66,6 +69,7 @@ class CriticFrameSampler:
             returns_to_go=np.asarray(rtg, dtype=np.float32),
             bootstrap_discounts=np.asarray(disc, dtype=np.float32),
             final_observations=np.asarray(final, dtype=np.float32),
+            actions=np.asarray(actions, dtype=np.float32),
         )
 
 

@@ -1,48 +1,63 @@
-"""Pre-training end to end: actor phase in E_pi, then critic phase in E_v (Algorithm 1)."""
+"""Pre-training end to end: actor phase in E_pi, then critic phase in E_v (Algorithm 1).
+
+The two phases differ by algorithm family, so each family has a
+:class:`Pretrainer` (registered in :data:`PRETRAINERS` under the family name its
+hyperparameter class declares): it builds the E_pi learner, runs it, and fits the
+critic. The rest (presets, network construction, E_v, the order of the phases)
+is shared.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
-from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.policies import BasePolicy
 
 from dgac.data import Demonstrations
 from dgac.envs import DemoCriticEnv
+from dgac.errors import DgacError
 from dgac.pretraining.actor import build_actor_model, pretrain_actor
 from dgac.pretraining.critic import pretrain_critic
+from dgac.pretraining.off_policy import build_off_policy_actor_model, pretrain_off_policy_actor, pretrain_q_critic
 from dgac.pretraining.policies import FixedObservationNormalizer
-from dgac.pretraining.presets import PPOHyperparams, get_preset
-from dgac.pretraining.settings import PretrainSettings
+from dgac.pretraining.presets import OFF_POLICY, ON_POLICY, Hyperparams, get_preset
+from dgac.pretraining.settings import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class PretrainedNets:
     """The result of pre-training, ready to be loaded into a target model.
 
+    Both are whole SB3 policies of the target model's class, so every tensor has
+    a counterpart in the target model.
+
     Attributes:
-        actor: Policy network holding pi' (its value path is the discarded v'_pi').
-        critic: Policy network holding v' (its policy path is unused).
-        hyperparams: The PPO preset both were built with.
+        actor: Policy network holding pi' (its value path, or its Q-nets for SAC and
+            TD3, is the discarded auxiliary critic); TD3's ``actor_target`` equals its actor.
+        critic: Policy network holding v' (or Q' and an equal ``critic_target``); its
+            policy path is unused.
+        hyperparams: The preset both were built with.
         policy_kwargs: SB3 ``policy_kwargs`` both were built with; the target model
             must use the same so that every tensor has a home.
         critic_losses: Per critic round, the MSE of v' on its batch before and after the round.
-        settings: The settings used.
+        settings: The settings used (``settings.algo`` names the target algorithm).
     """
 
-    actor: ActorCriticPolicy
-    critic: ActorCriticPolicy
-    hyperparams: PPOHyperparams
+    actor: BasePolicy
+    critic: BasePolicy
+    hyperparams: Hyperparams
     policy_kwargs: dict[str, Any]
     settings: PretrainSettings
     critic_losses: list[tuple[float, float]] = field(default_factory=list)
 
 
 def policy_kwargs_for(
-    demos: Demonstrations, hyperparams: PPOHyperparams, *, normalize_observations: bool
+    demos: Demonstrations, hyperparams: Hyperparams, *, normalize_observations: bool
 ) -> dict[str, Any]:
     """SB3 ``policy_kwargs`` for pre-training and the target model.
 
@@ -61,17 +76,99 @@ def policy_kwargs_for(
 
 
 def build_policy(
-    demos: Demonstrations, hyperparams: PPOHyperparams, policy_kwargs: dict[str, Any], *, seed: int
-) -> ActorCriticPolicy:
+    demos: Demonstrations, hyperparams: Hyperparams, policy_kwargs: dict[str, Any], *, seed: int
+) -> BasePolicy:
     """A fresh policy network of the target model's class and shape, seeded locally."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        return hyperparams.policy_class()(
+        return hyperparams.policy_class()(  # type: ignore[call-arg]
             demos.observation_space,
             demos.action_space,
             lambda _: hyperparams.learning_rate,
             **policy_kwargs,
         )
+
+
+class Pretrainer:
+    """How one algorithm family runs the actor phase and the critic phase."""
+
+    family: ClassVar[str] = ""
+
+    def build_actor_model(
+        self,
+        demos: Demonstrations,
+        settings: ActorPretrainSettings,
+        hyperparams: Hyperparams,
+        policy_kwargs: dict[str, Any],
+        *,
+        seed: int,
+        tensorboard_log: str | None,
+    ) -> BaseAlgorithm:
+        """The learner of pi' in E_pi."""
+        raise NotImplementedError
+
+    def train_actor(self, model: BaseAlgorithm, settings: ActorPretrainSettings, *, progress_bar: bool) -> None:
+        """Run the actor phase."""
+        raise NotImplementedError
+
+    def train_critic(
+        self,
+        critic: BasePolicy,
+        actor: BasePolicy,
+        env: DemoCriticEnv,
+        settings: CriticPretrainSettings,
+        *,
+        seed: int,
+        on_epoch: Callable[[int, float], None] | None,
+    ) -> list[tuple[float, float]]:
+        """Fit ``critic``'s value (or Q) path; return the per-round MSE before and after."""
+        raise NotImplementedError
+
+
+class OnPolicyPretrainer(Pretrainer):
+    """PPO, A2C, TRPO: the algorithm on E_pi, then V(s) regressed on returns-to-go."""
+
+    family = ON_POLICY
+
+    def build_actor_model(self, demos, settings, hyperparams, policy_kwargs, *, seed, tensorboard_log):  # type: ignore[no-untyped-def]
+        return build_actor_model(
+            demos, settings, hyperparams, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log  # type: ignore[arg-type]
+        )
+
+    def train_actor(self, model, settings, *, progress_bar):  # type: ignore[no-untyped-def]
+        pretrain_actor(model, settings, progress_bar=progress_bar)
+
+    def train_critic(self, critic, actor, env, settings, *, seed, on_epoch):  # type: ignore[no-untyped-def]
+        return pretrain_critic(critic, env, settings, seed=seed, on_epoch=on_epoch)
+
+
+class OffPolicyPretrainer(Pretrainer):
+    """SAC, TD3: the algorithm on E_pi, then both Q(s, a^D) regressed on returns-to-go."""
+
+    family = OFF_POLICY
+
+    def build_actor_model(self, demos, settings, hyperparams, policy_kwargs, *, seed, tensorboard_log):  # type: ignore[no-untyped-def]
+        return build_off_policy_actor_model(
+            demos, settings, hyperparams, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log
+        )
+
+    def train_actor(self, model, settings, *, progress_bar):  # type: ignore[no-untyped-def]
+        pretrain_off_policy_actor(model, settings, progress_bar=progress_bar)
+
+    def train_critic(self, critic, actor, env, settings, *, seed, on_epoch):  # type: ignore[no-untyped-def]
+        return pretrain_q_critic(critic, actor, env, settings, seed=seed, on_epoch=on_epoch)
+
+
+PRETRAINERS: dict[str, type[Pretrainer]] = {cls.family: cls for cls in (OnPolicyPretrainer, OffPolicyPretrainer)}
+"""Pre-trainers by algorithm family."""
+
+
+def get_pretrainer(family: str) -> Pretrainer:
+    """The pre-trainer of ``family`` (as a hyperparameter class declares it)."""
+    try:
+        return PRETRAINERS[family]()
+    except KeyError:
+        raise DgacError(f"internal: no pre-trainer for algorithm family {family!r}") from None
 
 
 def pretrain(
@@ -82,18 +179,19 @@ def pretrain(
     tensorboard_log: str | None = None,
     on_critic_epoch: Callable[[int, float], None] | None = None,
 ) -> PretrainedNets:
-    """Pre-train pi' in E_pi and v' in E_v.
+    """Pre-train pi' in E_pi and v' (or Q') in E_v for ``settings.algo``.
 
     Args:
         demos: Validated demonstrations.
-        settings: Pre-training settings.
+        settings: Pre-training settings (the algorithm and its preset included).
         progress_bar: Show a progress bar during the actor phase.
         tensorboard_log: Directory for the actor phase's TensorBoard logs.
         on_critic_epoch: Called with ``(epoch, mse)`` after each critic round.
     """
-    hyperparams = get_preset(settings.preset)
+    hyperparams = get_preset(settings.preset, settings.algo)
+    pretrainer = get_pretrainer(hyperparams.family)
     policy_kwargs = policy_kwargs_for(demos, hyperparams, normalize_observations=settings.normalize_observations)
-    actor_model = build_actor_model(
+    actor_model = pretrainer.build_actor_model(
         demos,
         settings.actor,
         hyperparams,
@@ -101,10 +199,12 @@ def pretrain(
         seed=settings.seed,
         tensorboard_log=tensorboard_log,
     )
-    pretrain_actor(actor_model, settings.actor, progress_bar=progress_bar)
+    pretrainer.train_actor(actor_model, settings.actor, progress_bar=progress_bar)
     critic = build_policy(demos, hyperparams, policy_kwargs, seed=settings.seed + 1)
     critic_env = DemoCriticEnv(demos, gamma=hyperparams.gamma, order=settings.critic.order)
-    losses = pretrain_critic(critic, critic_env, settings.critic, seed=settings.seed, on_epoch=on_critic_epoch)
+    losses = pretrainer.train_critic(
+        critic, actor_model.policy, critic_env, settings.critic, seed=settings.seed, on_epoch=on_critic_epoch
+    )
     actor_model.policy.set_training_mode(False)
     return PretrainedNets(
         actor=actor_model.policy,

@@ -1,8 +1,8 @@
 """SB3 policy pieces shared by pre-training and fine-tuning.
 
 Both are used through SB3's public extension points (``policy_class``,
-``features_extractor_class``), so every model stays a stock SB3 ``PPO`` that
-``PPO.load`` restores.
+``features_extractor_class``), so every model stays a stock SB3 / sb3-contrib
+model that the algorithm's own ``load`` restores.
 """
 
 from __future__ import annotations
@@ -16,9 +16,11 @@ import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
+from dgac.errors import DgacError
 
-class GroupScaledAdam(torch.optim.Adam):
-    """Adam whose parameter groups may carry an ``lr_scale``.
+
+class _GroupScaled:
+    """Mixin for a torch optimizer whose parameter groups may carry an ``lr_scale``.
 
     Written by hand because SB3 resets *every* group's ``lr`` to the one schedule
     value before each update (``update_learning_rate``), which would erase separate
@@ -26,15 +28,32 @@ class GroupScaledAdam(torch.optim.Adam):
     keep the schedule as the policy's rate and apply each group's scale at step time.
     """
 
-    def step(self, closure: Callable[[], float] | None = None) -> Any:  # type: ignore[override]
+    param_groups: list[dict[str, Any]]
+
+    def step(self, closure: Callable[[], float] | None = None) -> Any:
         base = [group["lr"] for group in self.param_groups]
         for group in self.param_groups:
             group["lr"] = group["lr"] * group.get("lr_scale", 1.0)
         try:
-            return super().step(closure)
+            return super().step(closure)  # type: ignore[misc]
         finally:
             for group, lr in zip(self.param_groups, base, strict=True):
                 group["lr"] = lr
+
+
+class GroupScaledAdam(_GroupScaled, torch.optim.Adam):
+    """Adam with per-group ``lr_scale`` (PPO's and TRPO's optimizer)."""
+
+
+class GroupScaledRMSprop(_GroupScaled, torch.optim.RMSprop):
+    """RMSprop with per-group ``lr_scale`` (A2C's default optimizer)."""
+
+
+GROUP_SCALED: dict[type[torch.optim.Optimizer], type[torch.optim.Optimizer]] = {
+    torch.optim.Adam: GroupScaledAdam,
+    torch.optim.RMSprop: GroupScaledRMSprop,
+}
+"""The group-scaled version of each optimizer SB3's on-policy algorithms use."""
 
 
 class SplitLrActorCriticPolicy(ActorCriticPolicy):
@@ -57,7 +76,13 @@ class SplitLrActorCriticPolicy(ActorCriticPolicy):
             {"params": [p for p in self.parameters() if id(p) not in value_params], "lr_scale": 1.0},
             {"params": [p for p in self.parameters() if id(p) in value_params], "lr_scale": self.value_lr_scale},
         ]
-        self.optimizer = GroupScaledAdam(groups, lr=lr_schedule(1), **self.optimizer_kwargs)
+        try:
+            optimizer_class = GROUP_SCALED[self.optimizer_class]
+        except KeyError:
+            raise DgacError(
+                f"a separate value learning rate needs Adam or RMSprop, got {self.optimizer_class.__name__}"
+            ) from None
+        self.optimizer = optimizer_class(groups, lr=lr_schedule(1), **self.optimizer_kwargs)
 
     def value_parameters(self) -> Iterable[torch.nn.Parameter]:
         """Parameters that only the value estimate depends on."""

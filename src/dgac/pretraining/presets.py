@@ -1,47 +1,178 @@
-"""PPO hyperparameter presets, shared by the actor phase and fine-tuning.
+"""Hyperparameter presets per target algorithm, shared by the actor phase and fine-tuning.
 
-``paper`` follows Table A.1 and the reference PPO it follows (Spinning Up: 64x64
-tanh networks, log-std starting at -0.5, full-batch updates). Mapped onto SB3:
-one 4,000-step rollout per iteration, 80 full-batch epochs, early stop at KL >
-1.5 x target KL (SB3 and Spinning Up use the same rule). Departures: SB3 takes one
-joint step for policy and value, so the early KL stop also stops the value updates
-(Spinning Up keeps fitting the value 80 times), and SB3 clips the joint gradient
-norm at 0.5. ``sb3`` is SB3's own PPO defaults.
+Each algorithm has a hyperparameter class (its SB3 / sb3-contrib constructor
+arguments, names as in SB3) and named presets, looked up with
+:func:`get_preset` ``(name, algo)``.
+
+On-policy family (``ppo``, ``a2c``, ``trpo``): SB3's ``ActorCriticPolicy`` with
+separate policy and value nets.
+
+- ``paper`` follows Table A.1 and the reference PPO it follows (Spinning Up: 64x64
+  tanh networks, log-std starting at -0.5, full-batch updates). Mapped onto SB3's
+  PPO: one 4,000-step rollout per iteration, 80 full-batch epochs, early stop at
+  KL > 1.5 x target KL (SB3 and Spinning Up use the same rule). Departures: SB3
+  takes one joint step for policy and value, so the early KL stop also stops the
+  value updates (Spinning Up keeps fitting the value 80 times), and SB3 clips the
+  joint gradient norm at 0.5. For A2C and TRPO, ``paper`` sets the parameters of
+  Table A.1 that those algorithms have (4,000-step rollouts, gamma 0.99, lambda
+  0.97, the learning rates, the networks, log-std -0.5; TRPO's trust region is
+  the target KL 0.01 and its value net gets 80 full-batch passes at 1e-3, as in
+  the reference TRPO) and leaves the rest at SB3's defaults. A2C takes one
+  gradient step per rollout, so its ``paper`` preset updates once per 4,000
+  steps (in fine-tuning and in the actor phase alike).
+- ``sb3`` is the algorithm's own SB3 / sb3-contrib defaults.
+
+Off-policy family (``sac``, ``td3``): only ``sb3``, SB3's defaults (256x256 ReLU
+actor and twin critics); the paper gives no hyperparameters for them. TD3's
+Gaussian exploration noise (std 0.1 of the normalised action), which SB3 leaves
+to the user, is the TD3 paper's.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, ClassVar
 
+import numpy as np
 import torch
-from stable_baselines3 import PPO
-from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3 import A2C, PPO, SAC, TD3
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+from stable_baselines3.sac.policies import SACPolicy
+from stable_baselines3.td3.policies import TD3Policy
 
 from dgac.errors import DgacError
 from dgac.pretraining.policies import SplitLrActorCriticPolicy
 
 _ACTIVATIONS: dict[str, type[torch.nn.Module]] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 
+ON_POLICY = "on_policy"
+OFF_POLICY = "off_policy"
+
 
 @dataclass(frozen=True, kw_only=True)
-class PPOHyperparams:
-    """Hyperparameters of an SB3 PPO model (names as in SB3 where they exist)."""
+class Hyperparams:
+    """What every preset has; subclasses add their algorithm's constructor arguments.
+
+    Subclasses set :attr:`algo` and :attr:`family` and implement
+    :meth:`algorithm_class`, :meth:`policy_class`, :meth:`policy_kwargs` and
+    :meth:`model_kwargs`.
+    """
+
+    algo: ClassVar[str] = ""
+    family: ClassVar[str] = ""
 
     learning_rate: float = 3e-4
-    """Policy learning rate (Adam)."""
+    """Learning rate (of the policy, for the on-policy family; see each class)."""
+    gamma: float = 0.99
+    """Discount factor."""
+    net_arch: tuple[int, ...] = (64, 64)
+    """Hidden layer sizes, the same for the actor and the critic (separate nets)."""
+    activation: str = "tanh"
+    """``tanh`` or ``relu``."""
+
+    def __post_init__(self) -> None:
+        if self.activation not in _ACTIVATIONS:
+            raise DgacError(f"unknown activation {self.activation!r}; choose one of {', '.join(_ACTIVATIONS)}")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise DgacError(f"gamma must be in [0, 1], got {self.gamma}")
+
+    def algorithm_class(self) -> type[BaseAlgorithm]:
+        """The SB3 / sb3-contrib algorithm class."""
+        raise NotImplementedError
+
+    def policy_class(self) -> type[BasePolicy]:
+        """The SB3 policy class of the model."""
+        raise NotImplementedError
+
+    def policy_kwargs(self) -> dict[str, Any]:
+        """``policy_kwargs`` for SB3 (network shape, activation, ...)."""
+        raise NotImplementedError
+
+    def model_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of the algorithm's constructor (without env, policy, seed)."""
+        raise NotImplementedError
+
+    def build_model(
+        self, env: Any, policy_kwargs: dict[str, Any], *, seed: int, tensorboard_log: str | None = None
+    ) -> BaseAlgorithm:
+        """A stock SB3 / sb3-contrib model with these hyperparameters, on the CPU.
+
+        Args:
+            env: Environment or VecEnv.
+            policy_kwargs: SB3 policy keyword arguments (e.g. from :meth:`policy_kwargs`).
+            seed: Seed of the model and its env.
+            tensorboard_log: Directory for TensorBoard logs.
+        """
+        return self.algorithm_class()(
+            self.policy_class(),
+            env,
+            seed=seed,
+            # A copy: SB3 keeps (and A2C edits) the dict it is given.
+            policy_kwargs=dict(policy_kwargs),
+            tensorboard_log=tensorboard_log,
+            device="cpu",
+            **self.model_kwargs(),
+        )
+
+    def _activation(self) -> type[torch.nn.Module]:
+        return _ACTIVATIONS[self.activation]
+
+
+# ----------------------------------------------------------------- on-policy
+@dataclass(frozen=True, kw_only=True)
+class OnPolicyHyperparams(Hyperparams):
+    """The on-policy family: SB3 ``ActorCriticPolicy`` with separate pi and vf nets."""
+
+    family: ClassVar[str] = ON_POLICY
+
     value_learning_rate: float | None = None
     """Value-net learning rate; ``None`` means the same as ``learning_rate``."""
     n_steps: int = 2048
-    """Env steps per rollout (one PPO iteration, on one env)."""
+    """Env steps per rollout (one iteration, on one env)."""
+    gae_lambda: float = 0.95
+    """GAE lambda (eq. 5)."""
+    log_std_init: float = 0.0
+    """Initial log standard deviation of the Gaussian policy."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.n_steps <= 0:
+            raise DgacError(f"n_steps must be positive, got {self.n_steps}")
+
+    def policy_kwargs(self) -> dict[str, Any]:
+        """``policy_kwargs`` for SB3 (network shape, activation, value lr scale)."""
+        arch = list(self.net_arch)
+        kwargs: dict[str, Any] = {
+            "net_arch": {"pi": arch, "vf": list(arch)},
+            "activation_fn": self._activation(),
+            "log_std_init": self.log_std_init,
+        }
+        if self.value_learning_rate is not None:
+            kwargs["value_lr_scale"] = self.value_learning_rate / self.learning_rate
+        return kwargs
+
+    def policy_class(self) -> type[ActorCriticPolicy]:
+        """The SB3 policy class: SB3's own unless a separate value lr is set."""
+        return SplitLrActorCriticPolicy if self.value_learning_rate is not None else ActorCriticPolicy
+
+    def with_rollout(self, n_steps: int, *, n_envs: int = 1) -> OnPolicyHyperparams:
+        """A copy with ``n_steps`` per env per rollout."""
+        return replace(self, n_steps=n_steps)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PPOHyperparams(OnPolicyHyperparams):
+    """Hyperparameters of an SB3 PPO model (names as in SB3 where they exist)."""
+
+    algo: ClassVar[str] = "ppo"
+
+    learning_rate: float = 3e-4
+    """Policy learning rate (Adam)."""
     batch_size: int = 64
     """Minibatch size of the updates."""
     n_epochs: int = 10
     """Passes over each rollout."""
-    gamma: float = 0.99
-    """Discount factor."""
-    gae_lambda: float = 0.95
-    """GAE lambda (eq. 5)."""
     clip_range: float = 0.2
     """PPO clip ratio epsilon (eq. 3)."""
     target_kl: float | None = None
@@ -52,35 +183,15 @@ class PPOHyperparams:
     """Weight of the value loss in the joint loss."""
     max_grad_norm: float = 0.5
     """Gradient norm clip."""
-    net_arch: tuple[int, ...] = (64, 64)
-    """Hidden layer sizes, the same for the policy and the value net (separate nets)."""
-    activation: str = "tanh"
-    """``tanh`` or ``relu``."""
-    log_std_init: float = 0.0
-    """Initial log standard deviation of the Gaussian policy."""
 
     def __post_init__(self) -> None:
-        if self.activation not in _ACTIVATIONS:
-            raise DgacError(f"unknown activation {self.activation!r}; choose one of {', '.join(_ACTIVATIONS)}")
-        for name in ("n_steps", "batch_size", "n_epochs"):
+        super().__post_init__()
+        for name in ("batch_size", "n_epochs"):
             if getattr(self, name) <= 0:
                 raise DgacError(f"{name} must be positive, got {getattr(self, name)}")
 
-    def policy_kwargs(self) -> dict[str, Any]:
-        """``policy_kwargs`` for SB3 (network shape, activation, value lr scale)."""
-        arch = list(self.net_arch)
-        kwargs: dict[str, Any] = {
-            "net_arch": {"pi": arch, "vf": list(arch)},
-            "activation_fn": _ACTIVATIONS[self.activation],
-            "log_std_init": self.log_std_init,
-        }
-        if self.value_learning_rate is not None:
-            kwargs["value_lr_scale"] = self.value_learning_rate / self.learning_rate
-        return kwargs
-
-    def policy_class(self) -> type[ActorCriticPolicy]:
-        """The SB3 policy class: SB3's own unless a separate value lr is set."""
-        return SplitLrActorCriticPolicy if self.value_learning_rate is not None else ActorCriticPolicy
+    def algorithm_class(self) -> type[BaseAlgorithm]:
+        return PPO
 
     def ppo_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for ``stable_baselines3.PPO`` (without env and policy)."""
@@ -98,55 +209,350 @@ class PPOHyperparams:
             "max_grad_norm": self.max_grad_norm,
         }
 
+    model_kwargs = ppo_kwargs
+
     def build_ppo(
         self, env: Any, policy_kwargs: dict[str, Any], *, seed: int, tensorboard_log: str | None = None
     ) -> PPO:
-        """A stock SB3 ``PPO`` model with these hyperparameters, on the CPU.
-
-        Args:
-            env: Environment or VecEnv.
-            policy_kwargs: SB3 policy keyword arguments (e.g. from :meth:`policy_kwargs`).
-            seed: Seed of the model and its env.
-            tensorboard_log: Directory for TensorBoard logs.
-        """
-        return PPO(
-            self.policy_class(),
-            env,
-            seed=seed,
-            policy_kwargs=policy_kwargs,
-            tensorboard_log=tensorboard_log,
-            device="cpu",
-            **self.ppo_kwargs(),
-        )
+        """:meth:`build_model` under its earlier name."""
+        model = self.build_model(env, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
+        assert isinstance(model, PPO)
+        return model
 
     def with_rollout(self, n_steps: int, *, n_envs: int = 1) -> PPOHyperparams:
         """A copy with ``n_steps`` per env per rollout (full-batch presets keep full batches)."""
-        full_batch = self.batch_size == self.n_steps
-        total = n_steps * n_envs
-        return replace(self, n_steps=n_steps, batch_size=total if full_batch else min(self.batch_size, total))
+        return replace(self, n_steps=n_steps, batch_size=_rollout_batch(self.batch_size, self.n_steps, n_steps * n_envs))
 
 
-PRESETS: dict[str, PPOHyperparams] = {
-    "paper": PPOHyperparams(
-        learning_rate=3e-4,
-        value_learning_rate=1e-3,
-        n_steps=4000,
-        batch_size=4000,
-        n_epochs=80,
-        gamma=0.99,
-        gae_lambda=0.97,
-        clip_range=0.2,
-        target_kl=0.01,
-        log_std_init=-0.5,
-    ),
-    "sb3": PPOHyperparams(),
-}
-"""Presets by name."""
+@dataclass(frozen=True, kw_only=True)
+class A2CHyperparams(OnPolicyHyperparams):
+    """Hyperparameters of an SB3 A2C model (SB3's defaults).
+
+    A3C is A2C's asynchronous form; SB3's A2C is the synchronous one (several envs
+    stepped in parallel, one learner), which serves the paper's "A3C".
+    """
+
+    algo: ClassVar[str] = "a2c"
+
+    learning_rate: float = 7e-4
+    """Policy learning rate (RMSprop by default)."""
+    n_steps: int = 5
+    """Env steps per rollout (one gradient step) per env."""
+    gae_lambda: float = 1.0
+    """GAE lambda (1: plain n-step returns, SB3's default)."""
+    ent_coef: float = 0.0
+    """Entropy bonus coefficient."""
+    vf_coef: float = 0.5
+    """Weight of the value loss in the joint loss."""
+    max_grad_norm: float = 0.5
+    """Gradient norm clip."""
+    use_rms_prop: bool = True
+    """RMSprop (SB3's default, as in the A3C paper) rather than Adam."""
+    rms_prop_eps: float = 1e-5
+    """RMSprop epsilon."""
+    normalize_advantage: bool = False
+    """Normalise advantages per rollout."""
+
+    def algorithm_class(self) -> type[BaseAlgorithm]:
+        return A2C
+
+    def policy_kwargs(self) -> dict[str, Any]:
+        """As the family's, with A2C's RMSprop spelled out.
+
+        A2C would otherwise add the optimizer to the ``policy_kwargs`` dict it is given;
+        naming it here keeps pre-training and fine-tuning on one optimizer, and lets
+        :class:`SplitLrActorCriticPolicy` scale its value group.
+        """
+        kwargs = super().policy_kwargs()
+        if self.use_rms_prop:
+            kwargs["optimizer_class"] = torch.optim.RMSprop
+            kwargs["optimizer_kwargs"] = {"alpha": 0.99, "eps": self.rms_prop_eps, "weight_decay": 0}
+        return kwargs
+
+    def model_kwargs(self) -> dict[str, Any]:
+        return {
+            "learning_rate": self.learning_rate,
+            "n_steps": self.n_steps,
+            "gamma": self.gamma,
+            "gae_lambda": self.gae_lambda,
+            "ent_coef": self.ent_coef,
+            "vf_coef": self.vf_coef,
+            "max_grad_norm": self.max_grad_norm,
+            "use_rms_prop": self.use_rms_prop,
+            "rms_prop_eps": self.rms_prop_eps,
+            "normalize_advantage": self.normalize_advantage,
+        }
 
 
-def get_preset(name: str) -> PPOHyperparams:
-    """Return the preset called ``name`` or raise a one-line error listing them."""
+@dataclass(frozen=True, kw_only=True)
+class TRPOHyperparams(OnPolicyHyperparams):
+    """Hyperparameters of an sb3-contrib TRPO model (its defaults).
+
+    TRPO's optimizer only fits the value net (the policy step is the KL-constrained
+    natural-gradient step), so ``learning_rate`` *is* the value learning rate and
+    ``value_learning_rate`` must stay ``None``.
+    """
+
+    algo: ClassVar[str] = "trpo"
+
+    learning_rate: float = 1e-3
+    """Value-net learning rate (Adam, ``n_critic_updates`` passes per rollout)."""
+    batch_size: int = 128
+    """Minibatch size of the value updates."""
+    target_kl: float = 0.01
+    """The trust region: the KL bound of each policy step."""
+    n_critic_updates: int = 10
+    """Passes of value updates per rollout."""
+    cg_max_steps: int = 15
+    """Conjugate-gradient steps of the natural gradient."""
+    cg_damping: float = 0.1
+    """Damping of the Fisher-vector products."""
+    line_search_shrinking_factor: float = 0.8
+    """Step shrink factor of the line search."""
+    line_search_max_iter: int = 10
+    """Line-search steps."""
+    normalize_advantage: bool = True
+    """Normalise advantages per rollout."""
+    sub_sampling_factor: int = 1
+    """Use every k-th sample of the rollout for the Fisher-vector products."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.value_learning_rate is not None:
+            raise DgacError(
+                f"trpo takes no value_learning_rate (got {self.value_learning_rate}): its optimizer only "
+                "fits the value net, so learning_rate is the value learning rate"
+            )
+        if self.batch_size <= 0:
+            raise DgacError(f"batch_size must be positive, got {self.batch_size}")
+
+    def algorithm_class(self) -> type[BaseAlgorithm]:
+        from sb3_contrib import TRPO
+
+        return TRPO
+
+    def model_kwargs(self) -> dict[str, Any]:
+        return {
+            "learning_rate": self.learning_rate,
+            "n_steps": self.n_steps,
+            "batch_size": self.batch_size,
+            "gamma": self.gamma,
+            "gae_lambda": self.gae_lambda,
+            "target_kl": self.target_kl,
+            "n_critic_updates": self.n_critic_updates,
+            "cg_max_steps": self.cg_max_steps,
+            "cg_damping": self.cg_damping,
+            "line_search_shrinking_factor": self.line_search_shrinking_factor,
+            "line_search_max_iter": self.line_search_max_iter,
+            "normalize_advantage": self.normalize_advantage,
+            "sub_sampling_factor": self.sub_sampling_factor,
+        }
+
+    def with_rollout(self, n_steps: int, *, n_envs: int = 1) -> TRPOHyperparams:
+        """A copy with ``n_steps`` per env per rollout (full-batch presets keep full batches)."""
+        return replace(self, n_steps=n_steps, batch_size=_rollout_batch(self.batch_size, self.n_steps, n_steps * n_envs))
+
+
+# ---------------------------------------------------------------- off-policy
+@dataclass(frozen=True, kw_only=True)
+class OffPolicyHyperparams(Hyperparams):
+    """The off-policy family: a replay buffer, an actor and twin Q critics with targets."""
+
+    family: ClassVar[str] = OFF_POLICY
+
+    net_arch: tuple[int, ...] = (256, 256)
+    """Hidden layer sizes, the same for the actor and each Q-net (SB3's default)."""
+    activation: str = "relu"
+    """``tanh`` or ``relu`` (SB3's default)."""
+    buffer_size: int = 1_000_000
+    """Replay buffer capacity (transitions)."""
+    learning_starts: int = 100
+    """Steps of uniformly random actions before learning starts."""
+    batch_size: int = 256
+    """Minibatch size of each gradient step."""
+    tau: float = 0.005
+    """Polyak coefficient of the target networks."""
+    train_freq: int = 1
+    """Env steps (of every env together, per VecEnv step) between training phases."""
+    gradient_steps: int = 1
+    """Gradient steps per training phase."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("buffer_size", "batch_size", "train_freq", "gradient_steps"):
+            if getattr(self, name) <= 0:
+                raise DgacError(f"{name} must be positive, got {getattr(self, name)}")
+
+    def policy_kwargs(self) -> dict[str, Any]:
+        arch = list(self.net_arch)
+        return {"net_arch": {"pi": arch, "qf": list(arch)}, "activation_fn": self._activation()}
+
+    def model_kwargs(self) -> dict[str, Any]:
+        return {
+            "learning_rate": self.learning_rate,
+            "buffer_size": self.buffer_size,
+            "learning_starts": self.learning_starts,
+            "batch_size": self.batch_size,
+            "tau": self.tau,
+            "gamma": self.gamma,
+            "train_freq": self.train_freq,
+            "gradient_steps": self.gradient_steps,
+        }
+
+
+@dataclass(frozen=True, kw_only=True)
+class SACHyperparams(OffPolicyHyperparams):
+    """Hyperparameters of an SB3 SAC model (SB3's defaults)."""
+
+    algo: ClassVar[str] = "sac"
+
+    ent_coef: str = "auto"
+    """Entropy coefficient: ``auto`` (learned, starting at 1), ``auto_X`` (learned, from X) or a number."""
+    target_entropy: str = "auto"
+    """Target entropy of the learned coefficient (``auto``: minus the action dimension) or a number."""
+
+    def algorithm_class(self) -> type[BaseAlgorithm]:
+        return SAC
+
+    def policy_class(self) -> type[BasePolicy]:
+        return SACPolicy
+
+    def model_kwargs(self) -> dict[str, Any]:
+        return {
+            **super().model_kwargs(),
+            "ent_coef": _number_or_text(self.ent_coef),
+            "target_entropy": _number_or_text(self.target_entropy),
+        }
+
+
+@dataclass(frozen=True, kw_only=True)
+class TD3Hyperparams(OffPolicyHyperparams):
+    """Hyperparameters of an SB3 TD3 model (SB3's defaults, plus exploration noise)."""
+
+    algo: ClassVar[str] = "td3"
+
+    learning_rate: float = 1e-3
+    """Learning rate of the actor and the critics (SB3's TD3 default)."""
+    policy_delay: int = 2
+    """Critic updates per actor (and target) update."""
+    target_policy_noise: float = 0.2
+    """Std of the target policy smoothing noise."""
+    target_noise_clip: float = 0.5
+    """Bound of the target policy smoothing noise."""
+    action_noise: float = 0.1
+    """Std of the Gaussian exploration noise on the normalised action (0: none, SB3's default)."""
+
+    def algorithm_class(self) -> type[BaseAlgorithm]:
+        return TD3
+
+    def policy_class(self) -> type[BasePolicy]:
+        return TD3Policy
+
+    def model_kwargs(self) -> dict[str, Any]:
+        return {
+            **super().model_kwargs(),
+            "policy_delay": self.policy_delay,
+            "target_policy_noise": self.target_policy_noise,
+            "target_noise_clip": self.target_noise_clip,
+        }
+
+    def build_model(
+        self, env: Any, policy_kwargs: dict[str, Any], *, seed: int, tensorboard_log: str | None = None
+    ) -> BaseAlgorithm:
+        model = super().build_model(env, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
+        if self.action_noise > 0:
+            # Set after construction because its size is the model's action dimension.
+            from stable_baselines3.common.noise import NormalActionNoise
+
+            dim = int(np.prod(model.action_space.shape))
+            model.action_noise = NormalActionNoise(np.zeros(dim), self.action_noise * np.ones(dim))
+        return model
+
+
+def _rollout_batch(batch_size: int, n_steps: int, total: int) -> int:
+    """The minibatch size for a rollout of ``total`` steps: full if it was full, else no larger."""
+    return total if batch_size == n_steps else min(batch_size, total)
+
+
+def _number_or_text(value: str) -> float | str:
     try:
-        return PRESETS[name]
+        return float(value)
+    except ValueError:
+        return value
+
+
+ALGORITHM_PRESETS: dict[str, dict[str, Hyperparams]] = {
+    "ppo": {
+        "paper": PPOHyperparams(
+            learning_rate=3e-4,
+            value_learning_rate=1e-3,
+            n_steps=4000,
+            batch_size=4000,
+            n_epochs=80,
+            gamma=0.99,
+            gae_lambda=0.97,
+            clip_range=0.2,
+            target_kl=0.01,
+            log_std_init=-0.5,
+        ),
+        "sb3": PPOHyperparams(),
+    },
+    "a2c": {
+        "paper": A2CHyperparams(
+            learning_rate=3e-4,
+            value_learning_rate=1e-3,
+            n_steps=4000,
+            gamma=0.99,
+            gae_lambda=0.97,
+            log_std_init=-0.5,
+        ),
+        "sb3": A2CHyperparams(),
+    },
+    "trpo": {
+        "paper": TRPOHyperparams(
+            learning_rate=1e-3,  # Table A.1's value lr: TRPO's optimizer only fits the value net
+            n_steps=4000,
+            batch_size=4000,  # 80 full-batch value passes, as the reference (Spinning Up) TRPO and PPO
+            n_critic_updates=80,
+            gamma=0.99,
+            gae_lambda=0.97,
+            target_kl=0.01,
+            log_std_init=-0.5,
+        ),
+        "sb3": TRPOHyperparams(),
+    },
+    "sac": {"sb3": SACHyperparams()},
+    "td3": {"sb3": TD3Hyperparams()},
+}
+"""Presets by algorithm, then by name; the first of each is the algorithm's default."""
+
+PRESETS: dict[str, PPOHyperparams] = ALGORITHM_PRESETS["ppo"]  # type: ignore[assignment]
+"""PPO's presets by name (kept for callers from before the other algorithms)."""
+
+
+def default_preset(algo: str) -> str:
+    """The preset used when none is named: ``paper`` where it exists, else ``sb3``."""
+    return next(iter(_presets_of(algo)))
+
+
+def get_preset(name: str | None, algo: str = "ppo") -> Hyperparams:
+    """Return ``algo``'s preset ``name`` (its default if ``None``) or raise a one-line error."""
+    presets = _presets_of(algo)
+    if name is None:
+        name = default_preset(algo)
+    try:
+        return presets[name]
     except KeyError:
-        raise DgacError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}") from None
+        known = {n for p in ALGORITHM_PRESETS.values() for n in p}
+        if name in known:
+            raise DgacError(
+                f"preset {name!r} does not apply to {algo}; choose one of {', '.join(presets)}"
+            ) from None
+        raise DgacError(f"unknown preset {name!r}; choose one of {', '.join(presets)}") from None
+
+
+def _presets_of(algo: str) -> dict[str, Hyperparams]:
+    try:
+        return ALGORITHM_PRESETS[algo]
+    except KeyError:
+        raise DgacError(f"unknown algorithm {algo!r}; choose one of {', '.join(sorted(ALGORITHM_PRESETS))}") from None

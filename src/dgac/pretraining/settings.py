@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from dgac.errors import DgacError
+from dgac.pretraining.presets import default_preset, get_preset
 
 
 def _positive(owner: str, name: str, value: float) -> None:
@@ -14,15 +15,23 @@ def _positive(owner: str, name: str, value: float) -> None:
 
 @dataclass(frozen=True, kw_only=True)
 class ActorPretrainSettings:
-    """The actor phase: PPO on E_pi, policy pi' with an auxiliary value net (Algorithm 1, lines 2-5)."""
+    """The actor phase: the target algorithm itself on E_pi (Algorithm 1, lines 2-5).
+
+    On-policy algorithms (PPO, the paper's, A2C, TRPO) learn pi' with an auxiliary
+    value net v'_pi'; off-policy ones (SAC, TD3) learn pi' with an auxiliary Q'
+    from a replay buffer of E_pi steps. Both auxiliary critics are discarded.
+    """
 
     epochs: int = 50
-    """K_pi: PPO iterations on E_pi (the paper finds 20-50 robust, Table 4).
+    """K_pi: iterations on E_pi (the paper finds 20-50 robust, Table 4); on-policy algorithms only.
 
     50 by default: on Hopper-v5 the pre-trained policy only holds the expert's gait
     once it imitates it closely, which took 50 epochs (benchmarks/results)."""
     steps_per_epoch: int = 4000
-    """E_pi steps per iteration (the paper's epoch is 4,000 steps)."""
+    """E_pi steps per iteration (the paper's epoch is 4,000 steps); on-policy algorithms only.
+
+    PPO and TRPO update once per iteration; A2C updates every ``n_steps`` of its
+    preset, when that is shorter, so an iteration is several A2C updates."""
     n_envs: int = 8
     """Copies of E_pi stepped together; the epoch's steps are split among them.
 
@@ -41,10 +50,24 @@ class ActorPretrainSettings:
     E_pi's next state does not depend on the action, so an action's true advantage
     is its immediate reward minus the baseline whatever the discount: 0 gives the
     same expected policy gradient as 0.99 without the variance of all the future
-    rewards, and imitates the expert several times faster (README, "Choices")."""
+    rewards, and imitates the expert several times faster (README, "Choices").
+    The same holds for the off-policy Q' of SAC and TD3: with 0 it is the
+    immediate reward, a plain regression."""
+    off_policy_steps: int = 40_000
+    """E_pi steps of the actor phase of SAC and TD3 (all copies together).
+
+    They learn from a replay buffer, so the on-policy iterations do not apply.
+    40,000 steps visit each of the 20,000 frames of 20 Hopper demonstrations about
+    twice (README, "Algorithms")."""
+    off_policy_gradient_steps: int = 2
+    """Gradient steps of SAC and TD3 after each step of the n_envs copies of E_pi.
+
+    With 8 copies, 2 steps is one gradient step per 4 E_pi steps (SB3's default is
+    one per step): a gradient step of 256x256 nets costs far more than an E_pi step,
+    and 10,000 of them imitate the expert (README, "Algorithms")."""
 
     def __post_init__(self) -> None:
-        for name in ("epochs", "steps_per_epoch", "sigma", "n_envs"):
+        for name in ("epochs", "steps_per_epoch", "sigma", "n_envs", "off_policy_steps", "off_policy_gradient_steps"):
             _positive("actor", name, getattr(self, name))
         if not 0.0 <= self.gamma <= 1.0:
             raise DgacError(f"actor.gamma must be in [0, 1], got {self.gamma}")
@@ -52,11 +75,18 @@ class ActorPretrainSettings:
             raise DgacError(
                 f"actor.steps_per_epoch ({self.steps_per_epoch}) must be a multiple of actor.n_envs ({self.n_envs})"
             )
+        if self.off_policy_steps % self.n_envs:
+            raise DgacError(
+                f"actor.off_policy_steps ({self.off_policy_steps}) must be a multiple of actor.n_envs ({self.n_envs})"
+            )
 
 
 @dataclass(frozen=True, kw_only=True)
 class CriticPretrainSettings:
-    """The critic phase: v' regressed on discounted returns-to-go from E_v (eq. 6, lines 6-9)."""
+    """The critic phase: v' regressed on discounted returns-to-go from E_v (eq. 6, lines 6-9).
+
+    For SAC and TD3 the critic is Q(s, a): both Q-nets are regressed at the expert's
+    action, Q(s^D_t, a^D_t) -> G_t, with the same settings."""
 
     epochs: int = 20
     """K_v: regression rounds, each on a fresh batch of E_v frames."""
@@ -89,9 +119,20 @@ class PretrainSettings:
     """The actor phase."""
     critic: CriticPretrainSettings = field(default_factory=CriticPretrainSettings)
     """The critic phase."""
-    preset: str = "paper"
-    """PPO hyperparameters: ``paper`` (Table A.1) or ``sb3`` (SB3's defaults)."""
+    algo: str = "ppo"
+    """Target algorithm the networks are pre-trained for (its actor phase runs it on E_pi)."""
+    preset: str | None = None
+    """Hyperparameters: ``paper`` (Table A.1, on-policy algorithms) or ``sb3`` (SB3's defaults).
+
+    None means the algorithm's default: ``paper`` for ppo, a2c and trpo, ``sb3`` for
+    sac and td3 (the paper has no preset for them)."""
     normalize_observations: bool = False
     """Normalise observations with the demonstrations' mean and std (kept fixed in fine-tuning)."""
     seed: int = 0
     """Seed of the networks' initialisation and of both demonstration environments."""
+
+    def __post_init__(self) -> None:
+        if self.preset is None:
+            # Resolved here, so the settings always name the preset they ran with.
+            object.__setattr__(self, "preset", default_preset(self.algo))
+        get_preset(self.preset, self.algo)

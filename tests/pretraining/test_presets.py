@@ -1,0 +1,65 @@
+"""Per-algorithm presets: what applies where, and the separate value learning rate."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import pytest
+import torch
+
+from dgac.errors import DgacError
+from dgac.pretraining import PretrainSettings, get_preset
+from dgac.pretraining.policies import GroupScaledRMSprop
+
+
+@pytest.mark.parametrize(("algo", "preset"), [("ppo", "paper"), ("a2c", "paper"), ("trpo", "paper"), ("sac", "sb3"), ("td3", "sb3")])
+def test_an_unnamed_preset_is_the_algorithms_default(algo: str, preset: str) -> None:
+    assert PretrainSettings(algo=algo).preset == preset
+    assert get_preset(None, algo) is get_preset(preset, algo)
+
+
+def test_a_preset_that_does_not_apply_is_a_one_line_error() -> None:
+    with pytest.raises(DgacError, match=r"^preset 'paper' does not apply to sac; choose one of sb3$"):
+        PretrainSettings(algo="sac", preset="paper")
+    with pytest.raises(DgacError, match=r"^unknown preset 'fast'; choose one of paper, sb3$"):
+        get_preset("fast", "trpo")
+    with pytest.raises(DgacError, match=r"^unknown algorithm 'dqn'; choose one of a2c, ppo, sac, td3, trpo$"):
+        PretrainSettings(algo="dqn")
+
+
+def test_paper_preset_maps_table_a1_onto_a2c_and_trpo() -> None:
+    a2c, trpo = get_preset("paper", "a2c"), get_preset("paper", "trpo")
+    for hp in (a2c, trpo):
+        assert (hp.n_steps, hp.gamma, hp.gae_lambda, hp.net_arch, hp.activation, hp.log_std_init) == (
+            4000, 0.99, 0.97, (64, 64), "tanh", -0.5,
+        )
+    assert (a2c.learning_rate, a2c.value_learning_rate) == (3e-4, 1e-3)
+    # TRPO's optimizer only fits the value net: its learning rate is Table A.1's value lr.
+    assert (trpo.learning_rate, trpo.value_learning_rate, trpo.target_kl) == (1e-3, None, 0.01)
+    with pytest.raises(DgacError, match=r"^trpo takes no value_learning_rate \(got 0\.001\)"):
+        type(trpo)(value_learning_rate=1e-3)
+
+
+def test_a2c_keeps_rmsprop_with_a_separate_value_learning_rate() -> None:
+    hp = get_preset("paper", "a2c")
+    model = hp.build_model(gym.make("Pendulum-v1"), hp.policy_kwargs(), seed=0)
+    optimizer = model.policy.optimizer
+    assert isinstance(optimizer, GroupScaledRMSprop) and isinstance(optimizer, torch.optim.RMSprop)
+    assert [g["lr_scale"] for g in optimizer.param_groups] == [1.0, 1e-3 / 3e-4]
+    assert optimizer.defaults["alpha"] == 0.99 and optimizer.defaults["eps"] == 1e-5
+    # A step scales the value group's rate and restores the schedule's rate after.
+    for p in model.policy.parameters():
+        p.grad = torch.ones_like(p)
+    value = next(model.policy.value_net.parameters()).detach().clone()
+    optimizer.step()
+    assert [g["lr"] for g in optimizer.param_groups] == [3e-4, 3e-4]
+    reference = torch.optim.RMSprop([torch.nn.Parameter(value.clone())], lr=1e-3, alpha=0.99, eps=1e-5)
+    reference.param_groups[0]["params"][0].grad = torch.ones_like(value)
+    reference.step()
+    assert torch.allclose(next(model.policy.value_net.parameters()), reference.param_groups[0]["params"][0])
+
+
+def test_off_policy_presets_are_sb3s_defaults() -> None:
+    sac, td3 = get_preset("sb3", "sac"), get_preset("sb3", "td3")
+    assert sac.policy_kwargs() == {"net_arch": {"pi": [256, 256], "qf": [256, 256]}, "activation_fn": torch.nn.ReLU}
+    assert (sac.learning_rate, sac.batch_size, sac.tau, sac.ent_coef) == (3e-4, 256, 0.005, "auto")
+    assert (td3.learning_rate, td3.policy_delay, td3.action_noise) == (1e-3, 2, 0.1)
