@@ -16,7 +16,9 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 
 from dgac.data import Demonstrations
 from dgac.envs import DemoCriticEnv
@@ -25,7 +27,14 @@ from dgac.pretraining.actor import build_actor_model, pretrain_actor
 from dgac.pretraining.critic import pretrain_critic
 from dgac.pretraining.off_policy import build_off_policy_actor_model, pretrain_off_policy_actor, pretrain_q_critic
 from dgac.pretraining.policies import FixedObservationNormalizer
-from dgac.pretraining.presets import OFF_POLICY, ON_POLICY, Hyperparams, get_preset
+from dgac.pretraining.presets import (
+    OFF_POLICY,
+    ON_POLICY,
+    Hyperparams,
+    OffPolicyHyperparams,
+    OnPolicyHyperparams,
+    get_preset,
+)
 from dgac.pretraining.settings import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings
 
 
@@ -130,15 +139,34 @@ class OnPolicyPretrainer(Pretrainer):
 
     family = ON_POLICY
 
-    def build_actor_model(self, demos, settings, hyperparams, policy_kwargs, *, seed, tensorboard_log):  # type: ignore[no-untyped-def]
-        return build_actor_model(
-            demos, settings, hyperparams, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log  # type: ignore[arg-type]
-        )
+    def build_actor_model(
+        self,
+        demos: Demonstrations,
+        settings: ActorPretrainSettings,
+        hyperparams: Hyperparams,
+        policy_kwargs: dict[str, Any],
+        *,
+        seed: int,
+        tensorboard_log: str | None,
+    ) -> BaseAlgorithm:
+        assert isinstance(hyperparams, OnPolicyHyperparams)
+        return build_actor_model(demos, settings, hyperparams, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
 
-    def train_actor(self, model, settings, *, progress_bar):  # type: ignore[no-untyped-def]
+    def train_actor(self, model: BaseAlgorithm, settings: ActorPretrainSettings, *, progress_bar: bool) -> None:
+        assert isinstance(model, OnPolicyAlgorithm)
         pretrain_actor(model, settings, progress_bar=progress_bar)
 
-    def train_critic(self, critic, actor, env, settings, *, seed, on_epoch):  # type: ignore[no-untyped-def]
+    def train_critic(
+        self,
+        critic: BasePolicy,
+        actor: BasePolicy,
+        env: DemoCriticEnv,
+        settings: CriticPretrainSettings,
+        *,
+        seed: int,
+        on_epoch: Callable[[int, float], None] | None,
+    ) -> list[tuple[float, float]]:
+        assert isinstance(critic, ActorCriticPolicy)
         return pretrain_critic(critic, env, settings, seed=seed, on_epoch=on_epoch)
 
 
@@ -147,15 +175,35 @@ class OffPolicyPretrainer(Pretrainer):
 
     family = OFF_POLICY
 
-    def build_actor_model(self, demos, settings, hyperparams, policy_kwargs, *, seed, tensorboard_log):  # type: ignore[no-untyped-def]
+    def build_actor_model(
+        self,
+        demos: Demonstrations,
+        settings: ActorPretrainSettings,
+        hyperparams: Hyperparams,
+        policy_kwargs: dict[str, Any],
+        *,
+        seed: int,
+        tensorboard_log: str | None,
+    ) -> BaseAlgorithm:
+        assert isinstance(hyperparams, OffPolicyHyperparams)
         return build_off_policy_actor_model(
             demos, settings, hyperparams, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log
         )
 
-    def train_actor(self, model, settings, *, progress_bar):  # type: ignore[no-untyped-def]
+    def train_actor(self, model: BaseAlgorithm, settings: ActorPretrainSettings, *, progress_bar: bool) -> None:
+        assert isinstance(model, OffPolicyAlgorithm)
         pretrain_off_policy_actor(model, settings, progress_bar=progress_bar)
 
-    def train_critic(self, critic, actor, env, settings, *, seed, on_epoch):  # type: ignore[no-untyped-def]
+    def train_critic(
+        self,
+        critic: BasePolicy,
+        actor: BasePolicy,
+        env: DemoCriticEnv,
+        settings: CriticPretrainSettings,
+        *,
+        seed: int,
+        on_epoch: Callable[[int, float], None] | None,
+    ) -> list[tuple[float, float]]:
         return pretrain_q_critic(critic, actor, env, settings, seed=seed, on_epoch=on_epoch)
 
 
