@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -31,10 +32,14 @@ def main() -> None:
     parser.add_argument("--env", default="Hopper-v5")
     parser.add_argument("--demos", default="data/demos/Hopper-v5/dataset")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--critic-epochs", type=int, default=None, help="K_v (default: the settings' default)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     demos = load_for_env(args.demos, args.env)
     settings = PretrainSettings(algo=args.algo, seed=args.seed)
+    if args.critic_epochs is not None:
+        # The returns measured depend only on the actor; a shorter critic phase saves time.
+        settings = replace(settings, critic=replace(settings.critic, epochs=args.critic_epochs))
     times: dict[str, float] = {}
     # Time each phase by wrapping the pre-trainer's two steps.
     pretrainer_cls = pipeline.PRETRAINERS[pipeline.get_preset(settings.preset, settings.algo).family]

@@ -29,10 +29,9 @@ from typing import Any
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
-
-from dgac import _io
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
+from dgac import _io
 from dgac.algorithms import ADAPTERS, get_adapter
 from dgac.data import load_demonstrations
 from dgac.data.recording import load_sb3_model
