@@ -136,9 +136,9 @@ def test_a_killed_run_resumes_without_lost_or_duplicated_rows(tmp_path: Path, mo
     monkeypatch.setattr(training.EvaluationCallback, "_on_step", original)
 
     result = run_one(spec)
-    # The resumed learn() rolls out 2,048-step batches from 512, so it ends at 2,560.
+    # The resumed learn() rolls out 2,048-step batches from 512 but stops at the budget.
     end = result["env_steps"]
-    assert end == 2560
+    assert end == 2048
     assert result["eval"]["timesteps"] == list(range(0, end + 1, 256))
     assert result["eval"]["eval_mean_return"][:3] == [r["eval_mean_return"] for r in before]
     episodes = result["train_episodes"]
@@ -181,7 +181,7 @@ def test_grid_on_ray_end_to_end(tmp_path: Path, demos_root: Path) -> None:
     for name in ("ppo-scratch-seed0", "ppo-bc-seed0", "ppo-dgac-ep1-seed0"):
         result = read_result(tmp_path / "res" / "Pendulum-v1" / f"{name}.json")
         assert result is not None and result["name"] == name
-        assert result["eval"]["timesteps"][0] == 0 and result["env_steps"] == 2048
+        assert result["eval"]["timesteps"][0] == 0 and result["env_steps"] == 512  # the budget, not a whole rollout
         assert result["env_steps_per_s"] > 0 and set(result["versions"]) >= {"torch", "stable-baselines3"}
         assert (result["pretrain_time_s"] is None) == (name == "ppo-scratch-seed0")
         assert result["threads"] == 1
