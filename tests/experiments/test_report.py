@@ -139,3 +139,29 @@ def test_ablation_table_uses_each_k_pi(results: Path, tmp_path: Path) -> None:
     assert "| 20 | 5.0 ± n/a (n=1) | 35.1 ± 20.4 | 8.0 ± n/a (n=1) | 5891 ± 130 |" in text
     assert "| 500 | 9.0 ± n/a (n=1) | 623 ± 77 | 3.0 ± n/a (n=1) | 1879 ± 47 |" in text
     assert "| 50 | not run yet | 319 ± 102 | not run yet | 5916 ± 157 |" in text
+
+
+def test_robot_section_reports_returns_and_success_rates(
+    tmp_path: Path, results: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)  # the animation's path is the repository's docs/robot.gif
+    robot = tmp_path / "benchmarks" / "results" / "robot"
+    env = "dgac/InMoovReach-v0"
+    for method, per_seed in {"scratch": ([-100, -90, -80, -70], [-110, -90, -80, -60]), "dgac": ([-40, -30, -20, -10], [-30, -30, -20, -20])}.items():
+        for seed, returns in enumerate(per_seed):
+            data = _result(env, method, seed, list(map(float, returns)))
+            data["eval"]["eval_success_rate"] = [0.0, 0.0, 0.5, 1.0 if method == "dgac" else 0.0]
+            write_result(robot / env / f"ppo-{method}-seed{seed}.json", data)
+    out = tmp_path / "benchmarks" / "REPORT.md"
+    written = write_report(results, out, tmp_path / "benchmarks" / "figures", robot_results=robot)
+    text = out.read_text()
+    section = text[text.index("## Robot"):]
+    assert "from the 4 result files in [results/robot](results/robot)" in section
+    assert "| dgac/InMoovReach-v0 | from scratch | 2 | -105.0 ± 7.1 (n=2) | 0.00 ± 0.00 (n=2) | -65.0 ± 7.1 (n=2) | 0.00 ± 0.00 (n=2) | 200.0 |" in section
+    assert "| dgac/InMoovReach-v0 | dgac | 2 | -35.0 ± 7.1 (n=2) | 0.00 ± 0.00 (n=2) | -15.0 ± 7.1 (n=2) | 1.00 ± 0.00 (n=2) | 200.0 |" in section
+    assert "![robot learning curves](figures/robot_learning_curves.png)" in section
+    assert "![robot reaching](../docs/robot.gif)" in section
+    assert tmp_path / "benchmarks" / "figures" / "robot_learning_curves.png" in written
+    first = [p.read_bytes() for p in written]
+    write_report(results, out, tmp_path / "benchmarks" / "figures", robot_results=robot)
+    assert [p.read_bytes() for p in written] == first

@@ -342,11 +342,20 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------- report
+ROBOT_RESULTS = "benchmarks/results/robot"
+"""Where ``dgac bench --name robot`` puts the robot grid's results."""
+
+
 def _add_report(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("report", help="turn a grid's result files into REPORT.md and plots (deterministic)")
     p.add_argument("--results", default="benchmarks/results/mujoco", help="a grid's result directory (default: %(default)s)")
     p.add_argument("--out", default="benchmarks/REPORT.md", help="report to write (default: %(default)s)")
     p.add_argument("--figures", default=None, help="plot directory (default: OUT's directory/figures)")
+    p.add_argument(
+        "--robot-results",
+        default=None,
+        help=f"the robot grid's result directory for the section 'Robot' (default: {ROBOT_RESULTS} if it exists)",
+    )
     p.set_defaults(run=_report)
 
 
@@ -355,7 +364,8 @@ def _report(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     figures = Path(args.figures) if args.figures else out.parent / "figures"
-    written = write_report(args.results, out, figures)
+    robot = args.robot_results or (ROBOT_RESULTS if Path(ROBOT_RESULTS).is_dir() else None)
+    written = write_report(args.results, out, figures, robot_results=robot)
     _console().print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 

@@ -75,6 +75,8 @@ class Run:
         wall_time_s: Training wall-clock time (with evaluations).
         steps_per_s: Env steps per second of wall-clock training time.
         pretrain_time_s: Pre-training wall-clock time (bc and dgac).
+        success_rates: Fraction of evaluation episodes ending in success at each
+            evaluation, for tasks that report ``is_success`` (the robot); else ``None``.
     """
 
     env_id: str
@@ -89,6 +91,7 @@ class Run:
     wall_time_s: float
     steps_per_s: float | None
     pretrain_time_s: float | None
+    success_rates: np.ndarray | None = None
 
 
 def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
@@ -112,8 +115,11 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
         # budget, so that all runs are compared over the same steps.
         budget = int(config["train"]["steps"])
         past = np.flatnonzero(timesteps >= budget)
+        success = data["eval"].get("eval_success_rate")
+        success = None if success is None else np.asarray(success, dtype=np.float64)
         if past.size:
             timesteps, returns = timesteps[: past[0] + 1], returns[: past[0] + 1]
+            success = None if success is None else success[: past[0] + 1]
         runs.append(
             Run(
                 env_id=config["env_id"],
@@ -128,6 +134,7 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
                 wall_time_s=float(data["wall_time_s"]),
                 steps_per_s=data.get("env_steps_per_s"),
                 pretrain_time_s=data.get("pretrain_time_s"),
+                success_rates=success,
             )
         )
     return sorted(runs, key=lambda r: (r.env_id, r.algo, METHODS.index(r.method), r.k_pi or 0, r.seed))
@@ -195,12 +202,12 @@ def _num(value: float | None, digits: int = 1) -> str:
     return f"{value:.{digits}f}"
 
 
-def _mean_std(values: Sequence[float]) -> str:
+def _mean_std(values: Sequence[float], digits: int = 1) -> str:
     if not values:
         return NOT_RUN
     arr = np.asarray(values, dtype=np.float64)
-    std = f"{arr.std(ddof=1):.1f}" if len(arr) > 1 else "n/a"
-    return f"{arr.mean():.1f} ± {std} (n={len(arr)})"
+    std = f"{arr.std(ddof=1):.{digits}f}" if len(arr) > 1 else "n/a"
+    return f"{arr.mean():.{digits}f} ± {std} (n={len(arr)})"
 
 
 def _paper_pair(pair: tuple[float, float] | None) -> str:
@@ -525,8 +532,120 @@ def _plot_curves(grid: _Grid, path: Path) -> bool:
     return True
 
 
-def build_report(results_dir: str | os.PathLike[str], out: str | os.PathLike[str], figures_dir: str | os.PathLike[str]) -> tuple[str, list[Path]]:
-    """The report's markdown and the plots it links (the plots are written; the markdown is returned)."""
+# -------------------------------------------------------------------- robot
+ROBOT_ANIMATION = "docs/robot.gif"
+"""The rendered reaching episode the Robot section shows (made by ``dgac robot render``)."""
+
+
+def _plot_robot(runs: list[Run], path: Path) -> None:
+    """Fig. 6: the robot's learning curves per task, mean and ±1 std band over seeds, teacher's return dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    envs = sorted({r.env_id for r in runs})
+    colors = {"scratch": "tab:gray", "bc": "tab:orange", "dgac": "tab:blue"}
+    with matplotlib.rc_context({"svg.hashsalt": "dgac", "font.size": 9}):
+        fig, axes = plt.subplots(1, len(envs), figsize=(5 * len(envs), 3.4), squeeze=False)
+        for ax, env_id in zip(axes.flat, envs, strict=True):
+            for method in METHODS:
+                group = [r for r in runs if r.env_id == env_id and r.method == method]
+                if not group:
+                    continue
+                steps, mean, std = mean_curve(group)
+                ax.plot(steps, mean, color=colors[method], label=f"{METHOD_LABELS[method]} (n={len(group)})")
+                if len(group) > 1:
+                    ax.fill_between(steps, mean - std, mean + std, color=colors[method], alpha=0.2, linewidth=0)
+            teacher = [r.expert_return for r in runs if r.env_id == env_id and r.expert_return is not None]
+            if teacher:
+                ax.axhline(teacher[0], color="black", linestyle="--", linewidth=1, label="teacher's demonstrations")
+            ax.set_title(env_id)
+            ax.set_xlabel("env steps")
+            ax.set_ylabel("evaluation return (minus distance, summed)")
+            ax.grid(alpha=0.3)
+            ax.legend(loc="lower right", fontsize=8)
+        fig.tight_layout()
+        with _io.atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(tmp, format="png", dpi=100, metadata={"Software": None})
+        plt.close(fig)
+
+
+def _robot_section(results_dir: Path, out_path: Path, figures: Path) -> tuple[list[str], list[Path]]:
+    """Section "Robot" (the paper's section 4.2, Fig. 6): PPO from scratch vs dgac on the reaching tasks."""
+    runs = load_runs(results_dir)
+    rel = lambda p: Path(os.path.relpath(Path(p).absolute(), out_path.absolute().parent)).as_posix()  # noqa: E731
+    lines = [
+        "## Robot",
+        "",
+        (f"The 53-joint humanoid reaching for a fruit (`dgac/InMoovReach-v0`, and `dgac/InMoovReachMoving-v0` "
+         f"whose fruit moves), from the {len(runs)} result files in [{rel(results_dir)}]({rel(results_dir)}). "
+         "Return = sum over the 200-step episode of minus the fingertip-to-fruit distance (m); success = the "
+         "fingertip within 3 cm of the fruit at the episode's last step. dgac pre-trains on the scripted IK "
+         "teacher's 20 demonstrations (`data/demos/dgac/<task>/`)."),
+        "",
+    ]
+    if not runs:
+        return [*lines, f"{NOT_RUN}.", ""], []
+    budgets = sorted({r.steps for r in runs})
+    episodes = sorted({r.seed for r in runs})
+    lines += [f"Budget: {', '.join(f'{b:,}' for b in budgets)} env steps per run; seeds: {', '.join(map(str, episodes))}.", ""]
+    rows = []
+    for env_id in sorted({r.env_id for r in runs}):
+        teacher = next((r.expert_return for r in runs if r.env_id == env_id and r.expert_return is not None), None)
+        for method in METHODS:
+            group = [r for r in runs if r.env_id == env_id and r.method == method]
+            if not group:
+                continue
+            success = [r.success_rates for r in group if r.success_rates is not None]
+            rows.append(
+                [
+                    env_id,
+                    METHOD_LABELS[method],
+                    str(len(group)),
+                    _mean_std([float(r.returns[0]) for r in group]),
+                    _mean_std([float(s[0]) for s in success], 2) if success else "n/a",
+                    _mean_std([float(r.returns[-1]) for r in group]),
+                    _mean_std([float(s[-1]) for s in success], 2) if success else "n/a",
+                    _num(teacher),
+                ]
+            )
+    lines += _table(
+        ["task", "method", "seeds", "initial return", "initial success", "final return", "final success",
+         "teacher's return"],
+        rows,
+        ["l", "l", "r", "r", "r", "r", "r", "r"],
+    )
+    lines.append("")
+    path = figures / "robot_learning_curves.png"
+    _plot_robot(runs, path)
+    lines += [
+        "Learning curves (like the paper's Fig. 6), mean over seeds with a ±1 std band:",
+        "",
+        f"![robot learning curves]({rel(path)})",
+        "",
+        f"The IK teacher reaching, rendered by `dgac robot render` (see the README's Robot section): "
+        f"![robot reaching]({rel(ROBOT_ANIMATION)})",
+        "",
+    ]
+    return lines, [path]
+
+
+def build_report(
+    results_dir: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    figures_dir: str | os.PathLike[str],
+    *,
+    robot_results: str | os.PathLike[str] | None = None,
+) -> tuple[str, list[Path]]:
+    """The report's markdown and the plots it links (the plots are written; the markdown is returned).
+
+    Args:
+        results_dir: The MuJoCo grid's result files.
+        out: The markdown file the report is for (links are relative to it).
+        figures_dir: Where the plots go.
+        robot_results: The robot grid's result files, for the section "Robot"; none if ``None``.
+    """
     runs = load_runs(results_dir)
     out_path = Path(out)
     figures = Path(figures_dir)
@@ -569,12 +688,22 @@ def build_report(results_dir: str | os.PathLike[str], out: str | os.PathLike[str
     lines += _aggregate(grid)
     lines += _per_algo(grid)
     lines += _timing(grid)
+    if robot_results is not None:
+        robot_lines, robot_written = _robot_section(Path(robot_results), out_path, figures)
+        lines += robot_lines
+        written += robot_written
     text = "\n".join(lines).rstrip("\n") + "\n"
     return text, written
 
 
-def write_report(results_dir: str | os.PathLike[str], out: str | os.PathLike[str], figures_dir: str | os.PathLike[str]) -> list[Path]:
+def write_report(
+    results_dir: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    figures_dir: str | os.PathLike[str],
+    *,
+    robot_results: str | os.PathLike[str] | None = None,
+) -> list[Path]:
     """Write ``out`` (markdown) and its plots from the result files alone; return the paths written."""
-    text, written = build_report(results_dir, out, figures_dir)
+    text, written = build_report(results_dir, out, figures_dir, robot_results=robot_results)
     _io.write_text(out, text)
     return [Path(out), *written]
