@@ -157,6 +157,7 @@ def test_robot_section_reports_returns_and_success_rates(
     text = out.read_text()
     section = text[text.index("## Robot"):]
     assert "from the 4 result files in [results/robot](results/robot)" in section
+    assert "\n|---|---|---:|---:|---:|---:|---:|---:|\n" in section
     assert "| dgac/InMoovReach-v0 | from scratch | 2 | -105.0 ± 7.1 (n=2) | 0.00 ± 0.00 (n=2) | -65.0 ± 7.1 (n=2) | 0.00 ± 0.00 (n=2) | 200.0 |" in section
     assert "| dgac/InMoovReach-v0 | dgac | 2 | -35.0 ± 7.1 (n=2) | 0.00 ± 0.00 (n=2) | -15.0 ± 7.1 (n=2) | 1.00 ± 0.00 (n=2) | 200.0 |" in section
     assert "![robot learning curves](figures/robot_learning_curves.png)" in section

@@ -614,9 +614,8 @@ def _robot_section(results_dir: Path, out_path: Path, figures: Path) -> tuple[li
         ["task", "method", "seeds", "initial return", "initial success", "final return", "final success",
          "teacher's return"],
         rows,
-        ["l", "l", "r", "r", "r", "r", "r", "r"],
+        ["---", "---", *["---:"] * 6],
     )
-    lines.append("")
     path = figures / "robot_learning_curves.png"
     _plot_robot(runs, path)
     lines += [
