@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import gymnasium as gym
 import pytest
 from PIL import Image
 from stable_baselines3 import PPO
@@ -27,12 +26,15 @@ def test_record_with_the_ik_teacher(tmp_path: Path) -> None:
 
 
 def test_record_with_an_rl_expert_of_the_robot(tmp_path: Path) -> None:
-    # An (untrained) PPO of the robot env stands for one from 'dgac expert --env dgac/InMoovReach-v0 --algo ppo'.
-    env = gym.make(ENV)
-    PPO("MlpPolicy", env, seed=0, n_steps=64, batch_size=64).save(tmp_path / "expert.zip")
-    env.close()
+    # The paper's RL expert path, with a tiny budget: 'dgac expert --algo ppo', then 'dgac record --expert'.
+    expert_dir = tmp_path / "expert-run"
+    hyperparams = '{"n_steps": 64, "batch_size": 64}'
+    argv = ["expert", "--env", ENV, "--algo", "ppo", "--steps", "64", "--checkpoint-every", "64",
+            "--hyperparams", hyperparams, "--out", str(expert_dir)]  # fmt: skip
+    assert main(argv) == 0
+    assert PPO.load(expert_dir / "expert.zip").num_timesteps == 64
     out = tmp_path / "expert"
-    argv = ["record", "--expert", str(tmp_path / "expert.zip"), "--env", ENV, "--episodes", "1", "--out", str(out)]
+    argv = ["record", "--expert", str(expert_dir / "expert.zip"), "--env", ENV, "--episodes", "1", "--out", str(out)]
     assert main(argv) == 0
     demos = load_demonstrations(out)
     assert demos.metadata["teacher"] == "expert" and demos.metadata["expert"] == "expert.zip"

@@ -574,7 +574,10 @@ def _plot_robot(runs: list[Run], path: Path) -> None:
 def _robot_section(results_dir: Path, out_path: Path, figures: Path) -> tuple[list[str], list[Path]]:
     """Section "Robot" (the paper's section 4.2, Fig. 6): PPO from scratch vs dgac on the reaching tasks."""
     runs = load_runs(results_dir)
-    rel = lambda p: Path(os.path.relpath(Path(p).absolute(), out_path.absolute().parent)).as_posix()  # noqa: E731
+
+    def rel(path: str | os.PathLike[str]) -> str:
+        return Path(os.path.relpath(Path(path).absolute(), out_path.absolute().parent)).as_posix()
+
     lines = [
         "## Robot",
         "",
