@@ -17,10 +17,9 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import pybullet
-from pybullet_utils import bullet_client
 
 from dgac.errors import DgacError
+from dgac.robot.bullet import direct_client
 from dgac.robot.kinematics import joint_indices, load_robot
 from dgac.robot.urdf import JOINT_LIMITS, JOINT_SPECS, NUM_JOINTS, REST_POSITIONS
 
@@ -134,7 +133,7 @@ class InMoovReachEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (NUM_JOINTS,), np.float32)
 
         # One physics client per instance, so that vectorised copies never share state.
-        self.client: Any = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self.client: Any = direct_client()
         self.client.setTimeStep(1.0 / float(sim_hz))
         self.client.setGravity(0.0, 0.0, GRAVITY)
         self.client.setPhysicsEngineParameter(numSolverIterations=solver_iterations)

@@ -13,10 +13,9 @@ from pathlib import Path
 from typing import Any, Self
 
 import numpy as np
-import pybullet
-from pybullet_utils import bullet_client
 
 from dgac.errors import DgacError
+from dgac.robot.bullet import direct_client
 from dgac.robot.urdf import (
     FINGERTIP_LINK,
     JOINT_LIMITS,
@@ -100,7 +99,7 @@ class RobotKinematics:
     """
 
     def __init__(self, *, urdf_path: Path | None = None) -> None:
-        self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self._client = direct_client()
         self.body = load_robot(self._client, urdf_path)
         self.joint_indices, self.tip_link = joint_indices(self._client, self.body)
         self.lower = np.array([low for low, _ in JOINT_LIMITS])
