@@ -129,3 +129,23 @@ def test_algorithm_choices_are_the_registered_adapters(capsys: pytest.CaptureFix
     with pytest.raises(SystemExit):
         main(["train", "--help"])
     assert "one of a2c, ppo, sac, td3, trpo" in " ".join(capsys.readouterr().out.split())
+
+
+@pytest.mark.parametrize(
+    ("argv", "target", "message"),
+    [
+        (["train", "--env", "Pendulum-v1", "--out", "run"], "dgac.experiments.training.train",
+         "dgac: interrupted; run the same command again to resume\n"),
+        (["pretrain", "--demos", "d", "--env", "Pendulum-v1", "--out", "m.zip"], "dgac.experiments.teach.load_for_env",
+         "dgac: interrupted before it finished; run it again to start over\n"),
+    ],
+)  # fmt: skip
+def test_interruption_says_whether_a_rerun_resumes(
+    argv: list[str], target: str, message: str, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(target, interrupted)
+    assert main(argv) == 130
+    assert capsys.readouterr().err == message

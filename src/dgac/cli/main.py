@@ -1,7 +1,9 @@
 """``dgac``: record, pretrain, train, teach, evaluate, expert, package, robot.
 
 User errors (:class:`~dgac.errors.DgacError`) print one line and exit with status
-2; an interrupted command exits 130 and says how to resume.
+2; an interrupted command exits 130 and says whether rerunning it resumes
+(``train``, ``teach``, ``expert``, ``bench``) or starts over (the others, which
+write their output only once complete).
 """
 
 from __future__ import annotations
@@ -155,7 +157,7 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     )
     spec = _train_arguments()
     spec.add_to(p)
-    p.set_defaults(run=_train, train_spec=spec)
+    p.set_defaults(run=_train, train_spec=spec, resumable=True)
 
 
 def _print_progress(rows: list[dict[str, float]], title: str) -> None:
@@ -198,7 +200,7 @@ def _add_teach(sub: argparse._SubParsersAction) -> None:
         default=False,
         help="add the demonstrations' transitions to the replay buffer before training (sac, td3; default: %(default)s)",
     )
-    p.set_defaults(run=_teach, train_spec=train_spec, pretrain_spec=pretrain_spec)
+    p.set_defaults(run=_teach, train_spec=train_spec, pretrain_spec=pretrain_spec, resumable=True)
 
 
 def _teach(args: argparse.Namespace) -> int:
@@ -264,7 +266,7 @@ def _add_expert(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="expert directory (checkpoints, logs, expert.zip)")
     spec = _expert_arguments()
     spec.add_to(p)
-    p.set_defaults(run=_expert, expert_spec=spec)
+    p.set_defaults(run=_expert, expert_spec=spec, resumable=True)
 
 
 def _expert(args: argparse.Namespace) -> int:
@@ -315,7 +317,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None, help="an existing Ray cluster to submit to (default: start Ray here)")
     spec = DataclassArguments(BenchSettings, exclude=("pretrain.preset", "pretrain.seed"))
     spec.add_to(p)
-    p.set_defaults(run=_bench, bench_spec=spec)
+    p.set_defaults(run=_bench, bench_spec=spec, resumable=True)
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -453,7 +455,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"dgac: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("dgac: interrupted; run the same command again to resume", file=sys.stderr)
+        if getattr(args, "resumable", False):
+            print("dgac: interrupted; run the same command again to resume", file=sys.stderr)
+        else:
+            print("dgac: interrupted before it finished; run it again to start over", file=sys.stderr)
         return 130
 
 
