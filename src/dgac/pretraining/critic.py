@@ -84,6 +84,35 @@ def value_targets(policy: ActorCriticPolicy, batch: CriticBatch) -> torch.Tensor
     return torch.as_tensor(batch.returns_to_go) + torch.as_tensor(batch.bootstrap_discounts) * final_values
 
 
+def regression_steps(
+    loss: Callable[[torch.Tensor], torch.Tensor],
+    optimizer: torch.optim.Optimizer,
+    *,
+    n: int,
+    settings: CriticPretrainSettings,
+    generator: torch.Generator,
+) -> None:
+    """One critic round's updates: ``settings.iterations`` passes over ``n`` frames in minibatches.
+
+    Shared by the V critic here and the twin Q critic of the off-policy family.
+
+    Args:
+        loss: Minibatch loss for the frame indices it is given.
+        optimizer: Optimizer of the parameters that move.
+        n: Frames in the round's batch.
+        settings: Critic-phase settings (iterations, batch size; 0 = full batch).
+        generator: Source of the minibatch order.
+    """
+    size = settings.batch_size or n
+    for _ in range(settings.iterations):
+        order = torch.randperm(n, generator=generator) if size < n else torch.arange(n)
+        for start in range(0, n, size):
+            value = loss(order[start : start + size])
+            optimizer.zero_grad()
+            value.backward()
+            optimizer.step()
+
+
 def pretrain_critic(
     policy: ActorCriticPolicy,
     env: DemoCriticEnv,
@@ -117,17 +146,14 @@ def pretrain_critic(
         batch = sampler.sample(settings.steps_per_epoch)
         targets = value_targets(policy, batch)
         observations = torch.as_tensor(batch.observations)
-        n = observations.shape[0]
-        size = settings.batch_size or n
         before = _mse(policy, observations, targets)
-        for _ in range(settings.iterations):
-            order = torch.randperm(n, generator=generator) if size < n else torch.arange(n)
-            for start in range(0, n, size):
-                idx = order[start : start + size]
-                loss = torch.mean((policy.predict_values(observations[idx]).squeeze(-1) - targets[idx]) ** 2)
-                optimizer.zero_grad()
-                loss.backward()
-                optimizer.step()
+        regression_steps(
+            lambda idx: torch.mean((policy.predict_values(observations[idx]).squeeze(-1) - targets[idx]) ** 2),
+            optimizer,
+            n=observations.shape[0],
+            settings=settings,
+            generator=generator,
+        )
         losses.append((before, _mse(policy, observations, targets)))
         if on_epoch is not None:
             on_epoch(epoch, losses[-1][1])

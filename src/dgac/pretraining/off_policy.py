@@ -39,7 +39,7 @@ from dgac.data import Demonstrations
 from dgac.envs import SIMILARITIES, DemoCriticEnv
 from dgac.errors import DgacError
 from dgac.pretraining.actor import make_actor_env
-from dgac.pretraining.critic import CriticBatch, CriticFrameSampler
+from dgac.pretraining.critic import CriticBatch, CriticFrameSampler, regression_steps
 from dgac.pretraining.presets import OffPolicyHyperparams
 from dgac.pretraining.settings import ActorPretrainSettings, CriticPretrainSettings
 
@@ -155,19 +155,14 @@ def pretrain_q_critic(
         observations = torch.as_tensor(batch.observations)
         # The critics see actions scaled to [-1, 1], as SB3 stores them in its buffer.
         actions = torch.as_tensor(policy.scale_action(batch.actions).astype(np.float32))
-        n = observations.shape[0]
-        size = settings.batch_size or n
         before = _q_mse(critic, observations, actions, targets)
-        for _ in range(settings.iterations):
-            order = torch.randperm(n, generator=generator) if size < n else torch.arange(n)
-            for start in range(0, n, size):
-                idx = order[start : start + size]
-                qs = critic(observations[idx], actions[idx])
-                # Sum, not mean: each Q-net gets the gradient of its own regression.
-                loss = sum(torch.mean((q.squeeze(-1) - targets[idx]) ** 2) for q in qs)
-                optimizer.zero_grad()
-                loss.backward()  # type: ignore[union-attr]
-                optimizer.step()
+
+        def loss(idx: torch.Tensor) -> torch.Tensor:
+            qs = critic(observations[idx], actions[idx])
+            # Sum, not mean: each Q-net gets the gradient of its own regression.
+            return sum(torch.mean((q.squeeze(-1) - targets[idx]) ** 2) for q in qs)  # type: ignore[return-value]
+
+        regression_steps(loss, optimizer, n=observations.shape[0], settings=settings, generator=generator)
         losses.append((before, _q_mse(critic, observations, actions, targets)))
         if on_epoch is not None:
             on_epoch(epoch, losses[-1][1])
