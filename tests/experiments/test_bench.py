@@ -188,3 +188,18 @@ def test_grid_on_ray_end_to_end(tmp_path: Path, demos_root: Path) -> None:
     # The bc model's value net is the scratch model's (same seed): only the actor was cloned.
     again = run_bench(replace(settings), **kwargs)  # type: ignore[arg-type]
     assert len(again.skipped) == 3 and not again.completed
+
+
+def test_a_result_recorded_before_an_unset_setting_existed_is_the_same_run(tmp_path: Path, demos_root: Path) -> None:
+    (spec,) = plan(_settings(methods=("dgac",), demos_root=str(demos_root)), results_dir=tmp_path, runs_dir=tmp_path)
+    assert spec.config["pretrain"]["actor"]["learner"] is None
+    older = json.loads(json.dumps(spec.config))
+    del older["pretrain"]["actor"]["learner"]
+    bench.write_result(spec.result_path, {"schema": bench.RESULT_SCHEMA, "config": older})
+    assert bench.is_finished(spec)
+    # A setting that was given is part of the run.
+    given = replace(TINY_PRETRAIN, actor=replace(TINY_PRETRAIN.actor, learner="ppo"))
+    settings = _settings(methods=("dgac",), demos_root=str(demos_root), pretrain=given)
+    (ppo_learner,) = plan(settings, results_dir=tmp_path, runs_dir=tmp_path)
+    with pytest.raises(DgacError, match=r"pretrain.actor.learner=None \(now 'ppo'\)"):
+        bench.is_finished(ppo_learner)

@@ -2,12 +2,22 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
 
 from dgac.data import Demonstrations
-from dgac.pretraining import ActorPretrainSettings, get_preset, policy_kwargs_for
+from dgac.errors import DgacError
+from dgac.pretraining import (
+    ActorPretrainSettings,
+    CriticPretrainSettings,
+    PretrainSettings,
+    get_preset,
+    policy_kwargs_for,
+    pretrain,
+)
 from dgac.pretraining.actor import build_actor_model, make_actor_env
 
 
@@ -58,3 +68,30 @@ def test_actor_phase_uses_its_own_discount(tiny_demos: Demonstrations) -> None:
     model = build_actor_model(tiny_demos, ActorPretrainSettings(steps_per_epoch=8, n_envs=2), hp, kwargs, seed=0)
     assert model.gamma == 0.0 and model.n_steps == 4 and model.batch_size == 8
     assert model.gae_lambda == hp.gae_lambda and model.target_kl == hp.target_kl
+
+
+def test_on_policy_family_learns_its_actor_with_ppo_by_default(pendulum_demos: Demonstrations) -> None:
+    """A2C's and TRPO's pi' is PPO's (paper preset, same network) tensor for tensor; ``target`` runs them instead."""
+    small = dict(
+        actor=ActorPretrainSettings(epochs=1, steps_per_epoch=400, n_envs=2),
+        critic=CriticPretrainSettings(epochs=1, steps_per_epoch=400, iterations=2),
+        seed=5,
+    )
+    reference = pretrain(pendulum_demos, PretrainSettings(**small, algo="ppo")).actor.state_dict()
+    for algo in ("a2c", "trpo"):
+        nets = pretrain(pendulum_demos, PretrainSettings(**small, algo=algo))
+        assert nets.settings.actor.learner == "ppo"
+        actor = nets.actor.state_dict()
+        assert sorted(actor) == sorted(reference)
+        assert all(torch.equal(actor[k], reference[k]) for k in reference)
+        own_settings = {**small, "actor": replace(small["actor"], learner="target")}
+        own = pretrain(pendulum_demos, PretrainSettings(**own_settings, algo=algo))
+        assert own.settings.actor.learner == "target"
+        assert not torch.equal(own.actor.state_dict()["action_net.weight"], reference["action_net.weight"])
+
+
+def test_ppo_cannot_learn_an_off_policy_actor() -> None:
+    with pytest.raises(DgacError, match="actor.learner 'ppo' cannot pre-train sac's actor"):
+        PretrainSettings(algo="sac", actor=ActorPretrainSettings(learner="ppo"))
+    with pytest.raises(DgacError, match="actor.learner must be one of ppo, target"):
+        ActorPretrainSettings(learner="a2c")

@@ -115,7 +115,8 @@ class PolicyLikelihood(ActionSimilarity):
         with torch.no_grad():
             obs_tensor, _ = self._policy.obs_to_tensor(np.array(observation))
             distribution = self._policy.get_distribution(obs_tensor)
-            expert = torch.as_tensor(np.asarray(expert_action)[None], dtype=torch.float32, device=obs_tensor.device)
+            # A copy: the demonstrations' arrays are read-only, which torch warns about.
+            expert = torch.tensor(np.array(expert_action, dtype=np.float32)[None], device=obs_tensor.device)
             log_prob = distribution.log_prob(expert)
         return float(torch.exp(log_prob).item())
 

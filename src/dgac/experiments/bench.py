@@ -285,10 +285,21 @@ def is_finished(spec: RunSpec) -> bool:
 
 
 def _identity(config: dict[str, Any]) -> dict[str, Any]:
-    """What makes two configs the same run: all of it but where the dataset was read from (its digest counts)."""
-    if "demos" not in config:
-        return config
-    return {**config, "demos": {k: v for k, v in config["demos"].items() if k != "path"}}
+    """What makes two configs the same run: all of it but where the dataset was read from (its digest counts).
+
+    Settings left unset (None: resolved when the run starts) count as absent, so a
+    setting added to dgac later, unset by default, matches results recorded
+    before it existed.
+    """
+    if "demos" in config:
+        config = {**config, "demos": {k: v for k, v in config["demos"].items() if k != "path"}}
+    return _without_unset(config)
+
+
+def _without_unset(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _without_unset(v) for k, v in value.items() if v is not None}
+    return value
 
 
 def _diff(old: Any, new: Any, prefix: str = "") -> str:

@@ -10,7 +10,7 @@ is shared.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -36,6 +36,9 @@ from dgac.pretraining.presets import (
     get_preset,
 )
 from dgac.pretraining.settings import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings
+
+_NETWORK_KWARGS = ("features_extractor_class", "features_extractor_kwargs")
+"""``policy_kwargs`` of the target preset that shape the network beyond what :meth:`Hyperparams.policy_kwargs` gives."""
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -102,6 +105,8 @@ class Pretrainer:
     """How one algorithm family runs the actor phase and the critic phase."""
 
     family: ClassVar[str] = ""
+    default_learner: ClassVar[str] = "target"
+    """The actor-phase learner when the settings leave it unset (see ``ActorPretrainSettings.learner``)."""
 
     def build_actor_model(
         self,
@@ -138,6 +143,7 @@ class OnPolicyPretrainer(Pretrainer):
     """PPO, A2C, TRPO: the algorithm on E_pi, then V(s) regressed on returns-to-go."""
 
     family = ON_POLICY
+    default_learner = "ppo"
 
     def build_actor_model(
         self,
@@ -150,7 +156,32 @@ class OnPolicyPretrainer(Pretrainer):
         tensorboard_log: str | None,
     ) -> BaseAlgorithm:
         assert isinstance(hyperparams, OnPolicyHyperparams)
-        return build_actor_model(demos, settings, hyperparams, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
+        learner, learner_kwargs = self._learner(hyperparams, policy_kwargs, settings.learner)
+        return build_actor_model(demos, settings, learner, learner_kwargs, seed=seed, tensorboard_log=tensorboard_log)
+
+    @staticmethod
+    def _learner(
+        hyperparams: OnPolicyHyperparams, policy_kwargs: dict[str, Any], learner: str | None
+    ) -> tuple[OnPolicyHyperparams, dict[str, Any]]:
+        """The hyperparameters and policy kwargs of the algorithm that learns pi' in E_pi.
+
+        ``ppo`` (the default) for A2C and TRPO is the paper's PPO (Table A.1) on the
+        target preset's network: same layers, activation, initial log-std and
+        observation normaliser, so every actor tensor has the same name and shape
+        and the policy loads into the target model as it is. Only the optimiser
+        (and its value learning-rate split) differs, and it is not transferred.
+        """
+        if learner == "target" or hyperparams.algo == "ppo":
+            return hyperparams, policy_kwargs
+        ppo = replace(
+            get_preset("paper", "ppo"),
+            net_arch=hyperparams.net_arch,
+            activation=hyperparams.activation,
+            log_std_init=hyperparams.log_std_init,
+        )
+        kwargs = ppo.policy_kwargs()
+        kwargs.update({k: v for k, v in policy_kwargs.items() if k in _NETWORK_KWARGS})
+        return ppo, kwargs
 
     def train_actor(self, model: BaseAlgorithm, settings: ActorPretrainSettings, *, progress_bar: bool) -> None:
         assert isinstance(model, OnPolicyAlgorithm)
@@ -238,6 +269,9 @@ def pretrain(
     """
     hyperparams = get_preset(settings.preset, settings.algo)
     pretrainer = get_pretrainer(hyperparams.family)
+    if settings.actor.learner is None:
+        # Resolved here, so the returned settings name the learner that ran.
+        settings = replace(settings, actor=replace(settings.actor, learner=pretrainer.default_learner))
     policy_kwargs = policy_kwargs_for(demos, hyperparams, normalize_observations=settings.normalize_observations)
     actor_model = pretrainer.build_actor_model(
         demos,

@@ -5,7 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from dgac.errors import DgacError
-from dgac.pretraining.presets import default_preset, get_preset
+from dgac.pretraining.presets import OFF_POLICY, default_preset, get_preset
+
+
+LEARNERS = ("ppo", "target")
+"""Values of :attr:`ActorPretrainSettings.learner`."""
 
 
 def _positive(owner: str, name: str, value: float) -> None:
@@ -53,6 +57,15 @@ class ActorPretrainSettings:
     rewards, and imitates the expert several times faster (README, "Choices").
     The same holds for the off-policy Q' of SAC and TD3: with 0 it is the
     immediate reward, a plain regression."""
+    learner: str | None = None
+    """Algorithm that learns pi' in E_pi: ``ppo`` (the paper's, Algorithm 1 line 4) or ``target`` (the target itself).
+
+    None: ``ppo`` for the on-policy family and ``target`` for SAC and TD3. PPO,
+    A2C and TRPO share SB3's ActorCriticPolicy, so PPO's pi' (trained with the
+    ``paper`` preset on the target preset's network) loads into A2C and TRPO as
+    it is; their own actor phases imitated the Hopper-v5 expert far less closely
+    in the same 200,000 E_pi steps (README, "Algorithms"). SAC's and TD3's actors
+    are not PPO's, so only ``target`` applies to them."""
     off_policy_steps: int = 40_000
     """E_pi steps of the actor phase of SAC and TD3 (all copies together).
 
@@ -69,6 +82,8 @@ class ActorPretrainSettings:
     def __post_init__(self) -> None:
         for name in ("epochs", "steps_per_epoch", "sigma", "n_envs", "off_policy_steps", "off_policy_gradient_steps"):
             _positive("actor", name, getattr(self, name))
+        if self.learner not in LEARNERS + (None,):
+            raise DgacError(f"actor.learner must be one of {', '.join(LEARNERS)} (or unset), got {self.learner!r}")
         if not 0.0 <= self.gamma <= 1.0:
             raise DgacError(f"actor.gamma must be in [0, 1], got {self.gamma}")
         if self.steps_per_epoch % self.n_envs:
@@ -135,4 +150,9 @@ class PretrainSettings:
         if self.preset is None:
             # Resolved here, so the settings always name the preset they ran with.
             object.__setattr__(self, "preset", default_preset(self.algo))
-        get_preset(self.preset, self.algo)
+        hyperparams = get_preset(self.preset, self.algo)
+        if self.actor.learner == "ppo" and hyperparams.family == OFF_POLICY:
+            raise DgacError(
+                f"actor.learner 'ppo' cannot pre-train {self.algo}'s actor (it is not an SB3 ActorCriticPolicy); "
+                "leave it unset or use 'target'"
+            )
