@@ -63,3 +63,30 @@ def test_off_policy_presets_are_sb3s_defaults() -> None:
     assert sac.policy_kwargs() == {"net_arch": {"pi": [256, 256], "qf": [256, 256]}, "activation_fn": torch.nn.ReLU}
     assert (sac.learning_rate, sac.batch_size, sac.tau, sac.ent_coef) == (3e-4, 256, 0.005, "auto")
     assert (td3.learning_rate, td3.policy_delay, td3.action_noise) == (1e-3, 2, 0.1)
+
+
+def test_a_preset_name_can_change_fields_after_a_colon() -> None:
+    sac = get_preset("sb3:ent_coef=auto_0.1, learning_starts=1000,net_arch=128x64", "sac")
+    assert (sac.ent_coef, sac.learning_starts, sac.net_arch) == ("auto_0.1", 1000, (128, 64))
+    assert sac.model_kwargs()["ent_coef"] == "auto_0.1" and sac.tau == get_preset("sb3", "sac").tau
+    a2c = get_preset("paper:n_steps=8,value_learning_rate=none,normalize_advantage=true", "a2c")
+    assert (a2c.n_steps, a2c.value_learning_rate, a2c.normalize_advantage) == (8, None, True)
+    assert a2c.gae_lambda == 0.97  # the rest stays the paper preset's
+    # The settings keep the whole name, so a changed preset is recorded as such.
+    assert PretrainSettings(algo="sac", preset="sb3:tau=0.01").preset == "sb3:tau=0.01"
+
+
+@pytest.mark.parametrize(
+    ("name", "message"),
+    [
+        ("sb3:foo=1", r"^preset 'sb3:foo=1': sac has no hyperparameter 'foo'; choose from activation, batch_size, "),
+        ("sb3:gamma", r"^preset 'sb3:gamma': write each change as field=value, got 'gamma'$"),
+        ("sb3:learning_starts=1.5", r"^preset 'sb3:learning_starts=1.5': learning_starts must be int, got '1.5'$"),
+        ("sb3:net_arch=big", r"^preset 'sb3:net_arch=big': net_arch must be sizes such as 256x256, got 'big'$"),
+        ("sb3:gamma=2", r"^gamma must be in \[0, 1\], got 2.0$"),
+        ("paper:tau=0.1", r"^preset 'paper' does not apply to sac; choose one of sb3$"),
+    ],
+)
+def test_bad_preset_changes_are_one_line_errors(name: str, message: str) -> None:
+    with pytest.raises(DgacError, match=message):
+        get_preset(name, "sac")

@@ -315,7 +315,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
     p.add_argument("--cpus-per-run", type=int, default=1, help="CPUs (and torch threads) per run (default: %(default)s)")
     p.add_argument("--address", default=None, help="an existing Ray cluster to submit to (default: start Ray here)")
-    spec = DataclassArguments(BenchSettings, exclude=("pretrain.preset", "pretrain.seed"))
+    spec = DataclassArguments(BenchSettings, exclude=("pretrain.algo", "pretrain.preset", "pretrain.seed"))
     spec.add_to(p)
     p.set_defaults(run=_bench, bench_spec=spec, resumable=True)
 

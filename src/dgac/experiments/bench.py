@@ -85,14 +85,14 @@ class BenchSettings:
     """Evaluate deterministically on a separate env every this many steps."""
     eval_episodes: int = 5
     """Episodes per evaluation."""
-    preset: str = "paper"
-    """Hyperparameter preset of every run (Table A.1)."""
+    preset: str | None = None
+    """Hyperparameter preset of every run; None: each algorithm's default (``paper``, Table A.1, for ppo, a2c, trpo)."""
     actor_epochs: tuple[int, ...] | None = None
     """K_pi values of the dgac runs (the Table 4 ablation: 20 50 100 200 500); none: pretrain.actor.epochs."""
     demos_root: str = "data/demos"
     """Demonstrations of ENV are read from DEMOS_ROOT/ENV/dataset."""
     pretrain: PretrainSettings = field(default_factory=PretrainSettings)
-    """Pre-training of the dgac runs (preset and seed come from the run)."""
+    """Pre-training of the dgac runs (algorithm, preset and seed come from the run)."""
     bc: BCSettings = field(default_factory=BCSettings)
     """Behaviour cloning of the bc runs."""
 
@@ -236,7 +236,11 @@ def _spec(
     if method == "dgac":
         assert k_pi is not None
         pretrain = replace(
-            settings.pretrain, preset=settings.preset, seed=seed, actor=replace(settings.pretrain.actor, epochs=k_pi)
+            settings.pretrain,
+            algo=algo,
+            preset=settings.preset,
+            seed=seed,
+            actor=replace(settings.pretrain.actor, epochs=k_pi),
         )
         config["pretrain"] = asdict(pretrain)
     if method == "bc":

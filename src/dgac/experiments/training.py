@@ -63,7 +63,7 @@ class TrainSettings:
     """Hyperparameter preset: ``paper`` (Table A.1; ppo, a2c, trpo) or ``sb3`` (SB3's defaults).
 
     None means the algorithm's default: ``paper`` for ppo, a2c and trpo, ``sb3`` for
-    sac and td3."""
+    sac and td3. Fields change after a colon, e.g. ``sb3:ent_coef=auto_0.1,learning_starts=1000``."""
     eval_every: int = 10_000
     """Evaluate (deterministically, on a separate env) every this many steps."""
     eval_episodes: int = 5

@@ -30,6 +30,8 @@ to the user, is the TD3 paper's.
 
 from __future__ import annotations
 
+import dataclasses
+import typing
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
@@ -536,19 +538,65 @@ def default_preset(algo: str) -> str:
 
 
 def get_preset(name: str | None, algo: str = "ppo") -> Hyperparams:
-    """Return ``algo``'s preset ``name`` (its default if ``None``) or raise a one-line error."""
+    """Return ``algo``'s preset ``name`` (its default if ``None``) or raise a one-line error.
+
+    ``name`` may change fields of the preset after a colon, e.g.
+    ``sb3:ent_coef=auto_0.1,learning_starts=1000`` or ``paper:n_steps=8,net_arch=128x128``
+    (tuples are written with ``x``, ``none`` clears an optional field). The whole
+    string is the preset's name wherever it is recorded (run.json, bench results),
+    so a changed preset is a different run.
+    """
     presets = _presets_of(algo)
     if name is None:
         name = default_preset(algo)
+    base, _, changes = name.partition(":")
     try:
-        return presets[name]
+        preset = presets[base]
     except KeyError:
         known = {n for p in ALGORITHM_PRESETS.values() for n in p}
-        if name in known:
+        if base in known:
             raise DgacError(
-                f"preset {name!r} does not apply to {algo}; choose one of {', '.join(presets)}"
+                f"preset {base!r} does not apply to {algo}; choose one of {', '.join(presets)}"
             ) from None
-        raise DgacError(f"unknown preset {name!r}; choose one of {', '.join(presets)}") from None
+        raise DgacError(f"unknown preset {base!r}; choose one of {', '.join(presets)}") from None
+    if not changes:
+        return preset
+    return replace(preset, **_parse_changes(type(preset), changes, name))
+
+
+def _parse_changes(cls: type[Hyperparams], changes: str, name: str) -> dict[str, Any]:
+    """``field=value,...`` as typed keyword arguments of ``cls``."""
+    hints = typing.get_type_hints(cls)
+    fields = sorted(f.name for f in dataclasses.fields(cls))
+    parsed: dict[str, Any] = {}
+    for item in changes.split(","):
+        key, eq, text = (part.strip() for part in item.partition("="))
+        if not eq or not key or not text:
+            raise DgacError(f"preset {name!r}: write each change as field=value, got {item!r}")
+        if key not in fields:
+            raise DgacError(f"preset {name!r}: {cls.algo} has no hyperparameter {key!r}; choose from {', '.join(fields)}")
+        parsed[key] = _parse_value(hints[key], text, f"preset {name!r}: {key}")
+    return parsed
+
+
+def _parse_value(annotation: Any, text: str, what: str) -> Any:
+    args = [a for a in typing.get_args(annotation) if a is not type(None)]
+    if type(None) in typing.get_args(annotation):
+        if text.lower() == "none":
+            return None
+        annotation = args[0]
+    origin = typing.get_origin(annotation)
+    try:
+        if origin is tuple:
+            return tuple(int(part) for part in text.split("x"))
+        if annotation is bool:
+            if text.lower() not in ("true", "false"):
+                raise ValueError
+            return text.lower() == "true"
+        return annotation(text)
+    except ValueError:
+        expected = "sizes such as 256x256" if origin is tuple else getattr(annotation, "__name__", str(annotation))
+        raise DgacError(f"{what} must be {expected}, got {text!r}") from None
 
 
 def _presets_of(algo: str) -> dict[str, Hyperparams]:

@@ -140,7 +140,8 @@ class PretrainSettings:
     """Hyperparameters: ``paper`` (Table A.1, on-policy algorithms) or ``sb3`` (SB3's defaults).
 
     None means the algorithm's default: ``paper`` for ppo, a2c and trpo, ``sb3`` for
-    sac and td3 (the paper has no preset for them)."""
+    sac and td3 (the paper has no preset for them). Fields change after a colon, e.g.
+    ``sb3:ent_coef=auto_0.1`` (see :func:`dgac.pretraining.get_preset`)."""
     normalize_observations: bool = False
     """Normalise observations with the demonstrations' mean and std (kept fixed in fine-tuning)."""
     seed: int = 0
