@@ -18,21 +18,18 @@ seeds already there are kept, not recomputed), the table to ``REPORT.md``.
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import itertools
 import sys
-import time
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import torch
 
 from dgac.data import load_demonstrations
-from dgac.experiments.evaluation import evaluate
 from dgac.pretraining import ActorPretrainSettings, get_preset, policy_kwargs_for
 from dgac.pretraining.actor import build_actor_model
+from imitation import imitation_curve, read_rows, write_rows
 
 # name -> (algorithm, rollout steps per copy of E_pi, preset fields replaced)
 VARIANTS: dict[str, tuple[str, int, dict[str, float]]] = {
@@ -52,24 +49,11 @@ def run(demos, env_id: str, variant: str, seed: int, epochs: int, every: int) ->
     hp = dataclasses.replace(get_preset("paper", algo), n_steps=per_env, **changes)
     settings = ActorPretrainSettings(epochs=epochs)
     model = build_actor_model(demos, settings, hp, policy_kwargs_for(demos, hp, normalize_observations=False), seed=seed)
-    obs = torch.as_tensor(demos.all_observations(), dtype=torch.float32)
-    act = torch.as_tensor(demos.all_actions(), dtype=torch.float32)
-    low, high = torch.as_tensor(demos.action_space.low), torch.as_tensor(demos.action_space.high)
-    env = gym.make(env_id)
-    rows, started = [], time.perf_counter()
-    for done in range(every, epochs + 1, every):
-        model.learn(every * settings.steps_per_epoch, reset_num_timesteps=False)
-        with torch.no_grad():
-            dist = model.policy.get_distribution(obs).distribution
-            mse = float(((torch.clamp(dist.mean, low, high) - act) ** 2).mean())
-            std = float(dist.stddev.mean())
-        ret = evaluate(model, env, episodes=3, seed=1_000_000 + seed).mean
-        updates = done * settings.steps_per_epoch // (per_env * settings.n_envs)
-        rows.append(dict(variant=variant, seed=seed, epoch=done, updates=updates, action_mse=mse, policy_std=std,
-                         **{"return": ret}, seconds=time.perf_counter() - started))
-        print(rows[-1], flush=True)
-    env.close()
-    return rows
+    rows = imitation_curve(model, demos, env_id, seed=seed, epochs=epochs, every=every,
+                           steps_per_epoch=settings.steps_per_epoch)
+    per_update = per_env * settings.n_envs
+    return [{"variant": variant, "seed": seed, "updates": r["epoch"] * settings.steps_per_epoch // per_update, **r}
+            for r in rows]
 
 
 def main() -> None:
@@ -86,21 +70,13 @@ def main() -> None:
     out = Path(args.out or f"benchmarks/results/actor-learners-{args.env}")
     out.mkdir(parents=True, exist_ok=True)
     raw = out / "results.csv"
-    rows: list[dict] = []
-    if raw.exists():
-        with raw.open() as handle:
-            rows = [{k: (v if k == "variant" else float(v)) for k, v in r.items()} for r in csv.DictReader(handle)]
+    rows = read_rows(raw, text_fields=("variant",))
     demos = load_demonstrations(args.demos)
     for variant, seed in itertools.product(args.variants, args.seeds):
         if any(r["variant"] == variant and r["seed"] == seed for r in rows):
             continue
         rows += run(demos, args.env, variant, seed, args.epochs, args.every)
-        tmp = raw.with_suffix(".tmp")
-        with tmp.open("w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=FIELDS, lineterminator="\n")
-            writer.writeheader()
-            writer.writerows(rows)
-        tmp.replace(raw)
+        write_rows(raw, rows, FIELDS)
     last = max(int(r["epoch"]) for r in rows)
     lines = [
         f"# On-policy actor phase on {args.env}: PPO against A2C and TRPO as E_pi learners",

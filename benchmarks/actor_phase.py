@@ -15,21 +15,17 @@ recomputed), the table to ``REPORT.md``.
 from __future__ import annotations
 
 import argparse
-import csv
-import dataclasses
 import itertools
 import sys
-import time
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import torch
 
 from dgac.data import load_demonstrations
-from dgac.experiments.evaluation import evaluate
 from dgac.pretraining import ActorPretrainSettings, get_preset, policy_kwargs_for
 from dgac.pretraining.actor import build_actor_model
+from imitation import imitation_curve, read_rows, write_rows
 
 FIELDS = ("gamma", "sigma", "seed", "epoch", "action_mse", "policy_std", "return", "seconds")
 
@@ -38,22 +34,9 @@ def run(demos, env_id: str, gamma: float, sigma: float, seed: int, epochs: int, 
     hp = get_preset("paper")
     settings = ActorPretrainSettings(epochs=epochs, sigma=sigma, gamma=gamma)
     model = build_actor_model(demos, settings, hp, policy_kwargs_for(demos, hp, normalize_observations=False), seed=seed)
-    obs = torch.as_tensor(demos.all_observations(), dtype=torch.float32)
-    act = torch.as_tensor(demos.all_actions(), dtype=torch.float32)
-    low = torch.as_tensor(demos.action_space.low)
-    high = torch.as_tensor(demos.action_space.high)
-    env = gym.make(env_id)
-    rows, started = [], time.perf_counter()
-    for done in range(every, epochs + 1, every):
-        model.learn(every * settings.steps_per_epoch, reset_num_timesteps=False)
-        with torch.no_grad():
-            dist = model.policy.get_distribution(obs).distribution
-            mse = float(((torch.clamp(dist.mean, low, high) - act) ** 2).mean())
-            std = float(dist.stddev.mean())
-        ret = evaluate(model, env, episodes=3, seed=1_000_000 + seed).mean
-        rows.append(dict(gamma=gamma, sigma=sigma, seed=seed, epoch=done, action_mse=mse, policy_std=std,
-                         **{"return": ret}, seconds=time.perf_counter() - started))
-    return rows
+    rows = imitation_curve(model, demos, env_id, seed=seed, epochs=epochs, every=every,
+                           steps_per_epoch=settings.steps_per_epoch)
+    return [{"gamma": gamma, "sigma": sigma, "seed": seed, **row} for row in rows]
 
 
 def main() -> None:
@@ -71,21 +54,13 @@ def main() -> None:
     out = Path(args.out or f"benchmarks/results/actor-phase-{args.env}")
     out.mkdir(parents=True, exist_ok=True)
     raw = out / "results.csv"
-    rows = []
-    if raw.exists():
-        with raw.open() as handle:
-            rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(handle)]
+    rows = read_rows(raw)
     demos = load_demonstrations(args.demos)
     for gamma, sigma, seed in itertools.product(args.gammas, args.sigmas, args.seeds):
         if any(r["gamma"] == gamma and r["sigma"] == sigma and r["seed"] == seed for r in rows):
             continue
         rows += run(demos, args.env, gamma, sigma, seed, args.epochs, args.every)
-        tmp = raw.with_suffix(".tmp")
-        with tmp.open("w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=FIELDS, lineterminator="\n")
-            writer.writeheader()
-            writer.writerows(rows)
-        tmp.replace(raw)
+        write_rows(raw, rows, FIELDS)
     lines = [
         f"# Actor phase on {args.env}: imitation by E_pi discount and kernel width",
         "",

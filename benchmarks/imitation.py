@@ -1,0 +1,65 @@
+"""Shared by the actor-phase benchmarks: how closely a policy in training imitates the expert, and CSV I/O.
+
+Imported by ``actor_phase.py`` and ``actor_learners.py`` (run from the repository
+root, so this folder is on ``sys.path``).
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+import gymnasium as gym
+import torch
+
+from dgac.data import Demonstrations
+from dgac.experiments.evaluation import evaluate
+
+
+def imitation_curve(model, demos: Demonstrations, env_id: str, *, seed: int, epochs: int, every: int,
+                    steps_per_epoch: int) -> list[dict]:
+    """Train ``model`` for ``epochs`` epochs; every ``every`` epochs record one row of imitation figures.
+
+    Each row: ``epoch``, ``action_mse`` (the policy's clipped mean action against the
+    expert's on every demonstration state), ``policy_std`` (mean over states and
+    dimensions), ``return`` (deterministic, 3 episodes of ``env_id``) and
+    ``seconds`` since the start.
+    """
+    obs = torch.as_tensor(demos.all_observations(), dtype=torch.float32)
+    act = torch.as_tensor(demos.all_actions(), dtype=torch.float32)
+    low, high = torch.as_tensor(demos.action_space.low), torch.as_tensor(demos.action_space.high)
+    env = gym.make(env_id)
+    rows, started = [], time.perf_counter()
+    for done in range(every, epochs + 1, every):
+        model.learn(every * steps_per_epoch, reset_num_timesteps=False)
+        with torch.no_grad():
+            dist = model.policy.get_distribution(obs).distribution
+            mse = float(((torch.clamp(dist.mean, low, high) - act) ** 2).mean())
+            std = float(dist.stddev.mean())
+        ret = evaluate(model, env, episodes=3, seed=1_000_000 + seed).mean
+        rows.append({"epoch": done, "action_mse": mse, "policy_std": std, "return": ret,
+                     "seconds": time.perf_counter() - started})
+        print(rows[-1], flush=True)
+    env.close()
+    return rows
+
+
+def read_rows(path: Path, text_fields: Iterable[str] = ()) -> list[dict]:
+    """Rows of a results CSV (numbers as floats but for ``text_fields``); none if it does not exist."""
+    if not path.exists():
+        return []
+    text = set(text_fields)
+    with path.open() as handle:
+        return [{k: (v if k in text else float(v)) for k, v in r.items()} for r in csv.DictReader(handle)]
+
+
+def write_rows(path: Path, rows: list[dict], fields: Iterable[str]) -> None:
+    """Write a results CSV atomically (temp file, then rename)."""
+    tmp = path.with_suffix(".tmp")
+    with tmp.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(fields), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(path)
