@@ -32,7 +32,8 @@ FIELDS = ("gamma", "sigma", "seed", "epoch", "action_mse", "policy_std", "return
 
 def run(demos, env_id: str, gamma: float, sigma: float, seed: int, epochs: int, every: int) -> list[dict]:
     hp = get_preset("paper")
-    settings = ActorPretrainSettings(epochs=epochs, sigma=sigma, gamma=gamma)
+    # Table A.1's KL bound, as when these rows were measured (dgac's default is 0.05 since).
+    settings = ActorPretrainSettings(epochs=epochs, sigma=sigma, gamma=gamma, target_kl=None)
     model = build_actor_model(demos, settings, hp, policy_kwargs_for(demos, hp, normalize_observations=False), seed=seed)
     rows = imitation_curve(model, demos, env_id, seed=seed, epochs=epochs, every=every,
                            steps_per_epoch=settings.steps_per_epoch)

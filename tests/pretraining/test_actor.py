@@ -67,7 +67,7 @@ def test_actor_phase_uses_its_own_discount(tiny_demos: Demonstrations) -> None:
     kwargs = policy_kwargs_for(tiny_demos, hp, normalize_observations=False)
     model = build_actor_model(tiny_demos, ActorPretrainSettings(steps_per_epoch=8, n_envs=2), hp, kwargs, seed=0)
     assert model.gamma == 0.0 and model.n_steps == 4 and model.batch_size == 8
-    assert model.gae_lambda == hp.gae_lambda and model.target_kl == hp.target_kl
+    assert model.gae_lambda == hp.gae_lambda and model.target_kl == ActorPretrainSettings().target_kl
 
 
 def test_on_policy_family_learns_its_actor_with_ppo_by_default(pendulum_demos: Demonstrations) -> None:
@@ -95,3 +95,21 @@ def test_ppo_cannot_learn_an_off_policy_actor() -> None:
         PretrainSettings(algo="sac", actor=ActorPretrainSettings(learner="ppo"))
     with pytest.raises(DgacError, match="actor.learner must be one of ppo, target"):
         ActorPretrainSettings(learner="a2c")
+
+
+def test_actor_phase_kl_bound_is_its_own(pendulum_demos: Demonstrations) -> None:
+    """PPO and TRPO in E_pi get ``actor.target_kl`` (None: the preset's); A2C has no KL bound."""
+    def actor_kl(algo: str, **changes: object) -> float | None:
+        settings = ActorPretrainSettings(epochs=1, steps_per_epoch=400, n_envs=2, **changes)
+        hp = get_preset("paper", algo)
+        model = build_actor_model(pendulum_demos, settings, hp, policy_kwargs_for(pendulum_demos, hp,
+                                  normalize_observations=False), seed=0)
+        return getattr(model, "target_kl", "none")
+
+    assert ActorPretrainSettings().target_kl == 0.05
+    assert actor_kl("ppo") == 0.05 and actor_kl("trpo") == 0.05
+    assert actor_kl("ppo", target_kl=None) == get_preset("paper", "ppo").target_kl == 0.01
+    assert actor_kl("ppo", target_kl=0.2) == 0.2
+    assert actor_kl("a2c") == "none"
+    with pytest.raises(DgacError, match=r"actor.target_kl must be positive \(or none for the preset's\), got 0"):
+        ActorPretrainSettings(target_kl=0)

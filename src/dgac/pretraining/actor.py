@@ -48,7 +48,8 @@ def build_actor_model(
         settings: Actor-phase settings.
         hyperparams: On-policy preset; its rollout is cut to the epoch length where
             it is longer (so PPO and TRPO update once per epoch, A2C every
-            ``n_steps``) and its discount replaced by ``settings.gamma``.
+            ``n_steps``), its discount replaced by ``settings.gamma`` and its KL
+            bound by ``settings.target_kl`` (where it has one and that is set).
         policy_kwargs: SB3 policy keyword arguments (shared with the target model so
             the weights transfer one to one).
         seed: Seed of the model and of E_pi.
@@ -56,6 +57,9 @@ def build_actor_model(
     """
     per_env = min(hyperparams.n_steps, settings.steps_per_epoch // settings.n_envs)
     hp = replace(hyperparams.with_rollout(per_env, n_envs=settings.n_envs), gamma=settings.gamma)
+    if settings.target_kl is not None and hasattr(hp, "target_kl"):
+        # PPO's and TRPO's KL bound (A2C has none); the target model keeps the preset's.
+        hp = replace(hp, target_kl=settings.target_kl)
     env = DummyVecEnv([lambda: Monitor(make_actor_env(demos, settings))] * settings.n_envs)
     model = hp.build_model(env, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
     assert isinstance(model, OnPolicyAlgorithm)

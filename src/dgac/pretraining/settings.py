@@ -57,6 +57,14 @@ class ActorPretrainSettings:
     rewards, and imitates the expert several times faster (README, "Choices").
     The same holds for the off-policy Q' of SAC and TD3: with 0 it is the
     immediate reward, a plain regression."""
+    target_kl: float | None = 0.05
+    """KL bound of the learner's policy updates in E_pi (PPO's early stop, TRPO's trust region); None: the preset's.
+
+    0.05, not Table A.1's 0.01 (kept for fine-tuning): E_pi is an imitation problem
+    whose policy std shrinks as it imitates, and a KL bound of 0.01 lets the mean
+    move less and less per update. On Hopper-v5 (3 seeds, 50 epochs) 0.05 imitated
+    the expert more closely (action MSE 0.019 against 0.032) and every seed's
+    pre-trained policy hopped (2858 ± 391 against 1334 ± 1330; README, "Choices")."""
     learner: str | None = None
     """Algorithm that learns pi' in E_pi: ``ppo`` (the paper's, Algorithm 1 line 4) or ``target`` (the target itself).
 
@@ -82,6 +90,8 @@ class ActorPretrainSettings:
     def __post_init__(self) -> None:
         for name in ("epochs", "steps_per_epoch", "sigma", "n_envs", "off_policy_steps", "off_policy_gradient_steps"):
             _positive("actor", name, getattr(self, name))
+        if self.target_kl is not None and not self.target_kl > 0:
+            raise DgacError(f"actor.target_kl must be positive (or none for the preset's), got {self.target_kl}")
         if self.learner not in LEARNERS + (None,):
             raise DgacError(f"actor.learner must be one of {', '.join(LEARNERS)} (or unset), got {self.learner!r}")
         if not 0.0 <= self.gamma <= 1.0:
