@@ -115,6 +115,10 @@ def test_report_tables_are_exact_and_rerun_byte_identical(results: Path, tmp_pat
     # Normalised final return of dgac: (100 - 0) / (200 - 0) on both seeds.
     assert "| normalised final return | dgac | 0.500 | [0.500, 0.500] |" in text
     assert "Per algorithm" not in text
+    # Summary: mean curves PPO [0, 10, 50, 100], bc [0, 0, 40, 90], dgac [60, 80, 90, 100].
+    assert "| Hopper-v5 | 2/2/2 | 40.0 / 32.5 / 82.5 | 100.0 / 90.0 / 100.0 | 30 / 30 / 10 |" in text
+    assert text.index("## Summary") < text.index("## Figures 3-4")
+    assert "| Ant-v5 | " not in text.split("## Summary")[1].split("## Figures")[0]
 
 
 def test_per_algorithm_section_appears_with_other_algorithms(results: Path, tmp_path: Path) -> None:

@@ -270,6 +270,43 @@ def _steps_at(grid: _Grid, env_id: str, method: str, level: float, *, algo: str 
     return ("not reached" if reached is None else ""), reached
 
 
+def _summary(grid: _Grid) -> list[str]:
+    """One row per task with runs: where dgac (and bc) help against PPO, and by how much."""
+    lines = [
+        "## Summary",
+        "",
+        ("Per task with runs (PPO as the target algorithm): the mean of each method's mean learning curve over "
+        "the budget (its area divided by the budget, a measure of sample efficiency), the final return, and "
+        "the env steps each mean curve needs to first reach 80 % of the maximum of PPO's (0: the pre-trained "
+        "policy starts above it)."),
+        "",
+    ]
+    rows = []
+    for env_id in grid.envs:
+        groups = {m: grid.group(env_id, m) for m in METHODS}
+        if not groups["scratch"] or not (groups["dgac"] or groups["bc"]):
+            continue
+        area, final, reach = [], [], []
+        for method in METHODS:
+            runs = groups[method]
+            if not runs:
+                for cells in (area, final, reach):
+                    cells.append(NOT_RUN)
+                continue
+            _, curve, _ = mean_curve(runs)
+            area.append(f"{curve.mean():.1f}")
+            final.append(f"{np.mean([r.returns[-1] for r in runs]):.1f}")
+            why, steps = _steps_at(grid, env_id, method, 0.8)
+            reach.append(why or f"{steps:,}")
+        counts = "/".join(str(len(groups[m])) for m in METHODS)
+        rows.append([env_id, counts, " / ".join(area), " / ".join(final), " / ".join(reach)])
+    header = ["task", "runs (PPO/bc/dgac)", "curve mean: PPO / bc / dgac", "final: PPO / bc / dgac",
+              "steps to 80 %: PPO / bc / dgac"]
+    if not rows:
+        return [*lines, f"{NOT_RUN}: no task has PPO and pre-trained runs.", ""]
+    return [*lines, *_table(header, rows)]
+
+
 def _table1(grid: _Grid) -> list[str]:
     lines = [
         "## Table 1: steps to reach x % of PPO's maximum, as a ratio to PPO's",
@@ -668,6 +705,7 @@ def build_report(
         "(Table 4: 5), PPO trained for far longer; they are context, not the same experiment."),
         "",
     ]
+    lines += _summary(grid)
     written: list[Path] = []
     curves = figures / "learning_curves.png"
     if _plot_curves(grid, curves):
