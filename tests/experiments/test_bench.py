@@ -203,3 +203,17 @@ def test_a_result_recorded_before_an_unset_setting_existed_is_the_same_run(tmp_p
     (ppo_learner,) = plan(settings, results_dir=tmp_path, runs_dir=tmp_path)
     with pytest.raises(DgacError, match=r"pretrain.actor.learner=None \(now 'ppo'\)"):
         bench.is_finished(ppo_learner)
+
+
+def test_a_grid_mixes_algorithms_each_with_its_default_preset(tmp_path: Path, demos_root: Path) -> None:
+    pretrain = replace(TINY_PRETRAIN, actor=replace(TINY_PRETRAIN.actor, off_policy_steps=64, off_policy_gradient_steps=1))
+    settings = _settings(algos=("ppo", "sac"), methods=("scratch", "dgac"), preset=None, steps=200, eval_every=100,
+                         demos_root=str(demos_root), pretrain=pretrain)
+    specs = {s.name: s for s in plan(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")}
+    assert sorted(specs) == ["ppo-dgac-ep1-seed0", "ppo-scratch-seed0", "sac-dgac-ep1-seed0", "sac-scratch-seed0"]
+    assert specs["ppo-scratch-seed0"].config["train"]["preset"] == "paper"
+    sac = specs["sac-dgac-ep1-seed0"].config
+    assert (sac["train"]["preset"], sac["pretrain"]["algo"], sac["pretrain"]["preset"]) == ("sb3", "sac", "sb3")
+    result = run_one(specs["sac-dgac-ep1-seed0"])
+    assert result["config"]["algo"] == "sac" and result["env_steps"] == 200
+    assert result["eval"]["timesteps"] == [0, 100, 200]
