@@ -22,15 +22,12 @@ import dataclasses
 import itertools
 import shlex
 import sys
-from pathlib import Path
 
 import numpy as np
-import torch
 
-from dgac.data import load_demonstrations
 from dgac.pretraining import ActorPretrainSettings, get_preset, policy_kwargs_for
 from dgac.pretraining.actor import build_actor_model
-from imitation import imitation_curve, read_rows, write_rows
+from imitation import imitation_curve, start, write_rows
 
 # name -> (algorithm, rollout steps per copy of E_pi, preset fields replaced)
 VARIANTS: dict[str, tuple[str, int, dict[str, float]]] = {
@@ -70,12 +67,7 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=10)
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
-    torch.set_num_threads(1)
-    out = Path(args.out or f"benchmarks/results/actor-learners-{args.env}")
-    out.mkdir(parents=True, exist_ok=True)
-    raw = out / "results.csv"
-    rows = read_rows(raw, text_fields=("variant",))
-    demos = load_demonstrations(args.demos)
+    out, raw, rows, demos = start(args, "actor-learners", text_fields=("variant",))
     todo = [(v, s) for v, s in itertools.product(args.variants, args.seeds)
             if not any(r["variant"] == v and r["seed"] == s for r in rows)]
     # Rows accumulate over invocations, so the report lists every command that added some.

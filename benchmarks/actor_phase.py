@@ -17,15 +17,12 @@ from __future__ import annotations
 import argparse
 import itertools
 import sys
-from pathlib import Path
 
 import numpy as np
-import torch
 
-from dgac.data import load_demonstrations
 from dgac.pretraining import ActorPretrainSettings, get_preset, policy_kwargs_for
 from dgac.pretraining.actor import build_actor_model
-from imitation import imitation_curve, read_rows, write_rows
+from imitation import imitation_curve, start, write_rows
 
 FIELDS = ("gamma", "sigma", "seed", "epoch", "action_mse", "policy_std", "return", "seconds")
 
@@ -51,12 +48,7 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=5)
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
-    torch.set_num_threads(1)
-    out = Path(args.out or f"benchmarks/results/actor-phase-{args.env}")
-    out.mkdir(parents=True, exist_ok=True)
-    raw = out / "results.csv"
-    rows = read_rows(raw)
-    demos = load_demonstrations(args.demos)
+    out, raw, rows, demos = start(args, "actor-phase")
     for gamma, sigma, seed in itertools.product(args.gammas, args.sigmas, args.seeds):
         if any(r["gamma"] == gamma and r["sigma"] == sigma and r["seed"] == seed for r in rows):
             continue

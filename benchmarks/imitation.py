@@ -14,7 +14,7 @@ from pathlib import Path
 import gymnasium as gym
 import torch
 
-from dgac.data import Demonstrations
+from dgac.data import Demonstrations, load_demonstrations
 from dgac.experiments.evaluation import evaluate
 
 
@@ -44,6 +44,15 @@ def imitation_curve(model, demos: Demonstrations, env_id: str, *, seed: int, epo
         print(rows[-1], flush=True)
     env.close()
     return rows
+
+
+def start(args, name: str, text_fields: Iterable[str] = ()) -> tuple[Path, Path, list[dict], Demonstrations]:
+    """One thread; the output folder (``--out`` or benchmarks/results/NAME-ENV), its results CSV, its rows, the demos."""
+    torch.set_num_threads(1)
+    out = Path(args.out or f"benchmarks/results/{name}-{args.env}")
+    out.mkdir(parents=True, exist_ok=True)
+    raw = out / "results.csv"
+    return out, raw, read_rows(raw, text_fields), load_demonstrations(args.demos)
 
 
 def read_rows(path: Path, text_fields: Iterable[str] = ()) -> list[dict]:
