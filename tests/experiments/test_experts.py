@@ -59,12 +59,13 @@ def test_package_writes_manifest_with_hashes(tmp_path: Path) -> None:
     train_expert(ExpertSettings(env_id="Pendulum-v1", algo="sac", steps=60, checkpoint_every=60,
                                 hyperparams={"learning_starts": 50}), expert_dir)
     manifest = package_demos(expert_dir=expert_dir, env_id="Pendulum-v1", out_dir=tmp_path / "pkg", episodes=2,
-                             commands=["dgac expert ...", "dgac package ..."])
+                             commands=["dgac expert ...", "dgac package ..."], note="SAC does badly here")
     written = json.loads((tmp_path / "pkg" / "manifest.json").read_text())
     assert written == json.loads(json.dumps(manifest))
     assert written["algorithm"] == "sac" and written["training_steps"] == 60
     assert written["hyperparameters"] == {"learning_starts": 50}
     assert written["recorded_episodes"] == 2 and len(written["episode_returns"]) == 2
+    assert written["note"] == "SAC does badly here"
     demos = load_demonstrations(tmp_path / "pkg" / "dataset")
     assert written["expert_mean_return"] == pytest.approx(demos.episode_returns().mean())
     assert set(written["sha256"]) == {"expert.zip", "dataset/data/main_data.hdf5", "dataset/data/metadata.json"}
@@ -82,6 +83,7 @@ def test_package_teacher_demos_writes_dataset_and_manifest(tmp_path: Path) -> No
     assert demos.metadata["teacher"] == "ik"
     assert manifest["expert_mean_return"] == pytest.approx(demos.episode_returns().mean())
     assert set(manifest["sha256"]) == {"dataset/data/main_data.hdf5", "dataset/data/metadata.json"}
+    assert "note" not in manifest
 
 
 def test_unknown_expert_algorithm() -> None:

@@ -286,6 +286,7 @@ def _add_package(sub: argparse._SubParsersAction) -> None:
     _add_episode_options(p, episodes=20, verb="record")
     p.add_argument("--out", required=True, help="package directory (expert.zip for an expert, dataset/, manifest.json)")
     p.add_argument("--command", action="append", default=None, help="command to list in the manifest (repeatable)")
+    p.add_argument("--note", default=None, help="a remark for the manifest, e.g. why this algorithm was used")
     p.set_defaults(run=_package)
 
 
@@ -294,9 +295,9 @@ def _package(args: argparse.Namespace) -> int:
 
     common = {"env_id": args.env, "out_dir": args.out, "episodes": args.episodes, "seed": args.seed}
     if args.teacher is not None:
-        manifest = package_teacher_demos(teacher=args.teacher, commands=args.command, **common)
+        manifest = package_teacher_demos(teacher=args.teacher, commands=args.command, note=args.note, **common)
     else:
-        manifest = package_demos(expert_dir=args.expert_dir, commands=args.command, **common)
+        manifest = package_demos(expert_dir=args.expert_dir, commands=args.command, note=args.note, **common)
     _console().print(
         f"packaged {args.episodes} episodes of {args.env} in {args.out}; {args.teacher or 'expert'} return "
         f"{_fmt(manifest['expert_mean_return'], manifest['expert_std_return'])}"

@@ -3,7 +3,8 @@
 A packaged directory holds ``expert.zip`` (the SB3 model), ``dataset/`` (the Minari
 dataset recorded from it) and ``manifest.json``: environment, algorithm, training
 steps and hyperparameters, the expert's mean and std return over the recorded
-episodes, the commands that made it, and a sha256 of every file.
+episodes, the commands that made it, a free-text ``note`` where one was given (why
+an algorithm other than the paper's SAC was used, say), and a sha256 of every file.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ def package_demos(
     episodes: int = 20,
     seed: int = 0,
     commands: list[str] | None = None,
+    note: str | None = None,
 ) -> dict[str, Any]:
     """Record ``episodes`` from ``expert_dir/expert.zip`` and package them in ``out_dir``.
 
@@ -52,6 +54,7 @@ def package_demos(
         episodes: Episodes to record.
         seed: Episode ``i`` resets with seed ``seed + i``.
         commands: The commands that made the package, for the manifest.
+        note: A remark for the manifest (e.g. why this algorithm); none if ``None``.
 
     Returns:
         The manifest.
@@ -81,6 +84,7 @@ def package_demos(
         env_id=env_id,
         seed=seed,
         commands=commands,
+        note=note,
         source={
             "algorithm": settings.get("algo"),
             "training_steps": state.get("num_timesteps"),
@@ -98,6 +102,7 @@ def package_teacher_demos(
     episodes: int = 20,
     seed: int = 0,
     commands: list[str] | None = None,
+    note: str | None = None,
 ) -> dict[str, Any]:
     """Record ``episodes`` by a registered teacher (e.g. the robot's ``ik``) and package them in ``out_dir``.
 
@@ -110,6 +115,7 @@ def package_teacher_demos(
         episodes: Episodes to record.
         seed: Episode ``i`` resets with seed ``seed + i``.
         commands: The commands that made the package, for the manifest.
+        note: A remark for the manifest; none if ``None``.
 
     Returns:
         The manifest.
@@ -120,7 +126,7 @@ def package_teacher_demos(
     demos = record_demonstrations(
         env_id, out / "dataset", teacher=teacher, episodes=episodes, seed=seed, dataset_id=dataset_id
     )
-    return _write_manifest(out, demos, env_id=env_id, seed=seed, commands=commands, source={"teacher": teacher})
+    return _write_manifest(out, demos, env_id=env_id, seed=seed, commands=commands, note=note, source={"teacher": teacher})
 
 
 def _write_manifest(
@@ -130,6 +136,7 @@ def _write_manifest(
     env_id: str,
     seed: int,
     commands: list[str] | None,
+    note: str | None,
     source: dict[str, Any],
 ) -> dict[str, Any]:
     """Write ``out/manifest.json``: who made the demonstrations, their returns, the commands, every file's sha256."""
@@ -144,6 +151,8 @@ def _write_manifest(
         "expert_std_return": demos.metadata["expert_std_return"],
         "episode_returns": [round(float(r), 3) for r in demos.episode_returns()],
         "commands": commands or [" ".join(["dgac", *sys.argv[1:]])],
+        # Only when given, so the manifests written before the field existed stay as they are.
+        **({"note": note} if note is not None else {}),
         "sha256": {str(p.relative_to(out)): sha256(p) for p in files},
     }
     _io.write_json(out / "manifest.json", manifest)
