@@ -51,3 +51,24 @@ def test_report_writes_markdown_and_plot(tmp_path: Path, capsys: pytest.CaptureF
     assert "| Hopper-v5 | 1.0 ± n/a (n=1) | not run yet | not run yet |" in out.read_text()
     assert main(["report", "--results", str(tmp_path / "none"), "--out", str(out)]) == 2
     assert _one_line_error(capsys).startswith(f"dgac: error: no result directory at {tmp_path}/none")
+
+
+def test_report_without_robot_section_and_bad_robot_dir_writes_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    config = {"env_id": "Hopper-v5", "method": "scratch", "algo": "ppo", "seed": 0, "train": {"steps": 10}}
+    result = {"schema": RESULT_SCHEMA, "config": config, "wall_time_s": 1.0, "env_steps_per_s": 10.0,
+              "eval": {"timesteps": [0, 10], "eval_mean_return": [1.0, 2.0]}}  # fmt: skip
+    write_result(tmp_path / "res" / "Hopper-v5" / "ppo-scratch-seed0.json", result)
+    robot = tmp_path / "benchmarks" / "results" / "robot"  # the default robot grid exists here
+    write_result(robot / "dgac" / "InMoovReach-v0" / "ppo-scratch-seed0.json", {**result, "config": {**config, "env_id": "dgac/InMoovReach-v0"}})
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "a" / "REPORT.md"
+    assert main(["report", "--results", "res", "--out", str(out), "--robot-results", "none"]) == 0
+    assert "## Robot" not in out.read_text()
+    assert main(["report", "--results", "res", "--out", str(out)]) == 0
+    assert "## Robot" in out.read_text()
+    bad = tmp_path / "b" / "REPORT.md"
+    assert main(["report", "--results", "res", "--out", str(bad), "--robot-results", "nowhere"]) == 2
+    assert _one_line_error(capsys).startswith("dgac: error: no result directory at nowhere")
+    assert not (tmp_path / "b").exists()

@@ -5,10 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from stable_baselines3 import PPO
 
 from dgac.errors import DgacError
 from dgac.experiments import training
 from dgac.experiments.training import TrainSettings, read_progress, train
+from dgac.pretraining.value_fit import PPOWithValueFit
 
 SETTINGS = TrainSettings(env_id="Pendulum-v1", steps=4096, eval_every=1024, eval_episodes=1, preset="sb3", seed=2)
 
@@ -48,6 +50,18 @@ def test_interrupted_run_resumes_without_duplicates(tmp_path: Path, monkeypatch:
     assert [int(r["timesteps"]) for r in result.progress] == [0, 1024, 2048, 3072, 4096]
     walls = [r["wall_time_s"] for r in result.progress]
     assert walls == sorted(walls)
+
+
+def test_a_resumed_run_keeps_the_class_its_preset_builds(tmp_path: Path) -> None:
+    # ``paper`` builds PPOWithValueFit; its checkpoint must not come back as plain PPO
+    # (which would drop the value passes for the rest of the run).
+    settings = TrainSettings(env_id="Pendulum-v1", steps=400, eval_every=400, eval_episodes=1,
+                             preset="paper:n_steps=400,batch_size=400,value_epochs=3", seed=2)
+    train(settings, tmp_path / "run")
+    resumed = training._load_checkpoint(tmp_path / "run" / "checkpoint.zip", settings)
+    assert type(resumed) is PPOWithValueFit and resumed.value_epochs == 3
+    train(SETTINGS, tmp_path / "sb3")
+    assert type(training._load_checkpoint(tmp_path / "sb3" / "checkpoint.zip", SETTINGS)) is PPO
 
 
 def test_other_settings_in_the_same_directory_are_refused(tmp_path: Path) -> None:

@@ -39,8 +39,14 @@ class AlgorithmAdapter:
 
     @property
     def algorithm_class(self) -> type[BaseAlgorithm]:
-        """The SB3 / sb3-contrib class of the models this adapter builds."""
-        return get_preset(None, self.name).algorithm_class()
+        """The stock SB3 / sb3-contrib class of this adapter's models (what they load as).
+
+        A preset may build a subclass of it (PPO's ``paper`` builds
+        :class:`~dgac.pretraining.value_fit.PPOWithValueFit`); saved, its models are
+        still this class's.
+        """
+        built = get_preset(None, self.name).algorithm_class()
+        return next(c for c in built.__mro__ if c.__module__.split(".")[0] in ("stable_baselines3", "sb3_contrib"))
 
     @property
     def default_preset(self) -> str:

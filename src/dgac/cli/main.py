@@ -357,7 +357,8 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--robot-results",
         default=None,
-        help=f"the robot grid's result directory for the section 'Robot' (default: {ROBOT_RESULTS} if it exists)",
+        help=(f"the robot grid's result directory for the section 'Robot' (default: {ROBOT_RESULTS} if it exists; "
+              "'none': no robot section)"),
     )
     p.set_defaults(run=_report)
 
@@ -367,7 +368,10 @@ def _report(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     figures = Path(args.figures) if args.figures else out.parent / "figures"
-    robot = args.robot_results or (ROBOT_RESULTS if Path(ROBOT_RESULTS).is_dir() else None)
+    if args.robot_results == "none":
+        robot = None
+    else:
+        robot = args.robot_results or (ROBOT_RESULTS if Path(ROBOT_RESULTS).is_dir() else None)
     written = write_report(args.results, out, figures, robot_results=robot)
     _console().print(f"wrote {', '.join(str(p) for p in written)}")
     return 0

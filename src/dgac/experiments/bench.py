@@ -45,7 +45,7 @@ from typing import Any
 from dgac import _io
 from dgac.errors import DgacError
 from dgac.experiments.training import TrainSettings, read_progress, train
-from dgac.pretraining import PretrainSettings
+from dgac.pretraining import PretrainSettings, actor_learner_hyperparams, get_preset
 from dgac.pretraining.bc import BCSettings
 
 RESULT_SCHEMA = "dgac-bench-run/1"
@@ -228,6 +228,9 @@ def _spec(
     )
     name = f"{algo}-{method}" + (f"-ep{k_pi}" if k_pi is not None else "") + f"-seed{seed}"
     config: dict[str, Any] = {"env_id": env_id, "method": method, "algo": algo, "seed": seed, "train": asdict(ts)}
+    # The preset's values, not only its name: a preset whose values change (as
+    # ``paper`` did when it gained the reference PPO's value passes) makes new runs.
+    config["hyperparams"] = asdict(get_preset(ts.preset, algo))
     pretrain = bc = demos = None
     if method in PRETRAINED:
         path = demos_path(settings.demos_root, env_id)
@@ -243,6 +246,7 @@ def _spec(
             actor=replace(settings.pretrain.actor, epochs=k_pi),
         )
         config["pretrain"] = asdict(pretrain)
+        config["actor_learner_hyperparams"] = asdict(actor_learner_hyperparams(pretrain))
     if method == "bc":
         bc = settings.bc
         config["bc"] = asdict(bc)

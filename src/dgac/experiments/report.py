@@ -686,6 +686,8 @@ def build_report(
         robot_results: The robot grid's result files, for the section "Robot"; none if ``None``.
     """
     runs = load_runs(results_dir)
+    if robot_results is not None:
+        load_runs(robot_results)  # a bad directory is an error before any plot is written
     out_path = Path(out)
     figures = Path(figures_dir)
     grid = _Grid(runs)

@@ -190,6 +190,14 @@ def _save_checkpoint(out_dir: Path, model: BaseAlgorithm) -> None:
             model.save_replay_buffer(tmp)
 
 
+def _load_checkpoint(path: Path, settings: TrainSettings) -> BaseAlgorithm:
+    built = get_preset(settings.preset, settings.algo).algorithm_class()
+    stock = load_sb3_model(path)  # also checks that the file is an SB3 model
+    if not isinstance(stock, get_adapter(settings.algo).algorithm_class):
+        raise DgacError(f"{path} holds a {type(stock).__name__} model, the run is {settings.algo}; delete it to start over")
+    return stock if type(stock) is built else built.load(path, device="cpu")
+
+
 def build_model(settings: TrainSettings, env: Any, *, init: str | None, tensorboard_log: str | None) -> BaseAlgorithm:
     """Create the target model, initialised from a pre-trained model zip if ``init`` is given.
 
@@ -279,7 +287,9 @@ def train(
     resuming = (out / "checkpoint.zip").exists() and bool(run.rows)
     env = Monitor(make_env(settings.env_id), filename=str(out / "train"), override_existing=not resuming)
     if resuming:
-        model = load_sb3_model(out / "checkpoint.zip")
+        # Loaded by the class the preset builds (a stock class's load would drop,
+        # e.g., PPOWithValueFit's value passes for the rest of the run).
+        model = _load_checkpoint(out / "checkpoint.zip", settings)
         if isinstance(model, OffPolicyAlgorithm) and (out / REPLAY_BUFFER).exists():
             model.load_replay_buffer(out / REPLAY_BUFFER)
         model.set_env(env)

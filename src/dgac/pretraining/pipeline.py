@@ -250,6 +250,20 @@ def get_pretrainer(family: str) -> Pretrainer:
         raise DgacError(f"internal: no pre-trainer for algorithm family {family!r}") from None
 
 
+def actor_learner_hyperparams(settings: PretrainSettings) -> Hyperparams:
+    """The hyperparameters of the algorithm that learns pi' in E_pi under ``settings``.
+
+    The target's preset, except for A2C and TRPO with the ``ppo`` learner (their
+    default), where it is the paper's PPO on the target's network.
+    """
+    hyperparams = get_preset(settings.preset, settings.algo)
+    pretrainer = get_pretrainer(hyperparams.family)
+    learner = settings.actor.learner or pretrainer.default_learner
+    if isinstance(pretrainer, OnPolicyPretrainer) and isinstance(hyperparams, OnPolicyHyperparams):
+        return pretrainer._learner(hyperparams, {}, learner)[0]
+    return hyperparams
+
+
 def pretrain(
     demos: Demonstrations,
     settings: PretrainSettings,

@@ -9,11 +9,13 @@ separate policy and value nets.
 
 - ``paper`` follows Table A.1 and the reference PPO it follows (Spinning Up: 64x64
   tanh networks, log-std starting at -0.5, full-batch updates). Mapped onto SB3's
-  PPO: one 4,000-step rollout per iteration, 80 full-batch epochs, early stop at
-  KL > 1.5 x target KL (SB3 and Spinning Up use the same rule). Departures: SB3
-  takes one joint step for policy and value, so the early KL stop also stops the
-  value updates (Spinning Up keeps fitting the value 80 times), and SB3 clips the
-  joint gradient norm at 0.5. For A2C and TRPO, ``paper`` sets the parameters of
+  PPO: one 4,000-step rollout per iteration, up to 80 full-batch policy epochs with
+  the early stop at KL > 1.5 x target KL (SB3 and Spinning Up use the same rule),
+  then 80 full-batch value passes that the KL stop does not cut short, as the
+  reference's two loops (``vf_coef=0`` keeps the value out of SB3's joint step,
+  ``value_epochs=80`` adds the value loop: :mod:`dgac.pretraining.value_fit`, which
+  says what SB3's joint step did to fine-tuning). Departure: SB3 clips the gradient
+  norm at 0.5, in both loops. For A2C and TRPO, ``paper`` sets the parameters of
   Table A.1 that those algorithms have (4,000-step rollouts, gamma 0.99, lambda
   0.97, the learning rates, the networks, log-std -0.5; TRPO's trust region is
   the target KL 0.01 and its value net gets 80 full-batch passes at 1e-3, as in
@@ -45,6 +47,7 @@ from stable_baselines3.td3.policies import TD3Policy
 
 from dgac.errors import DgacError
 from dgac.pretraining.policies import SplitLrActorCriticPolicy
+from dgac.pretraining.value_fit import PPOWithValueFit
 
 _ACTIVATIONS: dict[str, type[torch.nn.Module]] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 
@@ -185,15 +188,23 @@ class PPOHyperparams(OnPolicyHyperparams):
     """Weight of the value loss in the joint loss."""
     max_grad_norm: float = 0.5
     """Gradient norm clip."""
+    value_epochs: int = 0
+    """Value-only passes over each rollout after PPO's update, which the KL stop does not cut short.
+
+    The reference PPO's ``train_v_iters`` (:class:`~dgac.pretraining.value_fit.PPOWithValueFit`);
+    0: none, SB3's PPO as it is."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         for name in ("batch_size", "n_epochs"):
             if getattr(self, name) <= 0:
                 raise DgacError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.value_epochs < 0:
+            raise DgacError(f"value_epochs must be 0 or more, got {self.value_epochs}")
 
     def algorithm_class(self) -> type[BaseAlgorithm]:
-        return PPO
+        """SB3's ``PPO``, or its subclass with the value passes where ``value_epochs`` is set."""
+        return PPOWithValueFit if self.value_epochs else PPO
 
     def ppo_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for ``stable_baselines3.PPO`` (without env and policy)."""
@@ -209,6 +220,8 @@ class PPOHyperparams(OnPolicyHyperparams):
             "ent_coef": self.ent_coef,
             "vf_coef": self.vf_coef,
             "max_grad_norm": self.max_grad_norm,
+            # Only PPOWithValueFit takes it; stock PPO is built without.
+            **({"value_epochs": self.value_epochs} if self.value_epochs else {}),
         }
 
     model_kwargs = ppo_kwargs
@@ -496,6 +509,10 @@ ALGORITHM_PRESETS: dict[str, dict[str, Hyperparams]] = {
             clip_range=0.2,
             target_kl=0.01,
             log_std_init=-0.5,
+            # The reference PPO's separate value loop (Spinning Up's train_v_iters=80):
+            # policy-only joint steps, then value passes the KL stop does not end.
+            vf_coef=0.0,
+            value_epochs=80,
         ),
         "sb3": PPOHyperparams(),
     },
