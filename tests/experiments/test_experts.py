@@ -6,6 +6,8 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
+from sb3_contrib import ARS
 from stable_baselines3 import SAC
 
 from dgac.data import load_demonstrations
@@ -87,5 +89,31 @@ def test_package_teacher_demos_writes_dataset_and_manifest(tmp_path: Path) -> No
 
 
 def test_unknown_expert_algorithm() -> None:
-    with pytest.raises(DgacError, match=r"^unknown expert algorithm 'dqn'; use one of \['ppo', 'sac', 'td3', 'tqc'\]$"):
+    with pytest.raises(DgacError, match=r"^unknown expert algorithm 'dqn'; use one of \['ars', 'ppo', 'sac', 'td3', 'tqc'\]$"):
         ExpertSettings(env_id="Pendulum-v1", algo="dqn")
+
+
+def test_ars_expert_checkpoints_between_updates_and_resumes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # ARS evaluates perturbed weights inside a rollout: checkpoints come at the start
+    # of one, where the policy holds the current weights, once past each multiple.
+    settings = ExpertSettings(env_id="Pendulum-v1", algo="ars", policy="LinearPolicy", steps=1000,
+                              checkpoint_every=300, hyperparams={"n_delta": 1, "n_top": 1})
+    out = tmp_path / "ars"
+    real = experts.save_checkpoint
+    saved: list[tuple[int, bool]] = []
+
+    def save_and_check(model, out_dir, settings, *, stop: bool = False):
+        current = torch.nn.utils.parameters_to_vector(model.policy.parameters())
+        saved.append((model.num_timesteps, bool(torch.equal(current, model.weights))))
+        real(model, out_dir, settings)
+        if stop:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(experts, "save_checkpoint", lambda m, o, s: save_and_check(m, o, s, stop=True))
+    with pytest.raises(KeyboardInterrupt):
+        train_expert(settings, out)
+    monkeypatch.setattr(experts, "save_checkpoint", save_and_check)
+    path = train_expert(settings, out)
+    # Pendulum episodes are 200 steps and an ARS update evaluates 2 of them.
+    assert saved == [(400, True), (800, True), (1200, True)]
+    assert ARS.load(path).num_timesteps == 1200

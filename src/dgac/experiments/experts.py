@@ -31,11 +31,11 @@ STATE = "expert_state.json"
 
 
 def _algorithm_classes() -> dict[str, type[BaseAlgorithm]]:
-    # Imported lazily: sb3-contrib is only needed for TQC.
-    from sb3_contrib import TQC
+    # Imported lazily: sb3-contrib is only needed for TQC and ARS.
+    from sb3_contrib import ARS, TQC
     from stable_baselines3 import PPO, SAC, TD3
 
-    return {"sac": SAC, "td3": TD3, "tqc": TQC, "ppo": PPO}
+    return {"sac": SAC, "td3": TD3, "tqc": TQC, "ppo": PPO, "ars": ARS}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -45,7 +45,9 @@ class ExpertSettings:
     env_id: str
     """Gymnasium id of the task, e.g. ``Hopper-v5``."""
     algo: str = "sac"
-    """SB3 algorithm: ``sac`` (the paper's), ``td3``, ``tqc`` (sb3-contrib) or ``ppo``."""
+    """SB3 algorithm: ``sac`` (the paper's), ``td3``, ``tqc`` or ``ars`` (sb3-contrib) or ``ppo``."""
+    policy: str = "MlpPolicy"
+    """SB3 policy name: ``MlpPolicy``, or ``LinearPolicy`` for ARS (the ARS paper's linear policy)."""
     steps: int = 300_000
     """Total environment steps to train for (resumed runs count what was done)."""
     seed: int = 0
@@ -67,17 +69,27 @@ class ExpertSettings:
 
 
 class _CheckpointCallback(BaseCallback):
-    """Saves model, replay buffer and progress atomically every ``every`` steps."""
+    """Saves model, replay buffer and progress atomically once every ``every`` steps.
 
-    def __init__(self, out_dir: Path, every: int, settings: ExpertSettings) -> None:
+    At the start of a rollout, the first one at or past each multiple of ``every``:
+    there the model is between updates (ARS, for one, evaluates perturbed weights
+    inside a rollout), and an algorithm whose steps come in batches cannot skip a
+    multiple.
+    """
+
+    def __init__(self, out_dir: Path, every: int, settings: ExpertSettings, *, done: int) -> None:
         super().__init__()
         self._out_dir = out_dir
         self._every = every
         self._settings = settings
+        self._next = (done // every + 1) * every
+
+    def _on_rollout_start(self) -> None:
+        if self.num_timesteps >= self._next:
+            save_checkpoint(self.model, self._out_dir, self._settings)
+            self._next = (self.num_timesteps // self._every + 1) * self._every
 
     def _on_step(self) -> bool:
-        if self.num_timesteps % self._every == 0:
-            save_checkpoint(self.model, self._out_dir, self._settings)
         return True
 
 
@@ -125,7 +137,7 @@ def train_expert(settings: ExpertSettings, out_dir: str | Path, *, progress_bar:
             dim = int(np.prod(env.action_space.shape))
             extra["action_noise"] = NormalActionNoise(np.zeros(dim), settings.action_noise * np.ones(dim))
         model = algo_cls(
-            "MlpPolicy",
+            settings.policy,
             env,
             seed=settings.seed,
             tensorboard_log=str(out_dir / "tb"),
@@ -136,7 +148,7 @@ def train_expert(settings: ExpertSettings, out_dir: str | Path, *, progress_bar:
     if remaining > 0:
         model.learn(
             total_timesteps=remaining,
-            callback=_CheckpointCallback(out_dir, settings.checkpoint_every, settings),
+            callback=_CheckpointCallback(out_dir, settings.checkpoint_every, settings, done=done),
             reset_num_timesteps=done == 0,
             progress_bar=progress_bar,
             tb_log_name=settings.algo,
