@@ -19,12 +19,10 @@ from __future__ import annotations
 
 import argparse
 import csv
-import subprocess
-import sys
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from seed_runs import command_line, dgac_command, run_logged, run_seeds, seed_parser, write_report
 
 
 def tag(variant: str) -> str:
@@ -32,30 +30,22 @@ def tag(variant: str) -> str:
     return variant.replace(":", "--").replace("=", "-").replace(",", "--")
 
 
-def run(cmd: list[str], done: Path, log: Path) -> None:
-    if done.exists():
-        return
-    log.parent.mkdir(parents=True, exist_ok=True)
-    with log.open("w") as handle:
-        subprocess.run(cmd, check=True, stdout=handle, stderr=subprocess.STDOUT)
-
-
 def run_seed(args: argparse.Namespace, seed: int) -> None:
-    dgac = str(Path(sys.executable).with_name("dgac"))
+    dgac = dgac_command()
     out = Path(args.out) / f"seed{seed}"
     pretrained = out / "pretrained.zip"
-    run([dgac, "pretrain", "--demos", args.demos, "--env", args.env, "--seed", str(seed),
+    run_logged([dgac, "pretrain", "--demos", args.demos, "--env", args.env, "--seed", str(seed),
          "--preset", args.pretrain_preset, "--out", str(pretrained)], pretrained, out / "pretrain.log")
     for variant in args.variants:
         run_dir = out / tag(variant)
-        run([dgac, "train", "--init", str(pretrained), "--env", args.env, "--seed", str(seed),
+        run_logged([dgac, "train", "--init", str(pretrained), "--env", args.env, "--seed", str(seed),
              "--steps", str(args.steps), "--eval-every", str(args.eval_every), "--preset", variant,
-             "--out", str(run_dir)], run_dir / "model.zip", run_dir.with_suffix(".log"))
+             "--out", str(run_dir)], run_dir / "model.zip", out / f"{run_dir.name}.log")
     if args.scratch:
         run_dir = out / "scratch"
-        run([dgac, "train", "--env", args.env, "--seed", str(seed), "--steps", str(args.steps),
+        run_logged([dgac, "train", "--env", args.env, "--seed", str(seed), "--steps", str(args.steps),
              "--eval-every", str(args.eval_every), "--preset", args.variants[0], "--out", str(run_dir)],
-            run_dir / "model.zip", run_dir.with_suffix(".log"))
+            run_dir / "model.zip", out / "scratch.log")
 
 
 def read_curve(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -115,26 +105,14 @@ def report(args: argparse.Namespace, command: str) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--demos", required=True)
-    parser.add_argument("--env", required=True)
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    parser.add_argument("--steps", type=int, default=20000)
+    parser = seed_parser(__doc__.splitlines()[0], jobs=1)
     parser.add_argument("--eval-every", type=int, default=5000)
     parser.add_argument("--pretrain-preset", default="paper")
     parser.add_argument("--variants", nargs="+", default=["paper", "paper:value_epochs=0,vf_coef=0.5"])
     parser.add_argument("--scratch", action="store_true", help="also train the first variant from scratch per seed")
-    parser.add_argument("--jobs", type=int, default=1)
-    parser.add_argument("--out", required=True)
     args = parser.parse_args()
-    with ThreadPoolExecutor(args.jobs) as pool:
-        list(pool.map(lambda s: run_seed(args, s), args.seeds))
-    command = " ".join(["python benchmarks/fine_tuning.py", *sys.argv[1:]])
-    text = report(args, command)
-    tmp = Path(args.out) / ".REPORT.md.tmp"
-    tmp.write_text(text)
-    tmp.replace(Path(args.out) / "REPORT.md")
-    print(text)
+    run_seeds(args.seeds, args.jobs, lambda s: run_seed(args, s))
+    write_report(args.out, report(args, command_line("fine_tuning.py")))
 
 
 if __name__ == "__main__":

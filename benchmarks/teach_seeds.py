@@ -15,16 +15,14 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import subprocess
-import sys
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from seed_runs import command_line, dgac_command, run_logged, run_seeds, seed_parser, write_report
 
 
 def run_seed(args: argparse.Namespace, seed: int, extra: list[str]) -> None:
-    dgac = str(Path(sys.executable).with_name("dgac"))
+    dgac = dgac_command()
     out = Path(args.out) / f"seed{seed}"
     common = ["--env", args.env, "--seed", str(seed), "--steps", str(args.steps)]
     jobs = [(out / "teach_summary.json", [dgac, "teach", "--demos", args.demos, *common, "--out", str(out), *extra])]
@@ -33,12 +31,7 @@ def run_seed(args: argparse.Namespace, seed: int, extra: list[str]) -> None:
         scratch = Path(args.out) / f"seed{seed}-scratch"
         jobs.append((scratch / "model.zip", [dgac, "train", *common, "--out", str(scratch)]))
     for done, cmd in jobs:
-        if done.exists():
-            continue
-        log = done.parent.with_suffix(".log")
-        log.parent.mkdir(parents=True, exist_ok=True)
-        with log.open("w") as handle:
-            subprocess.run(cmd, check=True, stdout=handle, stderr=subprocess.STDOUT)
+        run_logged(cmd, done, done.parent.with_suffix(".log"))
 
 
 def report(out: Path, command: str) -> str:
@@ -88,23 +81,11 @@ def report(out: Path, command: str) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--demos", required=True)
-    parser.add_argument("--env", required=True)
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    parser.add_argument("--steps", type=int, default=20000)
-    parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--out", required=True)
+    parser = seed_parser(__doc__.splitlines()[0], jobs=2)
     parser.add_argument("--scratch", action="store_true", help="also train PPO from scratch per seed")
     args, extra = parser.parse_known_args()
-    with ThreadPoolExecutor(args.jobs) as pool:
-        list(pool.map(lambda s: run_seed(args, s, extra), args.seeds))
-    command = " ".join(["python benchmarks/teach_seeds.py", *sys.argv[1:]])
-    text = report(Path(args.out), command)
-    tmp = Path(args.out) / ".REPORT.md.tmp"
-    tmp.write_text(text)
-    tmp.replace(Path(args.out) / "REPORT.md")
-    print(text)
+    run_seeds(args.seeds, args.jobs, lambda s: run_seed(args, s, extra))
+    write_report(args.out, report(Path(args.out), command_line("teach_seeds.py")))
 
 
 if __name__ == "__main__":
