@@ -6,8 +6,8 @@ Usage (the README's Hopper figures):
         --seeds 0 1 2 3 4 --steps 20000 --out benchmarks/results/fine-tuning-Hopper-v5 \
         --variants paper paper:value_epochs=0,vf_coef=0.5 --scratch
 
-Per seed, ``dgac pretrain`` (with ``--pretrain-preset``) makes one pre-trained
-model; then each ``--variants`` preset fine-tunes a copy of it with ``dgac train
+Per seed, ``dgac pretrain`` (with ``--pretrain-preset`` and any option this
+script does not know, e.g. ``--actor-value-loop``) makes one pre-trained model; then each ``--variants`` preset fine-tunes a copy of it with ``dgac train
 --init``, evaluating every ``--eval-every`` steps. So the variants differ only in
 how they fine-tune. ``--scratch`` adds, per seed, the first variant's preset
 trained from scratch for the same steps. Every run lives under ``--out`` and is skipped when done
@@ -30,12 +30,13 @@ def tag(variant: str) -> str:
     return variant.replace(":", "--").replace("=", "-").replace(",", "--")
 
 
-def run_seed(args: argparse.Namespace, seed: int) -> None:
+def run_seed(args: argparse.Namespace, seed: int, pretrain_extra: list[str]) -> None:
     dgac = dgac_command()
     out = Path(args.out) / f"seed{seed}"
     pretrained = out / "pretrained.zip"
     run_logged([dgac, "pretrain", "--demos", args.demos, "--env", args.env, "--seed", str(seed),
-         "--preset", args.pretrain_preset, "--out", str(pretrained)], pretrained, out / "pretrain.log")
+         "--preset", args.pretrain_preset, "--out", str(pretrained), *pretrain_extra], pretrained,
+        out / "pretrain.log")
     for variant in args.variants:
         run_dir = out / tag(variant)
         run_logged([dgac, "train", "--init", str(pretrained), "--env", args.env, "--seed", str(seed),
@@ -63,7 +64,8 @@ def report(args: argparse.Namespace, command: str) -> str:
         "",
         f"    {command}",
         "",
-        f"Each seed pre-trains once (`dgac pretrain --preset {args.pretrain_preset}`); each variant then fine-tunes "
+        f"Each seed pre-trains once (`dgac pretrain --preset {args.pretrain_preset}"
+        f"{''.join(' ' + a for a in args.pretrain_extra)}`); each variant then fine-tunes "
         f"that model for {args.steps} steps with `dgac train --preset VARIANT`. Returns are deterministic, "
         "5 evaluation episodes each; *lowest* is the lowest evaluation during fine-tuning.",
         "",
@@ -110,8 +112,9 @@ def main() -> None:
     parser.add_argument("--pretrain-preset", default="paper")
     parser.add_argument("--variants", nargs="+", default=["paper", "paper:value_epochs=0,vf_coef=0.5"])
     parser.add_argument("--scratch", action="store_true", help="also train the first variant from scratch per seed")
-    args = parser.parse_args()
-    run_seeds(args.seeds, args.jobs, lambda s: run_seed(args, s))
+    args, pretrain_extra = parser.parse_known_args()  # the rest goes to dgac pretrain
+    run_seeds(args.seeds, args.jobs, lambda s: run_seed(args, s, pretrain_extra))
+    args.pretrain_extra = pretrain_extra
     write_report(args.out, report(args, command_line("fine_tuning.py")))
 
 

@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
+from stable_baselines3 import PPO
 
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
@@ -19,6 +20,7 @@ from dgac.pretraining import (
     pretrain,
 )
 from dgac.pretraining.actor import build_actor_model, make_actor_env
+from dgac.pretraining.value_fit import PPOWithValueFit
 
 
 @pytest.mark.parametrize("episode", [0, 1])
@@ -113,3 +115,21 @@ def test_actor_phase_kl_bound_is_its_own(pendulum_demos: Demonstrations) -> None
     assert actor_kl("a2c") == "none"
     with pytest.raises(DgacError, match=r"actor.target_kl must be positive \(or none for the preset's\), got 0"):
         ActorPretrainSettings(target_kl=0)
+
+
+def test_actor_phase_fits_its_auxiliary_critic_in_the_joint_step_unless_asked(tiny_demos: Demonstrations) -> None:
+    """``paper`` has a separate value loop; E_pi's PPO takes SB3's joint step unless ``value_loop``."""
+    hp = get_preset("paper")
+    assert (hp.value_epochs, hp.vf_coef) == (80, 0.0)
+    kwargs = policy_kwargs_for(tiny_demos, hp, normalize_observations=False)
+
+    def learner(**changes: object) -> PPO:
+        settings = ActorPretrainSettings(steps_per_epoch=8, n_envs=2, **changes)
+        model = build_actor_model(tiny_demos, settings, hp, kwargs, seed=0)
+        assert isinstance(model, PPO)
+        return model
+
+    joint = learner()
+    assert type(joint) is PPO and joint.vf_coef == 0.5
+    looped = learner(value_loop=True)
+    assert type(looped) is PPOWithValueFit and looped.value_epochs == 80 and looped.vf_coef == 0.0

@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from dgac.data import Demonstrations
 from dgac.envs import SIMILARITIES, DemoActorEnv
-from dgac.pretraining.presets import OnPolicyHyperparams
+from dgac.pretraining.presets import OnPolicyHyperparams, PPOHyperparams
 from dgac.pretraining.settings import ActorPretrainSettings
 
 
@@ -48,8 +48,10 @@ def build_actor_model(
         settings: Actor-phase settings.
         hyperparams: On-policy preset; its rollout is cut to the epoch length where
             it is longer (so PPO and TRPO update once per epoch, A2C every
-            ``n_steps``), its discount replaced by ``settings.gamma`` and its KL
-            bound by ``settings.target_kl`` (where it has one and that is set).
+            ``n_steps``), its discount replaced by ``settings.gamma``, its KL
+            bound by ``settings.target_kl`` (where it has one and that is set)
+            and, for PPO, its value loop by SB3's joint step unless
+            ``settings.value_loop``.
         policy_kwargs: SB3 policy keyword arguments (shared with the target model so
             the weights transfer one to one).
         seed: Seed of the model and of E_pi.
@@ -60,6 +62,9 @@ def build_actor_model(
     if settings.target_kl is not None and hasattr(hp, "target_kl"):
         # PPO's and TRPO's KL bound (A2C has none); the target model keeps the preset's.
         hp = replace(hp, target_kl=settings.target_kl)
+    if isinstance(hp, PPOHyperparams) and hp.value_epochs and not settings.value_loop:
+        # SB3's joint step for the auxiliary critic (ActorPretrainSettings.value_loop).
+        hp = replace(hp, value_epochs=0, vf_coef=PPOHyperparams.vf_coef)
     env = DummyVecEnv([lambda: Monitor(make_actor_env(demos, settings))] * settings.n_envs)
     model = hp.build_model(env, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
     assert isinstance(model, OnPolicyAlgorithm)

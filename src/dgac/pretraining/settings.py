@@ -65,6 +65,15 @@ class ActorPretrainSettings:
     move less and less per update. On Hopper-v5 (3 seeds, 50 epochs) 0.05 imitated
     the expert more closely (action MSE 0.019 against 0.032) and every seed's
     pre-trained policy hopped (2858 ± 391 against 1334 ± 1330; README, "Choices")."""
+    value_loop: bool = False
+    """Fit PPO's auxiliary critic in E_pi with the preset's separate value loop (``value_epochs``).
+
+    Off by default: the PPO learner takes SB3's joint policy-and-value step
+    (``value_epochs=0``, ``vf_coef=0.5``) in E_pi, while fine-tuning keeps the
+    preset's loop. On Hopper-v5 (5 seeds, 50 epochs) the joint step gave
+    pre-trained policies that all hopped (3031 ± 194 before any Hopper step),
+    the value loop 3 of 5 (266 and 660 on the others; README, "Choices"). Only
+    the PPO learner has the loop; other learners ignore this."""
     learner: str | None = None
     """Algorithm that learns pi' in E_pi: ``ppo`` (the paper's, Algorithm 1 line 4) or ``target`` (the target itself).
 
