@@ -88,11 +88,12 @@ def report(args: argparse.Namespace, command: str) -> str:
             final.append(curve[-1])
             lines.append(f"| {label} | {seed} | {curve[0]:.1f} | {curve.min():.1f} | {curve[-1]:.1f} |")
         if final:
-            kept = sum(f >= 0.8 * i for i, f in zip(initial, final, strict=True))
+            # Kept: only meaningful for a pre-trained start.
+            kept = "n/a" if folder == "scratch" else sum(f >= 0.8 * i for i, f in zip(initial, final, strict=True))
             summary.append(
                 f"| {label} | {len(final)} | {np.mean(initial):.1f} ± {np.std(initial):.1f} "
                 f"| {np.mean(lowest):.1f} ± {np.std(lowest):.1f} | {np.mean(final):.1f} ± {np.std(final):.1f} "
-                f"| {kept} of {len(final)} |"
+                f"| {kept if kept == 'n/a' else f'{kept} of {len(final)}'} |"
             )
     lines += [
         "",
