@@ -191,6 +191,7 @@ def _save_checkpoint(out_dir: Path, model: BaseAlgorithm) -> None:
 
 
 def _load_checkpoint(path: Path, settings: TrainSettings) -> BaseAlgorithm:
+    """A run's checkpoint as an instance of the class its preset builds (one-line error for another algorithm's)."""
     built = get_preset(settings.preset, settings.algo).algorithm_class()
     stock = load_sb3_model(path)  # also checks that the file is an SB3 model
     if not isinstance(stock, get_adapter(settings.algo).algorithm_class):
