@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -18,7 +19,7 @@ HP = PPOHyperparams(n_steps=64, batch_size=64, n_epochs=3, target_kl=None, value
 
 
 def _one_update(value_epochs: int) -> PPO:
-    hp = PPOHyperparams(**{**HP.__dict__, "value_epochs": value_epochs})
+    hp = replace(HP, value_epochs=value_epochs)
     model = hp.build_model(gym.make("Pendulum-v1"), hp.policy_kwargs(), seed=3)
     model.learn(total_timesteps=64)  # one rollout, one train()
     return model

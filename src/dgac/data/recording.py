@@ -122,6 +122,11 @@ def sb3_policy(model_path: str | os.PathLike[str], env: gym.Env) -> Policy:
 
 def load_sb3_model(model_path: str | os.PathLike[str]) -> Any:
     """Load an SB3 / sb3-contrib model, whichever algorithm it was saved by."""
+    return sb3_algorithm_of(model_path).load(os.fspath(model_path), device="cpu")
+
+
+def sb3_algorithm_of(model_path: str | os.PathLike[str]) -> type:
+    """The stock SB3 / sb3-contrib class that saved a model zip (read from the archive, no model built)."""
     import zipfile
 
     from stable_baselines3.common.save_util import load_from_zip_file
@@ -133,8 +138,7 @@ def load_sb3_model(model_path: str | os.PathLike[str]) -> Any:
         data, _, _ = load_from_zip_file(path, load_data=True, device="cpu")
     except (zipfile.BadZipFile, ValueError, KeyError, OSError) as exc:
         raise DgacError(f"cannot read the SB3 model at {path}: {exc}") from exc
-    algo_cls = _algorithm_of(data, path)
-    return algo_cls.load(path, device="cpu")
+    return _algorithm_of(data, path)
 
 
 def _algorithm_of(data: dict[str, Any], path: str) -> type:

@@ -35,7 +35,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from dgac import _io
 from dgac.algorithms import ADAPTERS, get_adapter
 from dgac.data import load_demonstrations
-from dgac.data.recording import load_sb3_model
+from dgac.data.recording import load_sb3_model, sb3_algorithm_of
 from dgac.errors import DgacError
 from dgac.experiments.evaluation import evaluate, make_env
 from dgac.pretraining import default_preset, get_preset
@@ -193,10 +193,10 @@ def _save_checkpoint(out_dir: Path, model: BaseAlgorithm) -> None:
 def _load_checkpoint(path: Path, settings: TrainSettings) -> BaseAlgorithm:
     """A run's checkpoint as an instance of the class its preset builds (one-line error for another algorithm's)."""
     built = get_preset(settings.preset, settings.algo).algorithm_class()
-    stock = load_sb3_model(path)  # also checks that the file is an SB3 model
-    if not isinstance(stock, get_adapter(settings.algo).algorithm_class):
-        raise DgacError(f"{path} holds a {type(stock).__name__} model, the run is {settings.algo}; delete it to start over")
-    return stock if type(stock) is built else built.load(path, device="cpu")
+    saved_by = sb3_algorithm_of(path)  # also checks that the file is an SB3 model
+    if not issubclass(built, saved_by):
+        raise DgacError(f"{path} holds a {saved_by.__name__} model, the run is {settings.algo}; delete it to start over")
+    return built.load(path, device="cpu")
 
 
 def build_model(settings: TrainSettings, env: Any, *, init: str | None, tensorboard_log: str | None) -> BaseAlgorithm:

@@ -4,15 +4,12 @@ SB3's PPO takes one joint gradient step for policy and value per minibatch, and
 its early stop at 1.5 x the target KL ends both. With the paper's full-batch
 updates and target KL 0.01 (Table A.1) the stop comes after one or two epochs,
 so the value net gets one or two gradient steps per 4,000-step rollout, where the
-reference PPO the paper follows fits it 80 times whatever the KL does. Measured
-on Hopper-v5 with SB3's joint step: PPO from scratch had an explained variance
-of 0 for its first 80,000-120,000 steps, and when a pre-trained policy first fell
-the value loss rose from 12 to 800-2,600. With 80 value passes, PPO from scratch
-reached 965 and 2,101 after 150,000 steps (seeds 0 and 1; value also in the joint
-step, vf_coef 0.5) against 507 and 1,144, and the ``paper`` preset as it is now
-(vf_coef 0) 318 and 327 after 80,000 steps against 215 and 202.
-Whether they also keep a pre-trained gait through fine-tuning is measured by
-``benchmarks/fine_tuning.py``.
+reference PPO the paper follows fits it 80 times whatever the KL does. On
+Hopper-v5 with SB3's joint step, PPO from scratch had an explained variance of 0
+for its first 80,000-120,000 steps. With these passes it was ahead early (318-328
+after 80,000 steps on 3 seeds against 202-254) but level over 400,000 steps
+(README, "Presets"); whether a pre-trained gait survives fine-tuning is measured
+by ``benchmarks/fine_tuning.py``.
 
 :class:`PPOWithValueFit` keeps SB3's training loop and adds, after it, the
 reference's value loop: ``value_epochs`` passes over the rollout regressing
