@@ -121,6 +121,26 @@ def test_report_tables_are_exact_and_rerun_byte_identical(results: Path, tmp_pat
     assert "| Ant-v5 | " not in text.split("## Summary")[1].split("## Figures")[0]
 
 
+def test_exploration_table_averages_training_episodes_at_both_ends_of_the_budget(results: Path, tmp_path: Path) -> None:
+    # Budget 30: the first tenth is steps 0-3, the last 27-30; the episode ending at 40 is past the budget.
+    for seed, episodes in enumerate(([(2, 5.0), (3, 7.0), (10, 100.0), (28, 20.0), (30, 30.0), (40, 999.0)],
+                                     [(1, 9.0), (29, 40.0)])):
+        data = _result("Hopper-v5", "bc", seed, [0.0, 0.0, 30.0, 80.0])
+        steps, rets = zip(*episodes)
+        data["train_episodes"] = {"end_step": list(steps), "return": list(rets), "length": [1] * len(steps)}
+        write_result(results / "Hopper-v5" / f"ppo-bc-seed{seed}.json", data)
+    (bc0, _bc1) = [r for r in load_runs(results) if r.method == "bc"]
+    assert bc0.train_end_steps.tolist() == [2, 3, 10, 28, 30] and bc0.budget == 30
+    out = tmp_path / "REPORT.md"
+    write_report(results, out, tmp_path / "figures")
+    text = out.read_text()
+    # bc: first tenth 6.0 and 9.0 per seed, last tenth 25.0 and 40.0; evaluation 0/0 -> 80/80.
+    assert "| Hopper-v5 | bc | 7.5 ± 2.1 (n=2) | 32.5 ± 10.6 (n=2) | 0.0 ± 0.0 (n=2) | 80.0 ± 0.0 (n=2) |" in text
+    # The fixture's other runs have one episode, at step 30: none in the first tenth.
+    assert "| Hopper-v5 | dgac | no episode | 1.0 ± 0.0 (n=2) | 60.0 ± 14.1 (n=2) | 100.0 ± 0.0 (n=2) |" in text
+    assert text.index("## Table 3") < text.index("## Exploring policy") < text.index("## Table 4")
+
+
 def test_per_algorithm_section_appears_with_other_algorithms(results: Path, tmp_path: Path) -> None:
     for method, returns in (("scratch", [0.0, 50.0, 80.0, 100.0]), ("dgac", [60.0, 90.0, 100.0, 120.0])):
         write_result(results / "Hopper-v5" / f"sac-{method}-seed0.json", _result("Hopper-v5", method, 0, returns, algo="sac"))

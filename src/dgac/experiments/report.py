@@ -38,7 +38,7 @@ import json
 import math
 import os
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -77,6 +77,11 @@ class Run:
         pretrain_time_s: Pre-training wall-clock time (bc and dgac).
         success_rates: Fraction of evaluation episodes ending in success at each
             evaluation, for tasks that report ``is_success`` (the robot); else ``None``.
+        train_end_steps: Env step at which each training episode ended, shape
+            ``(n_episodes,)``, int64, up to the budget.
+        train_returns: Return of each of those training episodes (the exploring,
+            stochastic policy), shape ``(n_episodes,)``, float64.
+        budget: The run's budget of env steps.
     """
 
     env_id: str
@@ -92,6 +97,9 @@ class Run:
     steps_per_s: float | None
     pretrain_time_s: float | None
     success_rates: np.ndarray | None = None
+    train_end_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    train_returns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.float64))
+    budget: int = 0
 
 
 def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
@@ -120,6 +128,10 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
         if past.size:
             timesteps, returns = timesteps[: past[0] + 1], returns[: past[0] + 1]
             success = None if success is None else success[: past[0] + 1]
+        episodes = data.get("train_episodes") or {}
+        end_steps = np.asarray(episodes.get("end_step", []), dtype=np.int64)
+        train_returns = np.asarray(episodes.get("return", []), dtype=np.float64)
+        within = end_steps <= budget
         runs.append(
             Run(
                 env_id=config["env_id"],
@@ -135,6 +147,9 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
                 steps_per_s=data.get("env_steps_per_s"),
                 pretrain_time_s=data.get("pretrain_time_s"),
                 success_rates=success,
+                train_end_steps=end_steps[within],
+                train_returns=train_returns[within],
+                budget=budget,
             )
         )
     return sorted(runs, key=lambda r: (r.env_id, r.algo, METHODS.index(r.method), r.k_pi or 0, r.seed))
@@ -361,6 +376,56 @@ def _returns_table(grid: _Grid, *, final: bool) -> list[str]:
         rows.append([env_id, *cells, _paper_pair(ref.get("ppo")), _paper_pair(ref.get("dgac"))])
     header = ["task", "PPO from scratch", "bc", "dgac", "paper: PPO", "paper: Ours"]
     return [f"## Table {number}: {title} (mean ± std over seeds)", "", intro, "", *_table(header, rows)]
+
+
+TRAIN_WINDOW = 0.1
+"""Fraction of the budget at each end over which the exploration table averages training episodes."""
+
+
+def _window_mean(run: Run, *, last: bool) -> float | None:
+    """Mean return of the training episodes ending in the first (or last) tenth of the run's budget."""
+    edge = TRAIN_WINDOW * run.budget
+    chosen = run.train_end_steps >= run.budget - edge if last else run.train_end_steps <= edge
+    return float(run.train_returns[chosen].mean()) if chosen.any() else None
+
+
+def _exploration_table(grid: _Grid) -> list[str]:
+    """Training (exploring) return beside the deterministic evaluation, at both ends of the budget.
+
+    PPO optimises the return of its stochastic policy, while the tables above score the
+    deterministic mean action. A pre-trained mean action can be a good gait that the
+    exploration noise breaks; this table shows when fine-tuning trades one for the other.
+    """
+    rows = []
+    for env_id in grid.envs:
+        for method in METHODS:
+            runs = grid.group(env_id, method)
+            if not runs:
+                continue
+            first = [v for v in (_window_mean(r, last=False) for r in runs) if v is not None]
+            last = [v for v in (_window_mean(r, last=True) for r in runs) if v is not None]
+            rows.append(
+                [
+                    env_id,
+                    METHOD_LABELS[method],
+                    _mean_std(first) if first else "no episode",
+                    _mean_std(last) if last else "no episode",
+                    _mean_std([float(r.returns[0]) for r in runs]),
+                    _mean_std([float(r.returns[-1]) for r in runs]),
+                ]
+            )
+    pct = f"{TRAIN_WINDOW:.0%}".replace("%", " %")
+    intro = (
+        f"PPO as the target algorithm. Training return: the mean return of the training episodes (the "
+        f"stochastic policy that PPO optimises) ending in the first and in the last {pct} of the budget, "
+        "mean ± std over seeds; evaluation: the deterministic returns of Tables 2 and 3. A pre-trained "
+        "method whose training return rises while its evaluation falls has traded the demonstrated gait "
+        "(the mean action) for one that tolerates its exploration noise."
+    )
+    header = ["task", "method", f"training return, first {pct}", f"training return, last {pct}",
+              "evaluation, first", "evaluation, last"]
+    body = rows or [[NOT_RUN] + [""] * 5]
+    return ["## Exploring policy vs deterministic evaluation", "", intro, "", *_table(header, body)]
 
 
 def _table4(grid: _Grid) -> list[str]:
@@ -726,6 +791,7 @@ def build_report(
     lines += _table1(grid)
     lines += _returns_table(grid, final=False)
     lines += _returns_table(grid, final=True)
+    lines += _exploration_table(grid)
     lines += _table4(grid)
     lines += _aggregate(grid)
     lines += _per_algo(grid)
