@@ -70,6 +70,10 @@ def test_teach_prints_both_initial_returns(tmp_path: Path, expert: Path, capsys:
          "dgac: error: preset 'paper' does not apply to sac; choose one of sb3"),
         (["train", "--env", "Pendulum-v1", "--out", "x", "--replay-demos", "d"],
          "dgac: error: ppo has no replay buffer to seed with demonstrations; use one of sac, td3"),
+        (["expert", "--env", "Pendulum-v1", "--out", "x", "--eval-every", "-1"],
+         "dgac: error: eval_every must be 0 (no evaluation) or positive, got -1"),
+        (["package", "--teacher", "ik", "--env", "dgac/InMoovReach-v0", "--out", "x", "--model", "best"],
+         "dgac: error: --model applies to --expert-dir only; a teacher has no saved models"),
     ],
 )
 def test_user_errors_are_one_line(

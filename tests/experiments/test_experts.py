@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -47,6 +48,46 @@ def test_expert_resumes_from_last_checkpoint(tmp_path: Path, monkeypatch: pytest
     model = SAC.load(path)
     assert model.num_timesteps == 300
     assert (out / experts.REPLAY_BUFFER).exists()
+
+
+def test_best_model_is_kept_across_a_resume_and_packaged_with_its_score(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "expert"
+    settings = replace(SETTINGS, eval_every=100, eval_episodes=2)
+    real = experts.save_checkpoint
+
+    def stop_at_200(model, out_dir, s):
+        real(model, out_dir, s)
+        if model.num_timesteps == 200:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(experts, "save_checkpoint", stop_at_200)
+    with pytest.raises(KeyboardInterrupt):
+        train_expert(settings, out)
+    assert [h["num_timesteps"] for h in experts.read_best(out)["history"]] == [100, 200]
+    monkeypatch.setattr(experts, "save_checkpoint", real)
+    train_expert(settings, out)
+    state = experts.read_best(out)
+    history = state["history"]
+    # 300 is both the last rollout start's evaluation and the final model's: evaluated once.
+    assert [h["num_timesteps"] for h in history] == [100, 200, 300]
+    best = max(history, key=lambda h: h["mean_return"])
+    assert state["best"] == best and (state["episodes"], state["seed"]) == (2, 0)
+    assert SAC.load(out / experts.BEST).num_timesteps == best["num_timesteps"]
+
+    manifest = package_demos(expert_dir=out, env_id="Pendulum-v1", out_dir=tmp_path / "pkg", episodes=2, model="best")
+    # The evaluation is the recording's: same seeds, same deterministic actions.
+    assert manifest["expert_mean_return"] == pytest.approx(best["mean_return"], abs=1e-6)
+    assert manifest["training_steps"] == best["num_timesteps"]
+    assert manifest["selected"] == "best of 3 deterministic evaluations of 2 episodes (seeds 0..1)"
+    assert sha256(tmp_path / "pkg" / "expert.zip") == sha256(out / experts.BEST)
+
+
+def test_packaging_the_best_model_needs_evaluations(tmp_path: Path) -> None:
+    train_expert(replace(SETTINGS, steps=60, checkpoint_every=60), tmp_path / "e")
+    with pytest.raises(DgacError, match=r"no best.zip with its best.json in .*; train with 'dgac expert --eval-every N'"):
+        package_demos(expert_dir=tmp_path / "e", env_id="Pendulum-v1", out_dir=tmp_path / "pkg", model="best")
 
 
 def test_checkpoint_of_another_task_is_refused(tmp_path: Path) -> None:

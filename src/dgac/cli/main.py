@@ -287,6 +287,9 @@ def _add_package(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="package directory (expert.zip for an expert, dataset/, manifest.json)")
     p.add_argument("--command", action="append", default=None, help="command to list in the manifest (repeatable)")
     p.add_argument("--note", default=None, help="a remark for the manifest, e.g. why this algorithm was used")
+    p.add_argument("--model", choices=("final", "best"), default="final",
+                   help="with --expert-dir: the model at the end of training (expert.zip), or the best-scoring "
+                   "of 'dgac expert --eval-every' evaluations (best.zip)")
     p.set_defaults(run=_package)
 
 
@@ -295,9 +298,13 @@ def _package(args: argparse.Namespace) -> int:
 
     common = {"env_id": args.env, "out_dir": args.out, "episodes": args.episodes, "seed": args.seed}
     if args.teacher is not None:
+        if args.model != "final":
+            raise DgacError("--model applies to --expert-dir only; a teacher has no saved models")
         manifest = package_teacher_demos(teacher=args.teacher, commands=args.command, note=args.note, **common)
     else:
-        manifest = package_demos(expert_dir=args.expert_dir, commands=args.command, note=args.note, **common)
+        manifest = package_demos(
+            expert_dir=args.expert_dir, commands=args.command, note=args.note, model=args.model, **common
+        )
     _console().print(
         f"packaged {args.episodes} episodes of {args.env} in {args.out}; {args.teacher or 'expert'} return "
         f"{_fmt(manifest['expert_mean_return'], manifest['expert_std_return'])}"

@@ -5,6 +5,12 @@ The paper obtains each expert "by training an SAC algorithm until the convergenc
 steps/s on one core), so training checkpoints the model *and* its replay buffer
 every ``checkpoint_every`` steps and, when run again on the same directory, resumes
 from the last checkpoint instead of starting over.
+
+SAC's deterministic return swings by a third from one checkpoint to the next on
+some tasks (Ant-v5 around 500,000 steps), so ``eval_every`` evaluates the policy
+as ``dgac package`` will record it (deterministic, episode ``i`` reset with seed
+``i``) and keeps the best-scoring model as ``best.zip``; ``dgac package --model
+best`` packages that one.
 """
 
 from __future__ import annotations
@@ -17,13 +23,16 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from dgac import _io
 from dgac.errors import DgacError
+from dgac.experiments.evaluation import evaluate, make_env
 
+BEST = "best.zip"
+BEST_STATE = "best.json"
 CHECKPOINT = "checkpoint.zip"
 REPLAY_BUFFER = "replay_buffer.pkl"
 EXPERT = "expert.zip"
@@ -58,6 +67,10 @@ class ExpertSettings:
     """Keyword arguments for the algorithm's constructor (e.g. ``{"gamma": 0.9999}``)."""
     action_noise: float = 0.0
     """Std of Gaussian exploration noise on actions (TD3 needs it; SB3's default is none)."""
+    eval_every: int = 0
+    """Evaluate the deterministic policy every this many env steps and keep the best as ``best.zip`` (0: never)."""
+    eval_episodes: int = 20
+    """Episodes per evaluation; episode ``i`` resets with seed ``i``, as ``dgac package`` records by default."""
 
     def __post_init__(self) -> None:
         if self.algo not in _algorithm_classes():
@@ -66,6 +79,10 @@ class ExpertSettings:
             raise DgacError(f"steps must be positive, got {self.steps}")
         if self.checkpoint_every <= 0:
             raise DgacError(f"checkpoint_every must be positive, got {self.checkpoint_every}")
+        if self.eval_every < 0:
+            raise DgacError(f"eval_every must be 0 (no evaluation) or positive, got {self.eval_every}")
+        if self.eval_episodes <= 0:
+            raise DgacError(f"eval_episodes must be positive, got {self.eval_episodes}")
 
 
 class _CheckpointCallback(BaseCallback):
@@ -91,6 +108,75 @@ class _CheckpointCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         return True
+
+
+class _BestModelCallback(BaseCallback):
+    """Evaluates the policy once every ``every`` steps and keeps the best model.
+
+    Not SB3's ``EvalCallback``: that one keeps its best score in memory and saves in
+    place, so a resumed run would replace a better ``best.zip`` with its first
+    evaluation, and a kill while saving would leave a broken one. Here the score
+    lives in ``best.json`` beside the model, both written atomically, and every
+    evaluation is appended to its ``history``. Evaluations run where checkpoints
+    do, at the first rollout start at or past each multiple.
+    """
+
+    def __init__(self, out_dir: Path, settings: ExpertSettings, *, done: int) -> None:
+        super().__init__()
+        self._out_dir = out_dir
+        self._settings = settings
+        self._next = (done // settings.eval_every + 1) * settings.eval_every
+        self._env = make_env(settings.env_id)
+        state = _read_best(out_dir)
+        # Evaluations past the checkpoint being resumed from are of steps about to be
+        # trained again: drop them from the history. A best model among them stays,
+        # since it is a model this run did train.
+        self._history = [h for h in state.get("history", []) if h["num_timesteps"] <= done]
+        self._best = state.get("best")
+
+    def _on_rollout_start(self) -> None:
+        if self.num_timesteps >= self._next:
+            mean = self.evaluate_model(self.model)
+            if mean is not None:
+                self.model.logger.record("eval/mean_return", mean)
+            self._next = (self.num_timesteps // self._settings.eval_every + 1) * self._settings.eval_every
+
+    def _on_step(self) -> bool:
+        return True
+
+    def evaluate_model(self, model: BaseAlgorithm) -> float | None:
+        """Evaluate ``model``, save it as ``best.zip`` if it beats the best so far; its mean return.
+
+        ``None`` (and nothing evaluated) where the history already has its step.
+        """
+        steps = int(model.num_timesteps)
+        if self._history and self._history[-1]["num_timesteps"] == steps:
+            return None
+        result = evaluate(model, self._env, episodes=self._settings.eval_episodes, seed=0)
+        entry = {"num_timesteps": steps, "mean_return": result.mean, "std_return": result.std}
+        self._history.append(entry)
+        if self._best is None or result.mean > self._best["mean_return"]:
+            _io.save_zip(self._out_dir / BEST, model.save)
+            self._best = entry
+        _io.write_json(
+            self._out_dir / BEST_STATE,
+            {"episodes": self._settings.eval_episodes, "seed": 0, "best": self._best, "history": self._history},
+        )
+        return result.mean
+
+    def close(self) -> None:
+        self._env.close()
+
+
+def _read_best(out_dir: Path) -> dict[str, Any]:
+    path = out_dir / BEST_STATE
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def read_best(out_dir: str | Path) -> dict[str, Any] | None:
+    """``best.json`` of an expert directory (the best evaluation and the history), or ``None`` without one."""
+    state = _read_best(Path(out_dir))
+    return state if state.get("best") is not None and (Path(out_dir) / BEST).exists() else None
 
 
 def save_checkpoint(model: BaseAlgorithm, out_dir: Path, settings: ExpertSettings) -> None:
@@ -145,15 +231,25 @@ def train_expert(settings: ExpertSettings, out_dir: str | Path, *, progress_bar:
             **settings.hyperparams,
         )
     remaining = settings.steps - done
-    if remaining > 0:
-        model.learn(
-            total_timesteps=remaining,
-            callback=_CheckpointCallback(out_dir, settings.checkpoint_every, settings, done=done),
-            reset_num_timesteps=done == 0,
-            progress_bar=progress_bar,
-            tb_log_name=settings.algo,
-        )
-        save_checkpoint(model, out_dir, settings)
+    best = _BestModelCallback(out_dir, settings, done=done) if settings.eval_every else None
+    try:
+        if remaining > 0:
+            # Evaluation first: a kill between the two then repeats an evaluation, not a checkpoint.
+            callbacks: list[BaseCallback] = [c for c in (best,) if c is not None]
+            callbacks.append(_CheckpointCallback(out_dir, settings.checkpoint_every, settings, done=done))
+            model.learn(
+                total_timesteps=remaining,
+                callback=CallbackList(callbacks),
+                reset_num_timesteps=done == 0,
+                progress_bar=progress_bar,
+                tb_log_name=settings.algo,
+            )
+            save_checkpoint(model, out_dir, settings)
+        if best is not None:
+            best.evaluate_model(model)  # the final model too
+    finally:
+        if best is not None:
+            best.close()
     _io.save_zip(out_dir / EXPERT, model.save)
     env.close()
     return out_dir / EXPERT

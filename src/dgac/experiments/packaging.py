@@ -22,7 +22,7 @@ from dgac import _io
 from dgac.data import Demonstrations, save_demonstrations
 from dgac.data.recording import record_episodes, sb3_policy
 from dgac.errors import DgacError
-from dgac.experiments.experts import EXPERT, STATE
+from dgac.experiments.experts import BEST, BEST_STATE, EXPERT, STATE, read_best
 from dgac.experiments.teachers import record_demonstrations
 
 
@@ -44,6 +44,7 @@ def package_demos(
     seed: int = 0,
     commands: list[str] | None = None,
     note: str | None = None,
+    model: str = "final",
 ) -> dict[str, Any]:
     """Record ``episodes`` from ``expert_dir/expert.zip`` and package them in ``out_dir``.
 
@@ -55,15 +56,35 @@ def package_demos(
         seed: Episode ``i`` resets with seed ``seed + i``.
         commands: The commands that made the package, for the manifest.
         note: A remark for the manifest (e.g. why this algorithm); none if ``None``.
+        model: ``final`` (``expert.zip``, the model at the end of training) or ``best``
+            (``best.zip``, the best-scoring of ``dgac expert --eval-every``'s evaluations).
 
     Returns:
         The manifest.
     """
     expert_dir, out = Path(expert_dir), Path(out_dir)
-    expert = expert_dir / EXPERT
-    if not expert.exists():
-        raise DgacError(f"no {EXPERT} in {expert_dir}; train one with 'dgac expert --out {expert_dir}'")
+    if model not in ("final", "best"):
+        raise DgacError(f"model must be 'final' or 'best', got {model!r}")
     state = json.loads((expert_dir / STATE).read_text()) if (expert_dir / STATE).exists() else {}
+    selection: dict[str, Any] = {}
+    if model == "best":
+        best = read_best(expert_dir)
+        if best is None:
+            raise DgacError(
+                f"no {BEST} with its {BEST_STATE} in {expert_dir}; train with 'dgac expert --eval-every N' "
+                "or package the final model"
+            )
+        expert = expert_dir / BEST
+        selection = {
+            "selected": (f"best of {len(best['history'])} deterministic evaluations of {best['episodes']} "
+                         f"episodes (seeds {best['seed']}..{best['seed'] + best['episodes'] - 1})"),
+            "selected_evaluations": best["history"],
+        }
+        state = {**state, "num_timesteps": best["best"]["num_timesteps"]}
+    else:
+        expert = expert_dir / EXPERT
+        if not expert.exists():
+            raise DgacError(f"no {EXPERT} in {expert_dir}; train one with 'dgac expert --out {expert_dir}'")
     env = gym.make(env_id)
     demos = record_episodes(
         sb3_policy(expert, env), env, episodes=episodes, seed=seed, env_id=env_id, metadata={"expert": EXPERT}
@@ -90,6 +111,7 @@ def package_demos(
             "training_steps": state.get("num_timesteps"),
             "hyperparameters": settings.get("hyperparams", {}),
             "training_seed": settings.get("seed"),
+            **selection,
         },
     )
 
