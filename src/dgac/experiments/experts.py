@@ -85,47 +85,58 @@ class ExpertSettings:
             raise DgacError(f"eval_episodes must be positive, got {self.eval_episodes}")
 
 
-class _CheckpointCallback(BaseCallback):
-    """Saves model, replay buffer and progress atomically once every ``every`` steps.
+class _PeriodicCallback(BaseCallback):
+    """Calls :meth:`_fire` once every ``every`` steps.
 
     At the start of a rollout, the first one at or past each multiple of ``every``:
     there the model is between updates (ARS, for one, evaluates perturbed weights
     inside a rollout), and an algorithm whose steps come in batches cannot skip a
-    multiple.
+    multiple. (SB3's ``EveryNTimesteps`` fires inside a rollout.)
     """
 
-    def __init__(self, out_dir: Path, every: int, settings: ExpertSettings, *, done: int) -> None:
+    def __init__(self, every: int, *, done: int) -> None:
         super().__init__()
-        self._out_dir = out_dir
         self._every = every
-        self._settings = settings
         self._next = (done // every + 1) * every
 
     def _on_rollout_start(self) -> None:
         if self.num_timesteps >= self._next:
-            save_checkpoint(self.model, self._out_dir, self._settings)
+            self._fire()
             self._next = (self.num_timesteps // self._every + 1) * self._every
 
     def _on_step(self) -> bool:
         return True
 
+    def _fire(self) -> None:
+        raise NotImplementedError
 
-class _BestModelCallback(BaseCallback):
-    """Evaluates the policy once every ``every`` steps and keeps the best model.
+
+class _CheckpointCallback(_PeriodicCallback):
+    """Saves model, replay buffer and progress atomically once every ``every`` steps."""
+
+    def __init__(self, out_dir: Path, every: int, settings: ExpertSettings, *, done: int) -> None:
+        super().__init__(every, done=done)
+        self._out_dir = out_dir
+        self._settings = settings
+
+    def _fire(self) -> None:
+        save_checkpoint(self.model, self._out_dir, self._settings)
+
+
+class _BestModelCallback(_PeriodicCallback):
+    """Evaluates the policy once every ``eval_every`` steps and keeps the best model.
 
     Not SB3's ``EvalCallback``: that one keeps its best score in memory and saves in
     place, so a resumed run would replace a better ``best.zip`` with its first
     evaluation, and a kill while saving would leave a broken one. Here the score
     lives in ``best.json`` beside the model, both written atomically, and every
-    evaluation is appended to its ``history``. Evaluations run where checkpoints
-    do, at the first rollout start at or past each multiple.
+    evaluation is appended to its ``history``.
     """
 
     def __init__(self, out_dir: Path, settings: ExpertSettings, *, done: int) -> None:
-        super().__init__()
+        super().__init__(settings.eval_every, done=done)
         self._out_dir = out_dir
         self._settings = settings
-        self._next = (done // settings.eval_every + 1) * settings.eval_every
         self._env = make_env(settings.env_id)
         state = _read_best(out_dir)
         # Evaluations past the checkpoint being resumed from are of steps about to be
@@ -134,15 +145,10 @@ class _BestModelCallback(BaseCallback):
         self._history = [h for h in state.get("history", []) if h["num_timesteps"] <= done]
         self._best = state.get("best")
 
-    def _on_rollout_start(self) -> None:
-        if self.num_timesteps >= self._next:
-            mean = self.evaluate_model(self.model)
-            if mean is not None:
-                self.model.logger.record("eval/mean_return", mean)
-            self._next = (self.num_timesteps // self._settings.eval_every + 1) * self._settings.eval_every
-
-    def _on_step(self) -> bool:
-        return True
+    def _fire(self) -> None:
+        mean = self.evaluate_model(self.model)
+        if mean is not None:
+            self.model.logger.record("eval/mean_return", mean)
 
     def evaluate_model(self, model: BaseAlgorithm) -> float | None:
         """Evaluate ``model``, save it as ``best.zip`` if it beats the best so far; its mean return.
@@ -235,8 +241,8 @@ def train_expert(settings: ExpertSettings, out_dir: str | Path, *, progress_bar:
     try:
         if remaining > 0:
             # Evaluation first: a kill between the two then repeats an evaluation, not a checkpoint.
-            callbacks: list[BaseCallback] = [c for c in (best,) if c is not None]
-            callbacks.append(_CheckpointCallback(out_dir, settings.checkpoint_every, settings, done=done))
+            checkpoint = _CheckpointCallback(out_dir, settings.checkpoint_every, settings, done=done)
+            callbacks: list[BaseCallback] = [checkpoint] if best is None else [best, checkpoint]
             model.learn(
                 total_timesteps=remaining,
                 callback=CallbackList(callbacks),

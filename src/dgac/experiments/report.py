@@ -383,7 +383,7 @@ TRAIN_WINDOW = 0.1
 
 
 def _window_mean(run: Run, *, last: bool) -> float | None:
-    """Mean return of the training episodes ending in the first (or last) tenth of the run's budget."""
+    """Mean return of the training episodes ending in the first (or last) ``TRAIN_WINDOW`` of the run's budget."""
     edge = TRAIN_WINDOW * run.budget
     chosen = run.train_end_steps >= run.budget - edge if last else run.train_end_steps <= edge
     return float(run.train_returns[chosen].mean()) if chosen.any() else None
