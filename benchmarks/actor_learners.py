@@ -25,6 +25,7 @@ import sys
 
 import numpy as np
 
+from dgac import _io
 from dgac.pretraining import ActorPretrainSettings, get_preset, policy_kwargs_for
 from dgac.pretraining.actor import build_actor_model
 from imitation import imitation_curve, start, write_rows
@@ -76,7 +77,7 @@ def main() -> None:
     command = "OMP_NUM_THREADS=1 PYTHONPATH=src python benchmarks/actor_learners.py " + shlex.join(sys.argv[1:])
     if todo and command not in commands:
         commands.append(command)
-        commands_file.write_text("\n".join(commands) + "\n")
+        _io.write_text(commands_file, "\n".join(commands) + "\n")
     for variant, seed in todo:
         rows += run(demos, args.env, variant, seed, args.epochs, args.every)
         write_rows(raw, rows, FIELDS)
@@ -102,7 +103,18 @@ def main() -> None:
         mse, std, ret, sec = (np.array([r[k] for r in group]) for k in ("action_mse", "policy_std", "return", "seconds"))
         lines.append(f"| {variant} | {len(group)} | {int(group[0]['updates'])} | {mse.mean():.3f} ± {mse.std():.3f} | "
                      f"{std.mean():.3f} | {ret.mean():.1f} ± {ret.std():.1f} | {sec.mean():.0f} |")
-    (out / "REPORT.md").write_text("\n".join(lines) + "\n")
+    # The last epoch alone hides a return that peaks and falls while the MSE still drops
+    # (HalfCheetah-v5: 457 after 25 epochs, -365 after 200), so every recorded epoch too.
+    lines += ["", "By epoch:", "",
+              "| learner and rollout | epoch | seeds | action MSE | policy std | return (3 episodes) |",
+              "|---|---:|---:|---:|---:|---:|"]
+    for variant in VARIANTS:
+        for epoch in sorted({int(r["epoch"]) for r in rows if r["variant"] == variant}):
+            group = [r for r in rows if r["variant"] == variant and int(r["epoch"]) == epoch]
+            mse, std, ret = (np.array([r[k] for r in group]) for k in ("action_mse", "policy_std", "return"))
+            lines.append(f"| {variant} | {epoch} | {len(group)} | {mse.mean():.3f} ± {mse.std():.3f} | "
+                         f"{std.mean():.3f} | {ret.mean():.1f} ± {ret.std():.1f} |")
+    _io.write_text(out / "REPORT.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
