@@ -35,6 +35,10 @@ VARIANTS: dict[str, tuple[str, int, dict[str, float]]] = {
     "ppo, target KL 0.01 (Table A.1)": ("ppo", 500, {}),
     "ppo, 125 steps x 8 per update": ("ppo", 125, {}),
     "ppo, target KL 0.05 (the dgac default)": ("ppo", 500, {"target_kl": 0.05}),
+    # An entropy bonus keeps the std from collapsing: PPO's clip and KL bound let the
+    # mean move only a fraction of the std per update, so a collapsed std stalls it.
+    "ppo, target KL 0.05, entropy coefficient 0.01": ("ppo", 500, {"target_kl": 0.05, "ent_coef": 0.01}),
+    "ppo, target KL 0.05, entropy coefficient 0.05": ("ppo", 500, {"target_kl": 0.05, "ent_coef": 0.05}),
     "a2c, 500 steps x 8 per update (paper rollout)": ("a2c", 500, {}),
     "a2c, 5 steps x 8 per update": ("a2c", 5, {}),
     "a2c, 5 steps x 8 per update, lr 1e-3": ("a2c", 5, {"learning_rate": 1e-3}),
