@@ -18,7 +18,14 @@ from dgac.algorithms import ADAPTERS, get_adapter
 from dgac.data import Demonstrations
 from dgac.data.recording import load_sb3_model
 from dgac.errors import DgacError
-from dgac.pretraining import ALGORITHM_PRESETS, ActorPretrainSettings, CriticPretrainSettings, PretrainSettings, pretrain
+from dgac.pretraining import (
+    ALGORITHM_PRESETS,
+    ActorPretrainSettings,
+    CriticPretrainSettings,
+    PretrainSettings,
+    build_policy,
+    pretrain,
+)
 
 NEW_ALGOS = ["a2c", "trpo", "sac", "td3"]
 TINY = dict(
@@ -177,3 +184,17 @@ def test_replay_buffer_seeding_stores_demo_transitions(algo: str, tiny_demos: De
 def test_on_policy_algorithms_have_no_replay_buffer(tiny_demos: Demonstrations) -> None:
     with pytest.raises(DgacError, match=r"^ppo has no replay buffer to seed with demonstrations; use sac or td3$"):
         get_adapter("ppo").seed_replay_buffer(None, tiny_demos)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_critic_phase_can_be_skipped(pendulum_demos: Demonstrations, algo: str) -> None:
+    """``critic.epochs=0``: v' (Q' and its target) is the fresh network pre-training seeds with ``seed + 1``."""
+    settings = PretrainSettings(actor=TINY["actor"], critic=CriticPretrainSettings(epochs=0), algo=algo, seed=3)
+    nets = pretrain(pendulum_demos, settings)
+    assert nets.critic_losses == []
+    fresh = build_policy(pendulum_demos, nets.hyperparams, nets.policy_kwargs, seed=4).state_dict()
+    critic = nets.critic.state_dict()
+    assert sorted(critic) == sorted(fresh)
+    assert all(torch.equal(critic[k], fresh[k]) for k in fresh)
+    with pytest.raises(DgacError, match=r"critic.epochs must be 0 \(skip the critic phase\) or positive, got -1"):
+        CriticPretrainSettings(epochs=-1)

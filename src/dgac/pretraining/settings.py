@@ -123,7 +123,11 @@ class CriticPretrainSettings:
     action, Q(s^D_t, a^D_t) -> G_t, with the same settings."""
 
     epochs: int = 20
-    """K_v: regression rounds, each on a fresh batch of E_v frames."""
+    """K_v: regression rounds, each on a fresh batch of E_v frames.
+
+    0 skips the critic phase: v' (or Q') keeps its initialisation, as bc's value
+    net does. Not the paper's method: an ablation, to tell what the actor phase
+    alone gives."""
     steps_per_epoch: int = 4000
     """E_v frames per round."""
     iterations: int = 80
@@ -139,7 +143,9 @@ class CriticPretrainSettings:
     """Frame order of E_v: ``sequential`` episodes or ``shuffled`` frames."""
 
     def __post_init__(self) -> None:
-        for name in ("epochs", "steps_per_epoch", "iterations", "learning_rate"):
+        if self.epochs < 0:
+            raise DgacError(f"critic.epochs must be 0 (skip the critic phase) or positive, got {self.epochs}")
+        for name in ("steps_per_epoch", "iterations", "learning_rate"):
             _positive("critic", name, getattr(self, name))
         if self.batch_size < 0:
             raise DgacError(f"critic.batch_size must be 0 (full batch) or positive, got {self.batch_size}")
