@@ -254,7 +254,10 @@ def actor_learner_hyperparams(settings: PretrainSettings) -> Hyperparams:
     """The hyperparameters of the algorithm that learns pi' in E_pi under ``settings``.
 
     The target's preset, except for A2C and TRPO with the ``ppo`` learner (their
-    default), where it is the paper's PPO on the target's network.
+    default), where it is the paper's PPO on the target's network. These are the
+    values before the actor phase's own replacements (rollout length, discount,
+    KL bound, SB3's joint value step: :func:`dgac.pretraining.actor.build_actor_model`),
+    which follow from ``settings.actor``; bench result files record them as such.
     """
     hyperparams = get_preset(settings.preset, settings.algo)
     pretrainer = get_pretrainer(hyperparams.family)
