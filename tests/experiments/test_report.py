@@ -14,16 +14,19 @@ from dgac.experiments.report import iqm, load_runs, steps_to_threshold, stratifi
 STEPS = [0, 10, 20, 30]
 
 
-def _result(env: str, method: str, seed: int, returns: list[float], *, algo: str = "ppo", k_pi: int = 50) -> dict[str, Any]:
+def _result(
+    env: str, method: str, seed: int, returns: list[float], *, algo: str = "ppo", k_pi: int = 50, k_v: int = 20,
+    preset: str | None = "paper",
+) -> dict[str, Any]:
     config: dict[str, Any] = {
         "env_id": env, "method": method, "algo": algo, "seed": seed,
-        "train": {"env_id": env, "steps": STEPS[-1], "seed": seed, "algo": algo, "preset": "paper",
+        "train": {"env_id": env, "steps": STEPS[-1], "seed": seed, "algo": algo, "preset": preset,
                   "eval_every": 10, "eval_episodes": 5},
     }  # fmt: skip
     if method != "scratch":
         config["demos"] = {"path": "d", "sha256": "0", "episodes": 20, "transitions": 1, "expert_mean_return": 200.0}
     if method == "dgac":
-        config["pretrain"] = {"actor": {"epochs": k_pi}}
+        config["pretrain"] = {"actor": {"epochs": k_pi}, "critic": {"epochs": k_v}}
     return {
         "schema": RESULT_SCHEMA,
         "name": f"{algo}-{method}-seed{seed}",
@@ -190,3 +193,18 @@ def test_robot_section_reports_returns_and_success_rates(
     first = [p.read_bytes() for p in written]
     write_report(results, out, tmp_path / "benchmarks" / "figures", robot_results=robot)
     assert [p.read_bytes() for p in written] == first
+
+
+def test_report_names_the_presets_and_a_skipped_critic_phase(tmp_path: Path) -> None:
+    """A grid run with other settings (an ablation) says so at the top of its report."""
+    root = tmp_path / "results"
+    write_result(root / "Hopper-v5" / "ppo-dgac-seed0.json", _result("Hopper-v5", "dgac", 0, [1.0, 2.0, 3.0, 4.0], k_v=0))
+    write_result(root / "Hopper-v5" / "ppo-scratch-seed0.json",
+                 _result("Hopper-v5", "scratch", 0, [0.0, 1.0, 2.0, 3.0], preset=None))
+    write_report(root, tmp_path / "REPORT.md", tmp_path / "figures")
+    text = (tmp_path / "REPORT.md").read_text()
+    assert ("Presets named by the runs: `paper`, the algorithm's default. dgac's critic phase: skipped "
+            "(K_v = 0: v' left at its initialisation, an ablation, not the paper's method).") in text
+    write_result(root / "Hopper-v5" / "ppo-dgac-seed0.json", _result("Hopper-v5", "dgac", 0, [1.0, 2.0, 3.0, 4.0]))
+    write_report(root, tmp_path / "REPORT.md", tmp_path / "figures")
+    assert "dgac's critic phase: K_v = 20 rounds." in (tmp_path / "REPORT.md").read_text()

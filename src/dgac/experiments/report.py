@@ -82,6 +82,10 @@ class Run:
         train_returns: Return of each of those training episodes (the exploring,
             stochastic policy), shape ``(n_episodes,)``, float64.
         budget: The run's budget of env steps.
+        preset: The target algorithm's preset as named in the run (``None``: the
+            algorithm's default).
+        critic_epochs: K_v of the dgac runs (0: the critic phase skipped); ``None``
+            for the other methods.
     """
 
     env_id: str
@@ -100,6 +104,8 @@ class Run:
     train_end_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     train_returns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.float64))
     budget: int = 0
+    preset: str | None = None
+    critic_epochs: int | None = None
 
 
 def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
@@ -150,6 +156,8 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
                 train_end_steps=end_steps[within],
                 train_returns=train_returns[within],
                 budget=budget,
+                preset=config["train"].get("preset"),
+                critic_epochs=int(config["pretrain"]["critic"]["epochs"]) if config["method"] == "dgac" else None,
             )
         )
     return sorted(runs, key=lambda r: (r.env_id, r.algo, METHODS.index(r.method), r.k_pi or 0, r.seed))
@@ -771,6 +779,7 @@ def build_report(
         "(E_pi + E_v pre-training, Algorithm 1). The paper's numbers are for the -v2 tasks, 10 seeds "
         "(Table 4: 5), PPO trained for far longer; they are context, not the same experiment."),
         "",
+        *_settings_lines(runs),
     ]
     lines += _summary(grid)
     written: list[Path] = []
@@ -802,6 +811,21 @@ def build_report(
         written += robot_written
     text = "\n".join(lines).rstrip("\n") + "\n"
     return text, written
+
+
+def _settings_lines(runs: Sequence[Run]) -> list[str]:
+    """The presets the runs name and dgac's K_v, so that a grid run with other settings says so."""
+    if not runs:
+        return []
+    presets = sorted({f"`{r.preset}`" if r.preset else "the algorithm's default" for r in runs})
+    text = f"Presets named by the runs: {', '.join(presets)}."
+    k_v = sorted({r.critic_epochs for r in runs if r.critic_epochs is not None})
+    if k_v:
+        text += " dgac's critic phase: " + ", ".join(
+            "skipped (K_v = 0: v' left at its initialisation, an ablation, not the paper's method)" if k == 0
+            else f"K_v = {k} rounds" for k in k_v
+        ) + "."
+    return [text, ""]
 
 
 def write_report(
