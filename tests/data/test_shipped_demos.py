@@ -1,0 +1,41 @@
+"""The demonstrations shipped in ``data/demos``: intact, consistent with their manifests, above issue 3's bars."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dgac.data import load_demonstrations
+
+DEMOS = Path(__file__).resolve().parents[2] / "data" / "demos"
+# Issue 3's bar on the expert's mean return over its 20 recorded episodes.
+EXPERT_BARS = {
+    "Ant-v5": 2500.0, "HalfCheetah-v5": 5000.0, "Hopper-v5": 2500.0,
+    "Humanoid-v5": 2500.0, "Swimmer-v5": 100.0, "Walker2d-v5": 3000.0,
+}  # fmt: skip
+MANIFESTS = sorted(DEMOS.rglob("manifest.json"))
+
+
+def test_every_mujoco_task_ships_demonstrations() -> None:
+    shipped = {json.loads(p.read_text())["env_id"] for p in MANIFESTS}
+    assert set(EXPERT_BARS) <= shipped
+
+
+@pytest.mark.parametrize("manifest", MANIFESTS, ids=lambda p: str(p.parent.relative_to(DEMOS)))
+def test_shipped_demonstrations_match_their_manifest(manifest: Path) -> None:
+    info = json.loads(manifest.read_text())
+    for name, digest in info["sha256"].items():
+        assert hashlib.sha256((manifest.parent / name).read_bytes()).hexdigest() == digest, name
+    demos = load_demonstrations(manifest.parent / "dataset")
+    returns = np.asarray(info["episode_returns"])
+    assert demos.num_episodes == info["recorded_episodes"] == len(returns) == 20
+    assert demos.num_transitions == info["recorded_steps"]
+    # The manifest lists each episode's return rounded to 3 decimals.
+    assert returns.mean() == pytest.approx(info["expert_mean_return"], abs=1e-3)
+    assert returns.std() == pytest.approx(info["expert_std_return"], abs=1e-2)
+    if info["env_id"] in EXPERT_BARS:
+        assert info["expert_mean_return"] >= EXPERT_BARS[info["env_id"]]
