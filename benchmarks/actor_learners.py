@@ -35,8 +35,9 @@ VARIANTS: dict[str, tuple[str, int, dict[str, float]]] = {
     "ppo, target KL 0.01 (Table A.1)": ("ppo", 500, {}),
     "ppo, 125 steps x 8 per update": ("ppo", 125, {}),
     "ppo, target KL 0.05 (the dgac default)": ("ppo", 500, {"target_kl": 0.05}),
-    # An entropy bonus keeps the std from collapsing: PPO's clip and KL bound let the
-    # mean move only a fraction of the std per update, so a collapsed std stalls it.
+    # Tests whether a collapsing std stalls the mean (PPO's clip and KL bound let it move
+    # only a fraction of the std per update). On HalfCheetah-v5 it does not: the bonus
+    # keeps the std up and the MSE barely moves (README, HalfCheetah findings).
     "ppo, target KL 0.05, entropy coefficient 0.01": ("ppo", 500, {"target_kl": 0.05, "ent_coef": 0.01}),
     "ppo, target KL 0.05, entropy coefficient 0.05": ("ppo", 500, {"target_kl": 0.05, "ent_coef": 0.05}),
     "a2c, 500 steps x 8 per update (paper rollout)": ("a2c", 500, {}),
@@ -60,6 +61,12 @@ def run(demos, env_id: str, variant: str, seed: int, epochs: int, every: int) ->
     per_update = per_env * settings.n_envs
     return [{"variant": variant, "seed": seed, "updates": r["epoch"] * settings.steps_per_epoch // per_update, **r}
             for r in rows]
+
+
+def _cells(group: list[dict]) -> str:
+    """The action MSE, policy std and return cells of a table row, over the seeds in ``group``."""
+    mse, std, ret = (np.array([r[k] for r in group]) for k in ("action_mse", "policy_std", "return"))
+    return f"{mse.mean():.3f} ± {mse.std():.3f} | {std.mean():.3f} | {ret.mean():.1f} ± {ret.std():.1f}"
 
 
 def main() -> None:
@@ -104,9 +111,8 @@ def main() -> None:
         group = [r for r in rows if r["variant"] == variant and int(r["epoch"]) == last]
         if not group:
             continue
-        mse, std, ret, sec = (np.array([r[k] for r in group]) for k in ("action_mse", "policy_std", "return", "seconds"))
-        lines.append(f"| {variant} | {len(group)} | {int(group[0]['updates'])} | {mse.mean():.3f} ± {mse.std():.3f} | "
-                     f"{std.mean():.3f} | {ret.mean():.1f} ± {ret.std():.1f} | {sec.mean():.0f} |")
+        sec = np.array([r["seconds"] for r in group])
+        lines.append(f"| {variant} | {len(group)} | {int(group[0]['updates'])} | {_cells(group)} | {sec.mean():.0f} |")
     # The last epoch alone hides a return that peaks and falls while the MSE still drops
     # (HalfCheetah-v5: 457 after 25 epochs, -365 after 200), so every recorded epoch too.
     lines += ["", "By epoch:", "",
@@ -115,9 +121,7 @@ def main() -> None:
     for variant in VARIANTS:
         for epoch in sorted({int(r["epoch"]) for r in rows if r["variant"] == variant}):
             group = [r for r in rows if r["variant"] == variant and int(r["epoch"]) == epoch]
-            mse, std, ret = (np.array([r[k] for r in group]) for k in ("action_mse", "policy_std", "return"))
-            lines.append(f"| {variant} | {epoch} | {len(group)} | {mse.mean():.3f} ± {mse.std():.3f} | "
-                         f"{std.mean():.3f} | {ret.mean():.1f} ± {ret.std():.1f} |")
+            lines.append(f"| {variant} | {epoch} | {len(group)} | {_cells(group)} |")
     _io.write_text(out / "REPORT.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
 
