@@ -18,6 +18,7 @@ from dgac.algorithms import ADAPTERS, get_adapter
 from dgac.data import Demonstrations
 from dgac.data.recording import load_sb3_model
 from dgac.errors import DgacError
+from dgac.pretraining.bc import BCSettings, clone_actor
 from dgac.pretraining import (
     ALGORITHM_PRESETS,
     ActorPretrainSettings,
@@ -198,3 +199,22 @@ def test_critic_phase_can_be_skipped(pendulum_demos: Demonstrations, algo: str) 
     assert all(torch.equal(critic[k], fresh[k]) for k in fresh)
     with pytest.raises(DgacError, match=r"critic.epochs must be 0 \(skip the critic phase\) or positive, got -1"):
         CriticPretrainSettings(epochs=-1)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "a2c", "trpo"])
+def test_bc_actor_learner_clones_the_actor_and_runs_the_critic_phase(pendulum_demos: Demonstrations, algo: str) -> None:
+    """``actor.learner='bc'``: pi' is ``clone_actor`` on the fresh target network; v' is the usual critic phase."""
+    from dataclasses import replace
+
+    bc = BCSettings(epochs=2, batch_size=64)
+    settings = PretrainSettings(actor=replace(TINY["actor"], learner="bc"), critic=TINY["critic"], algo=algo, seed=3, bc=bc)
+    nets = pretrain(pendulum_demos, settings)
+    expected = build_policy(pendulum_demos, nets.hyperparams, nets.policy_kwargs, seed=3)
+    assert nets.actor_losses == clone_actor(expected, pendulum_demos, bc, seed=3)
+    actor, want = nets.actor.state_dict(), expected.state_dict()
+    assert sorted(actor) == sorted(want) and all(torch.equal(actor[k], want[k]) for k in want)
+    assert type(nets.actor) is type(nets.critic) and len(nets.critic_losses) == 1
+    # The on-policy critic phase does not read the actor: v' is the one the paper's actor phase gets.
+    paper = pretrain(pendulum_demos, replace(settings, actor=TINY["actor"], bc=None)).critic.state_dict()
+    critic = nets.critic.state_dict()
+    assert all(torch.equal(critic[k], paper[k]) for k in paper)

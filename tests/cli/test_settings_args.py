@@ -9,6 +9,7 @@ import pytest
 from dgac.cli.settings_args import DataclassArguments, field_docs
 from dgac.experiments.training import TrainSettings
 from dgac.pretraining import ActorPretrainSettings, PretrainSettings
+from dgac.pretraining.bc import BCSettings
 
 
 def test_field_docs_are_the_attribute_docstrings() -> None:
@@ -45,3 +46,12 @@ def test_required_and_renamed_fields() -> None:
     with pytest.raises(SystemExit):
         parser.parse_args([])
     assert spec.build(parser.parse_args(["--env", "Hopper-v5"])).env_id == "Hopper-v5"
+
+
+def test_an_optional_block_left_at_its_defaults_stays_none() -> None:
+    parser = argparse.ArgumentParser()
+    spec = DataclassArguments(PretrainSettings)
+    spec.add_to(parser)
+    assert spec.build(parser.parse_args([])).bc is None
+    assert spec.build(parser.parse_args(["--bc-epochs", "100"])).bc is None
+    assert spec.build(parser.parse_args(["--bc-epochs", "7"])).bc == BCSettings(epochs=7)

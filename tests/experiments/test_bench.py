@@ -205,6 +205,21 @@ def test_a_result_recorded_before_an_unset_setting_existed_is_the_same_run(tmp_p
         bench.is_finished(ppo_learner)
 
 
+def test_dgac_with_a_cloned_actor_is_named_by_its_learner_and_records_its_cloning(tmp_path: Path, demos_root: Path) -> None:
+    cloned = replace(TINY_PRETRAIN, actor=replace(TINY_PRETRAIN.actor, learner="bc"))
+    settings = _settings(methods=("dgac", "bc"), demos_root=str(demos_root), pretrain=cloned, actor_epochs=(1, 2))
+    specs = {s.name: s for s in plan(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")}
+    assert sorted(specs) == ["ppo-bc-seed0", "ppo-dgac-bc-seed0"]
+    config = specs["ppo-dgac-bc-seed0"].config
+    assert config["pretrain"]["bc"] == {"epochs": 100, "batch_size": 256, "learning_rate": 1e-3}
+    assert config["pretrain"]["actor"]["learner"] == "bc"
+    # Without the bc learner the block stays unset, as in every result recorded before it existed.
+    (default,) = plan(_settings(methods=("dgac",), demos_root=str(demos_root)), results_dir=tmp_path, runs_dir=tmp_path)
+    assert default.name == "ppo-dgac-ep1-seed0" and default.config["pretrain"]["bc"] is None
+    with pytest.raises(DgacError, match=r"^actor.learner 'bc' cannot pre-train sac's actor"):
+        plan(replace(settings, algos=("sac",), preset=None), results_dir=tmp_path, runs_dir=tmp_path)
+
+
 def test_a_grid_mixes_algorithms_each_with_its_default_preset(tmp_path: Path, demos_root: Path) -> None:
     pretrain = replace(TINY_PRETRAIN, actor=replace(TINY_PRETRAIN.actor, off_policy_steps=64, off_policy_gradient_steps=1))
     settings = _settings(algos=("ppo", "sac"), methods=("scratch", "dgac"), preset=None, steps=200, eval_every=100,

@@ -16,7 +16,7 @@ STEPS = [0, 10, 20, 30]
 
 def _result(
     env: str, method: str, seed: int, returns: list[float], *, algo: str = "ppo", k_pi: int = 50, k_v: int = 20,
-    preset: str | None = "paper",
+    preset: str | None = "paper", learner: str | None = None,
 ) -> dict[str, Any]:
     config: dict[str, Any] = {
         "env_id": env, "method": method, "algo": algo, "seed": seed,
@@ -26,7 +26,7 @@ def _result(
     if method != "scratch":
         config["demos"] = {"path": "d", "sha256": "0", "episodes": 20, "transitions": 1, "expert_mean_return": 200.0}
     if method == "dgac":
-        config["pretrain"] = {"actor": {"epochs": k_pi}, "critic": {"epochs": k_v}}
+        config["pretrain"] = {"actor": {"epochs": k_pi, "learner": learner}, "critic": {"epochs": k_v}}
     return {
         "schema": RESULT_SCHEMA,
         "name": f"{algo}-{method}-seed{seed}",
@@ -208,3 +208,16 @@ def test_report_names_the_presets_and_a_skipped_critic_phase(tmp_path: Path) -> 
     write_result(root / "Hopper-v5" / "ppo-dgac-seed0.json", _result("Hopper-v5", "dgac", 0, [1.0, 2.0, 3.0, 4.0]))
     write_report(root, tmp_path / "REPORT.md", tmp_path / "figures")
     assert "dgac's critic phase: K_v = 20 rounds." in (tmp_path / "REPORT.md").read_text()
+
+
+def test_report_names_a_behaviour_cloned_actor_and_only_then_a_learner(tmp_path: Path) -> None:
+    root = tmp_path / "results"
+    write_result(root / "Hopper-v5" / "ppo-dgac-bc-seed0.json",
+                 _result("Hopper-v5", "dgac", 0, [1.0, 2.0, 3.0, 4.0], learner="bc"))
+    write_report(root, tmp_path / "REPORT.md", tmp_path / "figures")
+    assert ("dgac's critic phase: K_v = 20 rounds. dgac's actor learner, as the runs name it: `bc` (the actor "
+            "behaviour-cloned as bc's is, then the critic phase: not the paper's E_pi actor phase).\n"
+            ) in (tmp_path / "REPORT.md").read_text()
+    write_result(root / "Hopper-v5" / "ppo-dgac-bc-seed0.json", _result("Hopper-v5", "dgac", 0, [1.0, 2.0, 3.0, 4.0]))
+    write_report(root, tmp_path / "REPORT.md", tmp_path / "figures")
+    assert "dgac's critic phase: K_v = 20 rounds.\n" in (tmp_path / "REPORT.md").read_text()

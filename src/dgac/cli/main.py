@@ -135,6 +135,11 @@ def _pretrain(args: argparse.Namespace) -> int:
         f"pre-trained {settings.algo} on {demos.num_episodes} demonstrations ({demos.num_transitions} steps); saved {out}; "
         f"return before any {args.env} step: {_fmt(result.mean, result.std)} (5 episodes); "
         + (
+            f"actor behaviour-cloned, action MSE {nets.actor_losses[0]:.4g} -> {nets.actor_losses[-1]:.4g}; "
+            if nets.actor_losses
+            else ""
+        )
+        + (
             f"critic MSE {nets.critic_losses[0][0]:.4g} -> {nets.critic_losses[-1][1]:.4g}"
             if nets.critic_losses
             else "critic not pre-trained (--critic-epochs 0)"

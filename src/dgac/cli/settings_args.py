@@ -99,6 +99,7 @@ class DataclassArguments:
         self.renames = renames or {}
         self.choices = choices or {}
         self._children: dict[str, DataclassArguments] = {}
+        self._optional_children: set[str] = set()
         self._dests: dict[str, str] = {}
 
     def add_to(self, parser: argparse.ArgumentParser) -> None:
@@ -117,6 +118,8 @@ class DataclassArguments:
                 )
                 child.add_to(parser)
                 self._children[f.name] = child
+                if optional:
+                    self._optional_children.add(f.name)
                 continue
             name = self.renames.get(f.name, f.name)
             flag = "--" + (self.prefix + name).replace("_", "-")
@@ -156,6 +159,9 @@ class DataclassArguments:
                 value = tuple(value)
             values[name] = value
         for name, child in self._children.items():
-            values[name] = child.build(namespace)
+            built = child.build(namespace)
+            # An optional block (``X | None``, None meaning X's defaults) left at its
+            # defaults stays None, as it would be in the library.
+            values[name] = None if name in self._optional_children and built == child.cls() else built
         values.update(overrides)
         return self.cls(**values)

@@ -92,7 +92,10 @@ class BenchSettings:
     demos_root: str = "data/demos"
     """Demonstrations of ENV are read from DEMOS_ROOT/ENV/dataset."""
     pretrain: PretrainSettings = field(default_factory=PretrainSettings)
-    """Pre-training of the dgac runs (algorithm, preset and seed come from the run)."""
+    """Pre-training of the dgac runs (algorithm, preset and seed come from the run).
+
+    ``--pretrain-actor-learner bc`` makes them dgac with a behaviour-cloned actor
+    (not the paper's method; ``ActorPretrainSettings.learner``), tuned by ``--pretrain-bc-*``."""
     bc: BCSettings = field(default_factory=BCSettings)
     """Behaviour cloning of the bc runs."""
 
@@ -115,7 +118,8 @@ class RunSpec:
     """One run of the grid, everything a Ray task needs (absolute paths).
 
     Attributes:
-        name: ``<algo>-<method>[-ep<K_pi>]-seed<seed>``, unique within an env.
+        name: ``<algo>-<method>[-ep<K_pi>|-bc]-seed<seed>``, unique within an env (``-bc``: dgac
+            with the behaviour-cloning actor learner, to which K_pi does not apply).
         method: ``scratch``, ``bc`` or ``dgac``.
         train: The training settings (env, algo, seed, steps, evaluations).
         pretrain: Pre-training settings (dgac only).
@@ -226,7 +230,10 @@ def _spec(
         eval_every=settings.eval_every,
         eval_episodes=settings.eval_episodes,
     )
-    name = f"{algo}-{method}" + (f"-ep{k_pi}" if k_pi is not None else "") + f"-seed{seed}"
+    clones = method == "dgac" and settings.pretrain.actor.learner == "bc"
+    # K_pi does not apply to a behaviour-cloned actor, so such runs are named by their learner.
+    variant = "-bc" if clones else (f"-ep{k_pi}" if k_pi is not None else "")
+    name = f"{algo}-{method}{variant}-seed{seed}"
     config: dict[str, Any] = {"env_id": env_id, "method": method, "algo": algo, "seed": seed, "train": asdict(ts)}
     # The preset's values, not only its name: a preset whose values change (as
     # ``paper`` did when it gained the reference PPO's value passes) makes new runs.
@@ -244,6 +251,8 @@ def _spec(
             preset=settings.preset,
             seed=seed,
             actor=replace(settings.pretrain.actor, epochs=k_pi),
+            # Recorded with their values, so that a change of BCSettings' defaults makes new runs.
+            bc=(settings.pretrain.bc or BCSettings()) if clones else settings.pretrain.bc,
         )
         config["pretrain"] = asdict(pretrain)
         config["actor_learner_hyperparams"] = asdict(actor_learner_hyperparams(pretrain))
@@ -370,6 +379,8 @@ def _initial_model(spec: RunSpec, run_dir: Path) -> str | None:
         assert spec.pretrain is not None
         model, nets = pretrain_model(demos, ts.env_id, spec.pretrain, algo=ts.algo, tensorboard_log=str(run_dir / "tb"))
         info["critic_losses"] = [list(pair) for pair in nets.critic_losses]
+        if nets.actor_losses:
+            info["bc_losses"] = nets.actor_losses
     else:
         from stable_baselines3.common.policies import ActorCriticPolicy
 

@@ -86,6 +86,8 @@ class Run:
             algorithm's default).
         critic_epochs: K_v of the dgac runs (0: the critic phase skipped); ``None``
             for the other methods.
+        actor_learner: The actor learner a dgac run named (``None``: unset, the
+            algorithm's default; ``bc``: behaviour cloning); ``None`` for the other methods.
     """
 
     env_id: str
@@ -106,6 +108,7 @@ class Run:
     budget: int = 0
     preset: str | None = None
     critic_epochs: int | None = None
+    actor_learner: str | None = None
 
 
 def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
@@ -158,6 +161,7 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
                 budget=budget,
                 preset=config["train"].get("preset"),
                 critic_epochs=int(config["pretrain"]["critic"]["epochs"]) if config["method"] == "dgac" else None,
+                actor_learner=config["pretrain"]["actor"].get("learner") if config["method"] == "dgac" else None,
             )
         )
     return sorted(runs, key=lambda r: (r.env_id, r.algo, METHODS.index(r.method), r.k_pi or 0, r.seed))
@@ -814,7 +818,7 @@ def build_report(
 
 
 def _settings_lines(runs: Sequence[Run]) -> list[str]:
-    """The presets the runs name and dgac's K_v, so that a grid run with other settings says so."""
+    """The presets the runs name, dgac's K_v and its actor learner, so that a grid run with other settings says so."""
     if not runs:
         return []
     presets = sorted({f"`{r.preset}`" if r.preset else "the algorithm's default" for r in runs})
@@ -824,6 +828,13 @@ def _settings_lines(runs: Sequence[Run]) -> list[str]:
         text += " dgac's critic phase: " + ", ".join(
             "skipped (K_v = 0: v' left at its initialisation, an ablation, not the paper's method)" if k == 0
             else f"K_v = {k} rounds" for k in k_v
+        ) + "."
+    learners = sorted({r.actor_learner for r in runs if r.actor_learner is not None})
+    if learners:
+        # Named only when a run named one, so reports of runs that left it unset read as before.
+        text += " dgac's actor learner, as the runs name it: " + ", ".join(
+            "`bc` (the actor behaviour-cloned as bc's is, then the critic phase: not the paper's E_pi actor phase)"
+            if learner == "bc" else f"`{learner}`" for learner in learners
         ) + "."
     return [text, ""]
 

@@ -24,6 +24,7 @@ from dgac.data import Demonstrations
 from dgac.envs import DemoCriticEnv
 from dgac.errors import DgacError
 from dgac.pretraining.actor import build_actor_model, pretrain_actor
+from dgac.pretraining.bc import BCSettings, clone_actor
 from dgac.pretraining.critic import pretrain_critic
 from dgac.pretraining.off_policy import build_off_policy_actor_model, pretrain_off_policy_actor, pretrain_q_critic
 from dgac.pretraining.policies import FixedObservationNormalizer
@@ -57,6 +58,8 @@ class PretrainedNets:
         policy_kwargs: SB3 ``policy_kwargs`` both were built with; the target model
             must use the same so that every tensor has a home.
         critic_losses: Per critic round, the MSE of v' on its batch before and after the round.
+        actor_losses: With the ``bc`` actor learner, the normalised-action MSE of each
+            behaviour-cloning epoch; empty otherwise.
         settings: The settings used (``settings.algo`` names the target algorithm).
     """
 
@@ -66,6 +69,7 @@ class PretrainedNets:
     policy_kwargs: dict[str, Any]
     settings: PretrainSettings
     critic_losses: list[tuple[float, float]] = field(default_factory=list)
+    actor_losses: list[float] = field(default_factory=list)
 
 
 def policy_kwargs_for(
@@ -108,6 +112,23 @@ class Pretrainer:
     default_learner: ClassVar[str] = "target"
     """The actor-phase learner when the settings leave it unset (see ``ActorPretrainSettings.learner``)."""
 
+    def learn_actor(
+        self,
+        demos: Demonstrations,
+        settings: PretrainSettings,
+        hyperparams: Hyperparams,
+        policy_kwargs: dict[str, Any],
+        *,
+        progress_bar: bool,
+        tensorboard_log: str | None,
+    ) -> tuple[BasePolicy, list[float]]:
+        """The actor phase: pi', and the per-epoch losses of a supervised learner (empty for E_pi's)."""
+        model = self.build_actor_model(
+            demos, settings.actor, hyperparams, policy_kwargs, seed=settings.seed, tensorboard_log=tensorboard_log
+        )
+        self.train_actor(model, settings.actor, progress_bar=progress_bar)
+        return model.policy, []
+
     def build_actor_model(
         self,
         demos: Demonstrations,
@@ -145,6 +166,28 @@ class OnPolicyPretrainer(Pretrainer):
     family = ON_POLICY
     default_learner = "ppo"
 
+    def learn_actor(
+        self,
+        demos: Demonstrations,
+        settings: PretrainSettings,
+        hyperparams: Hyperparams,
+        policy_kwargs: dict[str, Any],
+        *,
+        progress_bar: bool,
+        tensorboard_log: str | None,
+    ) -> tuple[BasePolicy, list[float]]:
+        if settings.actor.learner != "bc":
+            return super().learn_actor(
+                demos, settings, hyperparams, policy_kwargs, progress_bar=progress_bar, tensorboard_log=tensorboard_log
+            )
+        # Departs from Algorithm 1, lines 2-5 (ActorPretrainSettings.learner): the
+        # target's own network, its mean action regressed onto the expert's; E_pi
+        # is not built. The log-std keeps the preset's initial value, as for bc.
+        policy = build_policy(demos, hyperparams, policy_kwargs, seed=settings.seed)
+        assert isinstance(policy, ActorCriticPolicy)
+        losses = clone_actor(policy, demos, settings.bc or BCSettings(), seed=settings.seed)
+        return policy, losses
+
     def build_actor_model(
         self,
         demos: Demonstrations,
@@ -171,7 +214,7 @@ class OnPolicyPretrainer(Pretrainer):
         and the policy loads into the target model as it is. Only the optimiser
         (and its value learning-rate split) differs, and it is not transferred.
         """
-        if learner == "target" or hyperparams.algo == "ppo":
+        if learner in ("target", "bc") or hyperparams.algo == "ppo":
             return hyperparams, policy_kwargs
         ppo = replace(
             get_preset("paper", "ppo"),
@@ -275,7 +318,7 @@ def pretrain(
     tensorboard_log: str | None = None,
     on_critic_epoch: Callable[[int, float], None] | None = None,
 ) -> PretrainedNets:
-    """Pre-train pi' in E_pi and v' (or Q') in E_v for ``settings.algo``.
+    """Pre-train pi' in E_pi (or by behaviour cloning: the ``bc`` learner) and v' (or Q') in E_v for ``settings.algo``.
 
     Args:
         demos: Validated demonstrations.
@@ -290,26 +333,21 @@ def pretrain(
         # Resolved here, so the returned settings name the learner that ran.
         settings = replace(settings, actor=replace(settings.actor, learner=pretrainer.default_learner))
     policy_kwargs = policy_kwargs_for(demos, hyperparams, normalize_observations=settings.normalize_observations)
-    actor_model = pretrainer.build_actor_model(
-        demos,
-        settings.actor,
-        hyperparams,
-        policy_kwargs,
-        seed=settings.seed,
-        tensorboard_log=tensorboard_log,
+    actor, actor_losses = pretrainer.learn_actor(
+        demos, settings, hyperparams, policy_kwargs, progress_bar=progress_bar, tensorboard_log=tensorboard_log
     )
-    pretrainer.train_actor(actor_model, settings.actor, progress_bar=progress_bar)
     critic = build_policy(demos, hyperparams, policy_kwargs, seed=settings.seed + 1)
     critic_env = DemoCriticEnv(demos, gamma=hyperparams.gamma, order=settings.critic.order)
     losses = pretrainer.train_critic(
-        critic, actor_model.policy, critic_env, settings.critic, seed=settings.seed, on_epoch=on_critic_epoch
+        critic, actor, critic_env, settings.critic, seed=settings.seed, on_epoch=on_critic_epoch
     )
-    actor_model.policy.set_training_mode(False)
+    actor.set_training_mode(False)
     return PretrainedNets(
-        actor=actor_model.policy,
+        actor=actor,
         critic=critic,
         hyperparams=hyperparams,
         policy_kwargs=policy_kwargs,
         settings=settings,
         critic_losses=losses,
+        actor_losses=actor_losses,
     )

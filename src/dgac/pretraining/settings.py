@@ -5,10 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from dgac.errors import DgacError
+from dgac.pretraining.bc import BCSettings
 from dgac.pretraining.presets import OFF_POLICY, default_preset, get_preset
 
 
-LEARNERS = ("ppo", "target")
+LEARNERS = ("ppo", "target", "bc")
 """Values of :attr:`ActorPretrainSettings.learner`."""
 
 
@@ -75,14 +76,23 @@ class ActorPretrainSettings:
     the value loop 3 of 5 (266 and 660 on the others; README, "Choices"). Only
     the PPO learner has the loop; other learners ignore this."""
     learner: str | None = None
-    """Algorithm that learns pi' in E_pi: ``ppo`` (the paper's, Algorithm 1 line 4) or ``target`` (the target itself).
+    """Algorithm that learns pi': ``ppo`` (the paper's, Algorithm 1 line 4), ``target`` (the target itself) or ``bc``.
 
     None: ``ppo`` for the on-policy family and ``target`` for SAC and TD3. PPO,
     A2C and TRPO share SB3's ActorCriticPolicy, so PPO's pi' (trained with the
     ``paper`` preset on the target preset's network) loads into A2C and TRPO as
     it is; their own actor phases imitated the Hopper-v5 expert far less closely
     in the same 200,000 E_pi steps (README, "Algorithms"). SAC's and TD3's actors
-    are not PPO's, so only ``target`` applies to them."""
+    are not PPO's, so only ``target`` applies to them.
+
+    ``bc`` is not the paper's method: pi' is behaviour-cloned on the demonstrations
+    (the ``bc`` benchmark method's regression, ``PretrainSettings.bc``) instead of
+    learned in E_pi, and the critic phase fits v' as usual; on-policy algorithms
+    only. It tests the two findings of the benchmark together: supervised
+    regression imitates the expert more closely than E_pi (HalfCheetah-v5), and
+    the pre-trained v' is what keeps a demonstrated gait through PPO's
+    fine-tuning (Hopper-v5; README, "Benchmarks"). The actor epochs and the other
+    E_pi settings do not apply."""
     off_policy_steps: int = 40_000
     """E_pi steps of the actor phase of SAC and TD3 (all copies together).
 
@@ -171,6 +181,11 @@ class PretrainSettings:
     """Normalise observations with the demonstrations' mean and std (kept fixed in fine-tuning)."""
     seed: int = 0
     """Seed of the networks' initialisation and of both demonstration environments."""
+    bc: BCSettings | None = None
+    """Behaviour cloning of pi' with ``actor.learner`` ``bc`` (None: :class:`BCSettings`' defaults); unused otherwise.
+
+    None rather than the defaults' values, so that the settings recorded by runs
+    that do not clone (every bench result made before this option) stay the same."""
 
     def __post_init__(self) -> None:
         if self.preset is None:
@@ -181,4 +196,9 @@ class PretrainSettings:
             raise DgacError(
                 f"actor.learner 'ppo' cannot pre-train {self.algo}'s actor (it is not an SB3 ActorCriticPolicy); "
                 "leave it unset or use 'target'"
+            )
+        if self.actor.learner == "bc" and hyperparams.family == OFF_POLICY:
+            raise DgacError(
+                f"actor.learner 'bc' cannot pre-train {self.algo}'s actor (behaviour cloning fits an SB3 "
+                "ActorCriticPolicy's mean action: ppo, a2c, trpo); leave it unset or use 'target'"
             )
