@@ -123,11 +123,20 @@ class Pretrainer:
         tensorboard_log: str | None,
     ) -> tuple[BasePolicy, list[float]]:
         """The actor phase: pi', and the per-epoch losses of a supervised learner (empty for E_pi's)."""
+        cloned = self._clone_actor(demos, settings, hyperparams, policy_kwargs)
+        if cloned is not None:
+            return cloned
         model = self.build_actor_model(
             demos, settings.actor, hyperparams, policy_kwargs, seed=settings.seed, tensorboard_log=tensorboard_log
         )
         self.train_actor(model, settings.actor, progress_bar=progress_bar)
         return model.policy, []
+
+    def _clone_actor(
+        self, demos: Demonstrations, settings: PretrainSettings, hyperparams: Hyperparams, policy_kwargs: dict[str, Any]
+    ) -> tuple[BasePolicy, list[float]] | None:
+        """pi' and its losses when ``settings.actor.learner`` is a supervised one; None: learn it in E_pi."""
+        return None
 
     def build_actor_model(
         self,
@@ -166,20 +175,11 @@ class OnPolicyPretrainer(Pretrainer):
     family = ON_POLICY
     default_learner = "ppo"
 
-    def learn_actor(
-        self,
-        demos: Demonstrations,
-        settings: PretrainSettings,
-        hyperparams: Hyperparams,
-        policy_kwargs: dict[str, Any],
-        *,
-        progress_bar: bool,
-        tensorboard_log: str | None,
-    ) -> tuple[BasePolicy, list[float]]:
+    def _clone_actor(
+        self, demos: Demonstrations, settings: PretrainSettings, hyperparams: Hyperparams, policy_kwargs: dict[str, Any]
+    ) -> tuple[BasePolicy, list[float]] | None:
         if settings.actor.learner != "bc":
-            return super().learn_actor(
-                demos, settings, hyperparams, policy_kwargs, progress_bar=progress_bar, tensorboard_log=tensorboard_log
-            )
+            return None
         # Departs from Algorithm 1, lines 2-5 (ActorPretrainSettings.learner): the
         # target's own network, its mean action regressed onto the expert's; E_pi
         # is not built. The log-std keeps the preset's initial value, as for bc.
