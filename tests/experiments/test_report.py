@@ -114,7 +114,7 @@ def test_report_tables_are_exact_and_rerun_byte_identical(results: Path, tmp_pat
     assert "| Hopper-v5 | 0.0 ± 0.0 (n=2) | 0.0 ± 0.0 (n=2) | 60.0 ± 14.1 (n=2) | 14.1 ± 5.48 | 243 ± 95.1 |" in text
     assert "| Hopper-v5 | 100.0 ± 14.1 (n=2) | 90.0 ± 14.1 (n=2) | 100.0 ± 0.0 (n=2) | 2785 ± 708 | 2362 ± 604 |" in text
     assert "| Swimmer-v5 | not run yet | not run yet | not run yet | -2.14 ± 17.4 | 25 ± 1.72 |" in text
-    assert "| 20 | not run yet | 35.1 ± 20.4 | not run yet | 5891 ± 130 |" in text
+    assert "| 20 | not run yet | 35.1 ± 20.4 | not run yet | not run yet | 5891 ± 130 | n/a |" in text
     # Normalised final return of dgac: (100 - 0) / (200 - 0) on both seeds.
     assert "| normalised final return | dgac | 0.500 | [0.500, 0.500] |" in text
     assert "Per algorithm" not in text
@@ -163,9 +163,9 @@ def test_ablation_table_uses_each_k_pi(results: Path, tmp_path: Path) -> None:
     out = tmp_path / "REPORT.md"
     write_report(results, out, tmp_path / "figures")
     text = out.read_text()
-    assert "| 20 | 5.0 ± n/a (n=1) | 35.1 ± 20.4 | 8.0 ± n/a (n=1) | 5891 ± 130 |" in text
-    assert "| 500 | 9.0 ± n/a (n=1) | 623 ± 77 | 3.0 ± n/a (n=1) | 1879 ± 47 |" in text
-    assert "| 50 | not run yet | 319 ± 102 | not run yet | 5916 ± 157 |" in text
+    assert "| 20 | 5.0 ± n/a (n=1) | 35.1 ± 20.4 | 6.5 ± n/a (n=1) | 8.0 ± n/a (n=1) | 5891 ± 130 | 2 |" in text
+    assert "| 500 | 9.0 ± n/a (n=1) | 623 ± 77 | 7.5 ± n/a (n=1) | 3.0 ± n/a (n=1) | 1879 ± 47 | 2 |" in text
+    assert "| 50 | not run yet | 319 ± 102 | not run yet | not run yet | 5916 ± 157 | n/a |" in text
 
 
 def test_robot_section_reports_returns_and_success_rates(

@@ -440,6 +440,11 @@ def _exploration_table(grid: _Grid) -> list[str]:
     return ["## Exploring policy vs deterministic evaluation", "", intro, "", *_table(header, body)]
 
 
+def _mean_pretrain_time(runs: Sequence[Run]) -> str:
+    times = [r.pretrain_time_s for r in runs if r.pretrain_time_s is not None]
+    return _num(float(np.mean(times)), 0) if times else "n/a"
+
+
 def _table4(grid: _Grid) -> list[str]:
     env_id = "Ant-v5"
     present = {r.k_pi for r in grid.runs if r.env_id == env_id and r.method == "dgac" and r.algo == "ppo"}
@@ -453,16 +458,21 @@ def _table4(grid: _Grid) -> list[str]:
                 str(k),
                 _mean_std([float(r.returns[0]) for r in runs]),
                 _paper_pair(ref.get("early")),
+                _mean_std([float(r.returns.mean()) for r in runs]),
                 _mean_std([float(r.returns[-1]) for r in runs]),
                 _paper_pair(ref.get("final")),
+                _mean_pretrain_time(runs),
             ]
         )
-    header = ["K_pi (actor epochs)", "early (initial) return", "paper: early", "final return", "paper: final"]
+    header = ["K_pi (actor epochs)", "early (initial) return", "paper: early", "curve mean", "final return",
+              "paper: final", "pre-training (s)"]
     return [
         "## Table 4: Ant-v5, actor pre-training epochs (ablation)",
         "",
         ("dgac on Ant-v5 with K_pi actor epochs ('early' is the return before any target-env step, "
-        "which is what the paper's 20-epoch column equals, Table 2). Run with "
+        "which is what the paper's 20-epoch column equals, Table 2; 'curve mean' is each run's mean evaluation "
+        "return over the budget, the sample-efficiency measure of the summary; pre-training is the mean "
+        "wall-clock time of the E_pi and E_v phases). Run with "
         "`dgac bench --envs Ant-v5 --methods dgac --actor-epochs 20 50 100 200 500`."),
         "",
         *_table(header, rows),
@@ -550,7 +560,6 @@ def _timing(grid: _Grid) -> list[str]:
                 if not runs:
                     continue
                 rates = [r.steps_per_s for r in runs if r.steps_per_s is not None]
-                pre = [r.pretrain_time_s for r in runs if r.pretrain_time_s is not None]
                 rows.append(
                     [
                         env_id,
@@ -560,7 +569,7 @@ def _timing(grid: _Grid) -> list[str]:
                         f"{runs[0].steps:,}",
                         _num(float(np.mean([r.wall_time_s for r in runs])), 0),
                         _num(float(np.mean(rates)) if rates else None, 0),
-                        _num(float(np.mean(pre)) if pre else None, 0),
+                        _mean_pretrain_time(runs),
                     ]
                 )
     header = ["task", "algo", "method", "runs", "budget", "train time (s)", "env steps/s", "pre-training (s)"]
