@@ -117,6 +117,22 @@ def test_actor_phase_kl_bound_is_its_own(pendulum_demos: Demonstrations) -> None
         ActorPretrainSettings(target_kl=0)
 
 
+def test_actor_phase_initial_std_is_in_normalised_action_units(pendulum_demos: Demonstrations) -> None:
+    """Pendulum's torque lies in [-2, 2], so 0.3 normalised units is a std of 0.6 torque units."""
+    def start_log_std(algo: str, **changes: object) -> torch.Tensor:
+        settings = ActorPretrainSettings(epochs=1, steps_per_epoch=400, n_envs=2, **changes)
+        hp = get_preset("paper", algo)
+        model = build_actor_model(pendulum_demos, settings, hp, policy_kwargs_for(pendulum_demos, hp,
+                                  normalize_observations=False), seed=0)
+        return model.policy.log_std.detach()
+
+    assert torch.equal(start_log_std("ppo"), torch.full((1,), get_preset("paper").log_std_init))
+    for algo in ("ppo", "a2c", "trpo"):
+        torch.testing.assert_close(start_log_std(algo, initial_std=0.3), torch.log(torch.tensor([0.6])))
+    with pytest.raises(DgacError, match=r"actor.initial_std must be positive \(or none for the preset's\), got -1"):
+        ActorPretrainSettings(initial_std=-1)
+
+
 def test_actor_phase_fits_its_auxiliary_critic_in_the_joint_step_unless_asked(tiny_demos: Demonstrations) -> None:
     """``paper`` has a separate value loop; E_pi's PPO takes SB3's joint step unless ``value_loop``."""
     hp = get_preset("paper")

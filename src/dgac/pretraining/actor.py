@@ -11,11 +11,14 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any
 
+import gymnasium as gym
+import torch
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from dgac.data import Demonstrations
+from dgac.errors import DgacError
 from dgac.envs import SIMILARITIES, DemoActorEnv
 from dgac.pretraining.presets import OnPolicyHyperparams, PPOHyperparams
 from dgac.pretraining.settings import ActorPretrainSettings
@@ -68,10 +71,25 @@ def build_actor_model(
     env = DummyVecEnv([lambda: Monitor(make_actor_env(demos, settings))] * settings.n_envs)
     model = hp.build_model(env, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
     assert isinstance(model, OnPolicyAlgorithm)
+    if settings.initial_std is not None:
+        _set_initial_std(model, settings.initial_std)
     if SIMILARITIES[settings.similarity].needs_policy:
         # The exact eq. 1 pays pi'(a^D | s^D) under the *current* policy.
         env.env_method("set_policy", model.policy)
     return model
+
+
+def _set_initial_std(model: OnPolicyAlgorithm, std: float) -> None:
+    """Start pi' with ``std`` per normalised action dimension (``ActorPretrainSettings.initial_std``)."""
+    log_std = getattr(model.policy, "log_std", None)
+    if not isinstance(log_std, torch.nn.Parameter) or model.policy.use_sde:
+        raise DgacError("actor.initial_std needs a diagonal Gaussian policy with a state-independent std (no gSDE)")
+    space = model.action_space
+    assert isinstance(space, gym.spaces.Box)
+    # Per dimension: the normalised std times half that dimension's range, in the env's units.
+    half_range = torch.as_tensor((space.high - space.low) / 2, dtype=log_std.dtype, device=log_std.device)
+    with torch.no_grad():
+        log_std.copy_(torch.log(std * half_range))
 
 
 def pretrain_actor(

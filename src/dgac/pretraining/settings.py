@@ -43,6 +43,18 @@ class ActorPretrainSettings:
     E_pi costs no simulation, so the time goes into per-step policy calls; batching
     them over several copies makes pre-training several times faster and leaves
     the number of demonstration frames per epoch unchanged."""
+    initial_std: float | None = None
+    """Std of pi' when E_pi starts, in normalised action units (times half the action range); None: the preset's.
+
+    On-policy algorithms only. The Gaussian kernel compares actions normalised to
+    [-1, 1], so the exploring policy is paid only when its noise there is not far
+    wider than ``sigma``. The presets set the std in the env's units (0.61 with
+    ``paper``): 0.61 normalised units on the five tasks with actions in [-1, 1], but
+    1.5 on Humanoid-v5, whose actions lie in [-0.4, 0.4]. There the kernel pays
+    almost nothing and 50 epochs leave pi' further from the expert than the zero
+    action; 0.6 (the other tasks' start) fixes part of it (README, "Benchmarks",
+    Humanoid-v5). The pre-trained std, wherever it started, carries into the target
+    model."""
     similarity: str = "gaussian"
     """How E_pi scores the agent's action: ``gaussian`` kernel or exact ``likelihood`` (eq. 1)."""
     sigma: float = 0.2
@@ -109,6 +121,8 @@ class ActorPretrainSettings:
     def __post_init__(self) -> None:
         for name in ("epochs", "steps_per_epoch", "sigma", "n_envs", "off_policy_steps", "off_policy_gradient_steps"):
             _positive("actor", name, getattr(self, name))
+        if self.initial_std is not None and not self.initial_std > 0:
+            raise DgacError(f"actor.initial_std must be positive (or none for the preset's), got {self.initial_std}")
         if self.target_kl is not None and not self.target_kl > 0:
             raise DgacError(f"actor.target_kl must be positive (or none for the preset's), got {self.target_kl}")
         if self.learner not in LEARNERS + (None,):
