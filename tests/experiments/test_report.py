@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from dgac.errors import DgacError
 from dgac.experiments.bench import RESULT_SCHEMA, write_result
 from dgac.experiments.report import iqm, load_runs, steps_to_threshold, stratified_bootstrap_ci, write_report
 
@@ -155,6 +157,27 @@ def test_per_algorithm_section_appears_with_other_algorithms(results: Path, tmp_
     assert "| Hopper-v5 | dgac | 60.0 ± n/a (n=1) | 0 | 10 | 120.0 ± n/a (n=1) |" in text
     # Tables 1-3 stay PPO's.
     assert "| Hopper-v5 | 80 % | 30 | 0.33 | 1.00 | 5.27 |" in text
+
+
+def test_a_grid_of_variants_reads_against_a_baseline_grid(results: Path, tmp_path: Path) -> None:
+    """The variant grid's dgac against the baseline's PPO and bc, on its own tasks only."""
+    variants = tmp_path / "variants"
+    for seed, returns in enumerate(([10.0, 20.0, 30.0, 40.0], [30.0, 40.0, 50.0, 60.0])):
+        data = _result("Hopper-v5", "dgac", seed, returns, learner="bc")
+        write_result(variants / "Hopper-v5" / f"ppo-dgac-seed{seed}.json", data)
+    write_result(results / "Walker2d-v5" / "ppo-scratch-seed0.json", _result("Walker2d-v5", "scratch", 0, [1.0] * 4))
+    assert len(load_runs(variants)) == 2
+    out = tmp_path / "REPORT.md"
+    write_report(variants, out, tmp_path / "figures", baseline_results=results)
+    text = out.read_text()
+    rel = Path(os.path.relpath(results, tmp_path)).as_posix()
+    assert "from the 2 result files in [variants](variants)" in text
+    assert f"Baseline: 4 runs from [{rel}]({rel}), of the methods this grid has no runs of" in text
+    # Table 3: PPO and bc are the baseline's (100 ± 14.1, 90 ± 14.1), dgac the variant's final 40 and 60.
+    assert "| Hopper-v5 | 100.0 ± 14.1 (n=2) | 90.0 ± 14.1 (n=2) | 50.0 ± 14.1 (n=2) | 2785 ± 708 | 2362 ± 604 |" in text
+    assert "| Walker2d-v5 | not run yet |" in text
+    with pytest.raises(DgacError, match="no result directory at"):
+        write_report(variants, out, tmp_path / "figures", baseline_results=tmp_path / "nowhere")
 
 
 def test_ablation_table_uses_each_k_pi(results: Path, tmp_path: Path) -> None:

@@ -376,6 +376,12 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
         help=(f"the robot grid's result directory for the section 'Robot' (default: {ROBOT_RESULTS} if it exists; "
               "'none': no robot section)"),
     )
+    p.add_argument(
+        "--baseline-results",
+        default=None,
+        help=("another grid's result directory whose runs stand in for the methods this grid lacks on the tasks "
+              "it has (a grid of dgac variants against the main grid's PPO and bc); default: none"),
+    )
     p.set_defaults(run=_report)
 
 
@@ -388,7 +394,7 @@ def _report(args: argparse.Namespace) -> int:
         robot = None
     else:
         robot = args.robot_results or (ROBOT_RESULTS if Path(ROBOT_RESULTS).is_dir() else None)
-    written = write_report(args.results, out, figures, robot_results=robot)
+    written = write_report(args.results, out, figures, robot_results=robot, baseline_results=args.baseline_results)
     _console().print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 
