@@ -164,6 +164,7 @@ def test_a_grid_of_variants_reads_against_a_baseline_grid(results: Path, tmp_pat
     variants = tmp_path / "variants"
     for seed, returns in enumerate(([10.0, 20.0, 30.0, 40.0], [30.0, 40.0, 50.0, 60.0])):
         data = _result("Hopper-v5", "dgac", seed, returns, learner="bc")
+        data["config"]["pretrain"]["actor"].update(sigma=0.5, gamma=0.0, initial_std=None)
         write_result(variants / "Hopper-v5" / f"ppo-dgac-seed{seed}.json", data)
     write_result(results / "Walker2d-v5" / "ppo-scratch-seed0.json", _result("Walker2d-v5", "scratch", 0, [1.0] * 4))
     assert len(load_runs(variants)) == 2
@@ -176,6 +177,8 @@ def test_a_grid_of_variants_reads_against_a_baseline_grid(results: Path, tmp_pat
     # Table 3: PPO and bc are the baseline's (100 ± 14.1, 90 ± 14.1), dgac the variant's final 40 and 60.
     assert "| Hopper-v5 | 100.0 ± 14.1 (n=2) | 90.0 ± 14.1 (n=2) | 50.0 ± 14.1 (n=2) | 2785 ± 708 | 2362 ± 604 |" in text
     assert "| Walker2d-v5 | not run yet |" in text
+    # The variant's settings that are not dgac's defaults (gamma 0 and an unset initial std are).
+    assert "dgac's other settings that differ from its defaults, as the runs name them: `actor.sigma=0.5`." in text
     with pytest.raises(DgacError, match="no result directory at"):
         write_report(variants, out, tmp_path / "figures", baseline_results=tmp_path / "nowhere")
 

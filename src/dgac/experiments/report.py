@@ -38,7 +38,8 @@ import json
 import math
 import os
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from typing import Any
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -47,7 +48,7 @@ from dgac import _io
 from dgac.errors import DgacError
 from dgac.experiments import paper_results as paper
 from dgac.experiments.bench import METHODS, RESULT_SCHEMA
-from dgac.pretraining import ActorPretrainSettings
+from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings
 
 TASKS: tuple[str, ...] = tuple(paper.PAPER_ENVS)
 """The paper's six tasks, always listed (as "not run yet" until they are)."""
@@ -88,6 +89,9 @@ class Run:
             for the other methods.
         actor_learner: The actor learner a dgac run named (``None``: unset, the
             algorithm's default; ``bc``: behaviour cloning); ``None`` for the other methods.
+        pretrain_changes: A dgac run's other actor- and critic-phase settings that
+            differ from dgac's defaults, as ``"actor.sigma=0.5"``, sorted; empty for
+            the other methods. K_pi, K_v and the learner are the fields above.
     """
 
     env_id: str
@@ -109,6 +113,25 @@ class Run:
     preset: str | None = None
     critic_epochs: int | None = None
     actor_learner: str | None = None
+    pretrain_changes: tuple[str, ...] = ()
+
+
+_NAMED_SETTINGS = {"actor.epochs", "actor.learner", "critic.epochs"}
+"""Pre-training settings the report names through their own ``Run`` fields."""
+
+
+def _pretrain_changes(pretrain: dict[str, Any]) -> tuple[str, ...]:
+    """The phase settings a dgac run recorded with values other than dgac's defaults.
+
+    Settings the run did not record (it predates them) are not changes.
+    """
+    changes = []
+    for phase, defaults in (("actor", asdict(ActorPretrainSettings())), ("critic", asdict(CriticPretrainSettings()))):
+        for name, value in sorted((pretrain.get(phase) or {}).items()):
+            key = f"{phase}.{name}"
+            if key not in _NAMED_SETTINGS and name in defaults and value != defaults[name]:
+                changes.append(f"{key}={value}")
+    return tuple(changes)
 
 
 def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
@@ -162,6 +185,7 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
                 preset=config["train"].get("preset"),
                 critic_epochs=int(config["pretrain"]["critic"]["epochs"]) if config["method"] == "dgac" else None,
                 actor_learner=config["pretrain"]["actor"].get("learner") if config["method"] == "dgac" else None,
+                pretrain_changes=_pretrain_changes(config["pretrain"]) if config["method"] == "dgac" else (),
             )
         )
     return sorted(runs, key=_run_order)
@@ -877,6 +901,11 @@ def _settings_lines(runs: Sequence[Run]) -> list[str]:
         text += " dgac's actor learner, as the runs name it: " + ", ".join(
             "`bc` (the actor behaviour-cloned as bc's is, then the critic phase: not the paper's E_pi actor phase)"
             if learner == "bc" else f"`{learner}`" for learner in learners
+        ) + "."
+    changes = sorted({change for r in runs for change in r.pretrain_changes})
+    if changes:
+        text += " dgac's other settings that differ from its defaults, as the runs name them: " + ", ".join(
+            f"`{change}`" for change in changes
         ) + "."
     return [text, ""]
 
