@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -153,3 +154,14 @@ def test_interruption_says_whether_a_rerun_resumes(
     monkeypatch.setattr(target, interrupted)
     assert main(argv) == 130
     assert capsys.readouterr().err == message
+
+
+def test_dgac_warnings_print_as_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    from dgac.cli import main as cli_main
+    from dgac.errors import DgacWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        warnings.showwarning = cli_main._show_warning
+        warnings.warn("the kernel will pay almost nothing; set --actor-initial-std 0.6", DgacWarning, stacklevel=1)
+    assert capsys.readouterr().err == "dgac: warning: the kernel will pay almost nothing; set --actor-initial-std 0.6\n"

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 from stable_baselines3 import PPO
 
 from dgac.data import Demonstrations
-from dgac.errors import DgacError
+from dgac.errors import DgacError, DgacWarning
 from dgac.pretraining import (
     ActorPretrainSettings,
     CriticPretrainSettings,
@@ -21,6 +23,7 @@ from dgac.pretraining import (
 )
 from dgac.pretraining.actor import build_actor_model, make_actor_env
 from dgac.pretraining.value_fit import PPOWithValueFit
+from tests.conftest import OBS_SPACE, three_step_episode
 
 
 @pytest.mark.parametrize("episode", [0, 1])
@@ -131,6 +134,25 @@ def test_actor_phase_initial_std_is_in_normalised_action_units(pendulum_demos: D
         torch.testing.assert_close(start_log_std(algo, initial_std=0.3), torch.log(torch.tensor([0.6])))
     with pytest.raises(DgacError, match=r"actor.initial_std must be positive \(or none for the preset's\), got -1"):
         ActorPretrainSettings(initial_std=-1)
+
+
+def test_actor_phase_warns_when_the_preset_std_spans_the_action_range(pendulum_demos: Demonstrations) -> None:
+    """Humanoid-v5's case: actions in [-0.4, 0.4] against the preset's std 0.61 (1.52 normalised units)."""
+    narrow = gym.spaces.Box(-0.4, 0.4, (1,), np.float32)
+    episodes = [{**three_step_episode(terminated=True), "actions": np.array([[0.0], [0.1], [0.2]])}]
+    demos = Demonstrations.from_arrays(episodes=episodes, observation_space=OBS_SPACE, action_space=narrow)
+    hp = get_preset("paper")
+
+    def build(demos: Demonstrations, **changes: object) -> None:
+        settings = ActorPretrainSettings(epochs=1, steps_per_epoch=400, n_envs=2, **changes)
+        build_actor_model(demos, settings, hp, policy_kwargs_for(demos, hp, normalize_observations=False), seed=0)
+
+    with pytest.warns(DgacWarning, match=r"std of 1\.52 in normalised action units .* kernel \(sigma 0\.2\)"):
+        build(demos)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DgacWarning)
+        build(demos, initial_std=0.6)
+        build(pendulum_demos)  # 0.61 over Pendulum's half range 2: 0.30
 
 
 def test_actor_phase_fits_its_auxiliary_critic_in_the_joint_step_unless_asked(tiny_demos: Demonstrations) -> None:

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from dgac.cli.settings_args import DataclassArguments
-from dgac.errors import DgacError
+from dgac.errors import DgacError, DgacWarning
 
 Command = Callable[[argparse.Namespace], int]
 
@@ -464,6 +464,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_PYTHON_SHOWWARNING = warnings.showwarning
+
+
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int, *args: Any) -> None:
+    """Print a :class:`DgacWarning` as one ``dgac: warning:`` line (no source line); others as Python does."""
+    if issubclass(category, DgacWarning):
+        print(f"dgac: warning: {message}", file=sys.stderr)
+    else:
+        _PYTHON_SHOWWARNING(message, category, filename, lineno, *args)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the exit status."""
     parser = build_parser()
@@ -476,6 +487,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     warnings.filterwarnings("ignore", category=UserWarning, module=r"minari(\..*)?")
     warnings.filterwarnings("ignore", message=r".*mini-batch size.*")
     warnings.filterwarnings("ignore", message=r"rich is experimental")
+    warnings.showwarning = _show_warning
     try:
         return int(args.run(args))
     except DgacError as exc:

@@ -8,6 +8,7 @@ afterwards (section 3.2), because E_pi's rewards are not the target task's.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 from typing import Any
 
@@ -18,7 +19,7 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from dgac.data import Demonstrations
-from dgac.errors import DgacError
+from dgac.errors import DgacError, DgacWarning
 from dgac.envs import SIMILARITIES, DemoActorEnv
 from dgac.pretraining.presets import OnPolicyHyperparams, PPOHyperparams
 from dgac.pretraining.settings import ActorPretrainSettings
@@ -73,6 +74,8 @@ def build_actor_model(
     assert isinstance(model, OnPolicyAlgorithm)
     if settings.initial_std is not None:
         _set_initial_std(model, settings.initial_std)
+    else:
+        _warn_if_std_spans_the_actions(model, settings)
     if SIMILARITIES[settings.similarity].needs_policy:
         # The exact eq. 1 pays pi'(a^D | s^D) under the *current* policy.
         env.env_method("set_policy", model.policy)
@@ -90,6 +93,30 @@ def _set_initial_std(model: OnPolicyAlgorithm, std: float) -> None:
     half_range = torch.as_tensor((space.high - space.low) / 2, dtype=log_std.dtype, device=log_std.device)
     with torch.no_grad():
         log_std.copy_(torch.log(std * half_range))
+
+
+def _warn_if_std_spans_the_actions(model: OnPolicyAlgorithm, settings: ActorPretrainSettings) -> None:
+    """Warn when pi' starts wider than the action range, where the Gaussian kernel pays almost nothing.
+
+    Measured on Humanoid-v5 (actions in [-0.4, 0.4], the preset's std 1.5 normalised
+    units): after 50 epochs pi' was further from the expert than the zero action
+    (README, "Benchmarks", Humanoid-v5).
+    """
+    log_std = getattr(model.policy, "log_std", None)
+    space = model.action_space
+    if settings.similarity != "gaussian" or not isinstance(log_std, torch.nn.Parameter) or model.policy.use_sde:
+        return
+    assert isinstance(space, gym.spaces.Box)
+    normalised = float((log_std.detach().exp().cpu().numpy() / ((space.high - space.low) / 2)).max())
+    if normalised > 1.0:
+        warnings.warn(
+            f"pi' starts E_pi with a std of {normalised:.2f} in normalised action units (the preset's std over half "
+            f"the action range), wider than the actions themselves, so the Gaussian kernel (sigma {settings.sigma:g}) "
+            "will pay almost nothing; set --actor-initial-std 0.6 and a wider --actor-sigma such as 0.5 "
+            "(README, Humanoid-v5)",
+            DgacWarning,
+            stacklevel=3,
+        )
 
 
 def pretrain_actor(
