@@ -26,9 +26,8 @@ import sys
 import numpy as np
 
 from dgac import _io
-from dgac.pretraining import ActorPretrainSettings, get_preset, policy_kwargs_for
-from dgac.pretraining.actor import build_actor_model
-from imitation import imitation_curve, start, write_rows
+from dgac.pretraining import ActorPretrainSettings, get_preset
+from imitation import actor_phase_curve, start, write_rows
 
 # name -> (algorithm, rollout steps per copy of E_pi, preset fields replaced)
 VARIANTS: dict[str, tuple[str, int, dict[str, float]]] = {
@@ -55,9 +54,7 @@ def run(demos, env_id: str, variant: str, seed: int, epochs: int, every: int) ->
     hp = dataclasses.replace(get_preset("paper", algo), n_steps=per_env, **changes)
     # The KL bound is the variant's preset's (pinned, so that a later default cannot change a variant).
     settings = ActorPretrainSettings(epochs=epochs, target_kl=None)
-    model = build_actor_model(demos, settings, hp, policy_kwargs_for(demos, hp, normalize_observations=False), seed=seed)
-    rows = imitation_curve(model, demos, env_id, seed=seed, epochs=epochs, every=every,
-                           steps_per_epoch=settings.steps_per_epoch)
+    rows = actor_phase_curve(demos, env_id, settings, hp, seed=seed, every=every)
     per_update = per_env * settings.n_envs
     return [{"variant": variant, "seed": seed, "updates": r["epoch"] * settings.steps_per_epoch // per_update, **r}
             for r in rows]

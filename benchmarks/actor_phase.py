@@ -20,9 +20,8 @@ import sys
 
 import numpy as np
 
-from dgac.pretraining import ActorPretrainSettings, get_preset, policy_kwargs_for
-from dgac.pretraining.actor import build_actor_model
-from imitation import imitation_curve, start, write_rows
+from dgac.pretraining import ActorPretrainSettings, get_preset
+from imitation import actor_phase_curve, start, write_rows
 
 FIELDS = ("gamma", "sigma", "seed", "epoch", "action_mse", "policy_std", "return", "seconds")
 
@@ -31,9 +30,7 @@ def run(demos, env_id: str, gamma: float, sigma: float, seed: int, epochs: int, 
     hp = get_preset("paper")
     # Table A.1's KL bound, as when these rows were measured (dgac's default is 0.05 since).
     settings = ActorPretrainSettings(epochs=epochs, sigma=sigma, gamma=gamma, target_kl=None)
-    model = build_actor_model(demos, settings, hp, policy_kwargs_for(demos, hp, normalize_observations=False), seed=seed)
-    rows = imitation_curve(model, demos, env_id, seed=seed, epochs=epochs, every=every,
-                           steps_per_epoch=settings.steps_per_epoch)
+    rows = actor_phase_curve(demos, env_id, settings, hp, seed=seed, every=every)
     return [{"gamma": gamma, "sigma": sigma, "seed": seed, **row} for row in rows]
 
 

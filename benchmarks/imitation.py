@@ -1,6 +1,6 @@
 """Shared by the actor-phase benchmarks: how closely a policy in training imitates the expert, and CSV I/O.
 
-Imported by ``actor_phase.py`` and ``actor_learners.py`` (run from the repository
+Imported by ``actor_phase.py``, ``actor_learners.py`` and ``initial_std.py`` (run from the repository
 root, so this folder is on ``sys.path``).
 """
 
@@ -16,6 +16,18 @@ import torch
 
 from dgac.data import Demonstrations, load_demonstrations
 from dgac.experiments.evaluation import evaluate
+from dgac.pretraining import ActorPretrainSettings, policy_kwargs_for
+from dgac.pretraining.actor import build_actor_model
+from dgac.pretraining.presets import OnPolicyHyperparams
+
+
+def actor_phase_curve(demos: Demonstrations, env_id: str, settings: ActorPretrainSettings,
+                      hyperparams: OnPolicyHyperparams, *, seed: int, every: int) -> list[dict]:
+    """Build the actor-phase model (observations not normalised) and record its :func:`imitation_curve`."""
+    kwargs = policy_kwargs_for(demos, hyperparams, normalize_observations=False)
+    model = build_actor_model(demos, settings, hyperparams, kwargs, seed=seed)
+    return imitation_curve(model, demos, env_id, seed=seed, epochs=settings.epochs, every=every,
+                           steps_per_epoch=settings.steps_per_epoch)
 
 
 def imitation_curve(model, demos: Demonstrations, env_id: str, *, seed: int, epochs: int, every: int,

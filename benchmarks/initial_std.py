@@ -25,9 +25,8 @@ import sys
 
 import numpy as np
 
-from dgac.pretraining import ActorPretrainSettings, get_preset, policy_kwargs_for
-from dgac.pretraining.actor import build_actor_model
-from imitation import imitation_curve, start, write_rows
+from dgac.pretraining import ActorPretrainSettings, get_preset
+from imitation import actor_phase_curve, start, write_rows
 
 FIELDS = ("initial_std", "sigma", "seed", "epoch", "action_mse", "policy_std", "return", "seconds")
 PRESET = "preset"
@@ -37,9 +36,7 @@ def run(demos, env_id: str, initial_std: str, sigma: float, seed: int, epochs: i
     hp = get_preset("paper")
     std = None if initial_std == PRESET else float(initial_std)
     settings = ActorPretrainSettings(epochs=epochs, sigma=sigma, initial_std=std)
-    model = build_actor_model(demos, settings, hp, policy_kwargs_for(demos, hp, normalize_observations=False), seed=seed)
-    rows = imitation_curve(model, demos, env_id, seed=seed, epochs=epochs, every=every,
-                           steps_per_epoch=settings.steps_per_epoch)
+    rows = actor_phase_curve(demos, env_id, settings, hp, seed=seed, every=every)
     return [{"initial_std": initial_std, "sigma": sigma, "seed": seed, **row} for row in rows]
 
 
