@@ -38,9 +38,9 @@ import json
 import math
 import os
 from collections.abc import Iterable, Sequence
-from typing import Any
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 

@@ -89,6 +89,7 @@ def _set_initial_std(model: OnPolicyAlgorithm, std: float) -> None:
         raise DgacError("actor.initial_std needs a diagonal Gaussian policy with a state-independent std (no gSDE)")
     space = model.action_space
     assert isinstance(space, gym.spaces.Box)
+    # Bounded: SB3 refuses a continuous action space without finite bounds.
     # Per dimension: the normalised std times half that dimension's range, in the env's units.
     half_range = torch.as_tensor((space.high - space.low) / 2, dtype=log_std.dtype, device=log_std.device)
     with torch.no_grad():
