@@ -82,16 +82,27 @@ def build_actor_model(
     return model
 
 
-def _set_initial_std(model: OnPolicyAlgorithm, std: float) -> None:
-    """Start pi' with ``std`` per normalised action dimension (``ActorPretrainSettings.initial_std``)."""
+def _gaussian_std(model: OnPolicyAlgorithm) -> tuple[torch.nn.Parameter, torch.Tensor] | None:
+    """pi''s state-independent ``log_std`` and half of each action dimension's range; None without one (gSDE).
+
+    The range is finite: SB3 refuses a continuous action space without finite bounds.
+    """
     log_std = getattr(model.policy, "log_std", None)
     if not isinstance(log_std, torch.nn.Parameter) or model.policy.use_sde:
-        raise DgacError("actor.initial_std needs a diagonal Gaussian policy with a state-independent std (no gSDE)")
+        return None
     space = model.action_space
     assert isinstance(space, gym.spaces.Box)
-    # Bounded: SB3 refuses a continuous action space without finite bounds.
-    # Per dimension: the normalised std times half that dimension's range, in the env's units.
     half_range = torch.as_tensor((space.high - space.low) / 2, dtype=log_std.dtype, device=log_std.device)
+    return log_std, half_range
+
+
+def _set_initial_std(model: OnPolicyAlgorithm, std: float) -> None:
+    """Start pi' with ``std`` per normalised action dimension (``ActorPretrainSettings.initial_std``)."""
+    found = _gaussian_std(model)
+    if found is None:
+        raise DgacError("actor.initial_std needs a diagonal Gaussian policy with a state-independent std (no gSDE)")
+    log_std, half_range = found
+    # Per dimension: the normalised std times half that dimension's range, in the env's units.
     with torch.no_grad():
         log_std.copy_(torch.log(std * half_range))
 
@@ -103,12 +114,11 @@ def _warn_if_std_spans_the_actions(model: OnPolicyAlgorithm, settings: ActorPret
     units): after 50 epochs pi' was further from the expert than the zero action
     (README, "Benchmarks", Humanoid-v5).
     """
-    log_std = getattr(model.policy, "log_std", None)
-    space = model.action_space
-    if settings.similarity != "gaussian" or not isinstance(log_std, torch.nn.Parameter) or model.policy.use_sde:
+    found = _gaussian_std(model)
+    if settings.similarity != "gaussian" or found is None:
         return
-    assert isinstance(space, gym.spaces.Box)
-    normalised = float((log_std.detach().exp().cpu().numpy() / ((space.high - space.low) / 2)).max())
+    log_std, half_range = found
+    normalised = float((log_std.detach().exp() / half_range).max())
     if normalised > 1.0:
         warnings.warn(
             f"pi' starts E_pi with a std of {normalised:.2f} in normalised action units (the preset's std over half "
