@@ -57,6 +57,12 @@ def actor_parameters(model: BaseAlgorithm) -> list[torch.Tensor]:
     return [p for p in model.policy.parameters() if id(p) not in value]
 
 
+def set_actor_trainable(model: BaseAlgorithm, trainable: bool) -> None:
+    """Let the optimizer move the actor's weights, or not."""
+    for parameter in actor_parameters(model):
+        parameter.requires_grad_(trainable)
+
+
 def entropy_coefficient(model: BaseAlgorithm) -> float:
     """SAC's current entropy coefficient (learned or fixed); NaN for other algorithms."""
     log_coef = getattr(model, "log_ent_coef", None)
@@ -77,8 +83,12 @@ def preset_curve(preset: str, args, demos) -> list[dict]:
     obs, act = demos.all_observations(), demos.all_actions()
     eval_env = gym.make(args.env)
     rows = []
+    # --freeze-actor-steps: the actor gets no gradient until then (the critic and,
+    # for SAC, the entropy coefficient still learn); checked between chunks of --every.
+    set_actor_trainable(model, args.freeze_actor_steps <= 0)
     for check in range(args.checks + 1):
         if check:
+            set_actor_trainable(model, model.num_timesteps >= args.freeze_actor_steps)
             model.learn(args.every, reset_num_timesteps=False)
         with torch.no_grad():
             change = torch.cat([(p - p0).abs().flatten() for p, p0 in zip(actor_parameters(model), start_weights)])
@@ -93,7 +103,8 @@ def preset_curve(preset: str, args, demos) -> list[dict]:
     return rows
 
 
-def write_report(out: Path, rows: list[dict], algo: str, env_id: str, *, replay_demos: bool, made_with: str) -> None:
+def write_report(out: Path, rows: list[dict], algo: str, env_id: str, *, replay_demos: bool, made_with: str,
+                 freeze_actor_steps: int) -> None:
     """Per preset and check: mean ± population std over seeds of each figure."""
     with_coef = any(not np.isnan(r["ent_coef"]) for r in rows)
     lines = [
@@ -104,7 +115,9 @@ def write_report(out: Path, rows: list[dict], algo: str, env_id: str, *, replay_
         "`dgac train --init` does; weight change is the mean absolute change of the actor's weights "
         "since the start; action MSE is the deterministic actor's against the expert's on every "
         "demonstration state; return is deterministic, 3 episodes. Mean ± std over seeds."
-        + (" The replay buffer starts with the demonstrations (`--replay-demos`)." if replay_demos else ""),
+        + (" The replay buffer starts with the demonstrations (`--replay-demos`)." if replay_demos else "")
+        + (f" The actor is frozen for the first {freeze_actor_steps:,} steps (`--freeze-actor-steps`)."
+           if freeze_actor_steps > 0 else ""),
         "",
         "| preset | steps | seeds | actor weight change | action MSE |" + (" entropy coef. |" if with_coef else "")
         + " return |",
@@ -139,6 +152,8 @@ def main() -> None:
     parser.add_argument("--checks", type=int, default=10)
     parser.add_argument("--replay-demos", action="store_true",
                         help="add the demonstrations to the replay buffer first (sac, td3), as dgac train --replay-demos")
+    parser.add_argument("--freeze-actor-steps", type=int, default=0,
+                        help="no actor updates for this many steps (a multiple of --every) while the critic learns")
     parser.add_argument("--made-with", default="default settings",
                         help="how the --init models were pre-trained, for the report (e.g. '--critic-epochs 0')")
     parser.add_argument("--out", default=None)
@@ -149,7 +164,8 @@ def main() -> None:
             continue
         rows += preset_curve(preset, args, demos)
         write_rows(raw, rows, FIELDS)
-    write_report(out, rows, args.algo, args.env, replay_demos=args.replay_demos, made_with=args.made_with)
+    write_report(out, rows, args.algo, args.env, replay_demos=args.replay_demos, made_with=args.made_with,
+                 freeze_actor_steps=args.freeze_actor_steps)
 
 
 if __name__ == "__main__":
