@@ -37,6 +37,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
 from dgac.algorithms import get_adapter
@@ -63,6 +64,38 @@ def set_actor_trainable(model: BaseAlgorithm, trainable: bool) -> None:
         parameter.requires_grad_(trainable)
 
 
+class DemoCloningCallback(BaseCallback):
+    """A candidate remedy, not dgac's method: one behaviour-cloning step on the actor after each env step.
+
+    The step is on a batch of demonstration states, the MSE of the deterministic
+    actor's scaled action against the expert's, with an Adam of its own (so that
+    its step size does not depend on the scale of the algorithm's actor loss, and
+    the algorithm's optimizer state is left alone). Off-policy algorithms only.
+    """
+
+    def __init__(self, demos, *, learning_rate: float, batch_size: int, seed: int) -> None:
+        super().__init__()
+        self.demos, self.learning_rate, self.batch_size = demos, learning_rate, batch_size
+        self.generator = np.random.default_rng(seed)
+
+    def _on_training_start(self) -> None:
+        actor = self.model.policy.actor
+        self.observations = torch.as_tensor(self.demos.all_observations(), dtype=torch.float32)
+        self.actions = torch.as_tensor(self.model.policy.scale_action(self.demos.all_actions()), dtype=torch.float32)
+        if not hasattr(self, "optimizer"):
+            self.optimizer = torch.optim.Adam(actor.parameters(), lr=self.learning_rate)
+
+    def _on_step(self) -> bool:
+        actor = self.model.policy.actor
+        idx = torch.as_tensor(self.generator.integers(0, len(self.observations), self.batch_size))
+        kwargs = {"deterministic": True} if "deterministic" in actor.forward.__code__.co_varnames else {}
+        loss = torch.mean((actor(self.observations[idx], **kwargs) - self.actions[idx]) ** 2)
+        self.optimizer.zero_grad()
+        loss.backward()
+        self.optimizer.step()
+        return True
+
+
 def entropy_coefficient(model: BaseAlgorithm) -> float:
     """SAC's current entropy coefficient (learned or fixed); NaN for other algorithms."""
     log_coef = getattr(model, "log_ent_coef", None)
@@ -86,10 +119,12 @@ def preset_curve(preset: str, args, demos) -> list[dict]:
     # --freeze-actor-steps: the actor gets no gradient until then (the critic and,
     # for SAC, the entropy coefficient still learn); checked between chunks of --every.
     set_actor_trainable(model, args.freeze_actor_steps <= 0)
+    cloning = (DemoCloningCallback(demos, learning_rate=args.bc_learning_rate, batch_size=256, seed=args.seed)
+               if args.bc_learning_rate > 0 else None)
     for check in range(args.checks + 1):
         if check:
             set_actor_trainable(model, model.num_timesteps >= args.freeze_actor_steps)
-            model.learn(args.every, reset_num_timesteps=False)
+            model.learn(args.every, reset_num_timesteps=False, callback=cloning)
         with torch.no_grad():
             change = torch.cat([(p - p0).abs().flatten() for p, p0 in zip(actor_parameters(model), start_weights)])
         predicted, _ = model.predict(obs, deterministic=True)
@@ -104,7 +139,7 @@ def preset_curve(preset: str, args, demos) -> list[dict]:
 
 
 def write_report(out: Path, rows: list[dict], algo: str, env_id: str, *, replay_demos: bool, made_with: str,
-                 freeze_actor_steps: int) -> None:
+                 freeze_actor_steps: int, bc_learning_rate: float) -> None:
     """Per preset and check: mean ± population std over seeds of each figure."""
     with_coef = any(not np.isnan(r["ent_coef"]) for r in rows)
     lines = [
@@ -117,7 +152,9 @@ def write_report(out: Path, rows: list[dict], algo: str, env_id: str, *, replay_
         "demonstration state; return is deterministic, 3 episodes. Mean ± std over seeds."
         + (" The replay buffer starts with the demonstrations (`--replay-demos`)." if replay_demos else "")
         + (f" The actor is frozen for the first {freeze_actor_steps:,} steps (`--freeze-actor-steps`)."
-           if freeze_actor_steps > 0 else ""),
+           if freeze_actor_steps > 0 else "")
+        + (f" After each env step the actor takes one behaviour-cloning step on 256 demonstration states "
+           f"(Adam of its own, lr {bc_learning_rate:g}; `--bc-learning-rate`)." if bc_learning_rate > 0 else ""),
         "",
         "| preset | steps | seeds | actor weight change | action MSE |" + (" entropy coef. |" if with_coef else "")
         + " return |",
@@ -154,6 +191,8 @@ def main() -> None:
                         help="add the demonstrations to the replay buffer first (sac, td3), as dgac train --replay-demos")
     parser.add_argument("--freeze-actor-steps", type=int, default=0,
                         help="no actor updates for this many steps (a multiple of --every) while the critic learns")
+    parser.add_argument("--bc-learning-rate", type=float, default=0.0,
+                        help="after each env step, one behaviour-cloning step on the actor at this rate (off-policy; 0: none)")
     parser.add_argument("--made-with", default="default settings",
                         help="how the --init models were pre-trained, for the report (e.g. '--critic-epochs 0')")
     parser.add_argument("--out", default=None)
@@ -165,7 +204,7 @@ def main() -> None:
         rows += preset_curve(preset, args, demos)
         write_rows(raw, rows, FIELDS)
     write_report(out, rows, args.algo, args.env, replay_demos=args.replay_demos, made_with=args.made_with,
-                 freeze_actor_steps=args.freeze_actor_steps)
+                 freeze_actor_steps=args.freeze_actor_steps, bc_learning_rate=args.bc_learning_rate)
 
 
 if __name__ == "__main__":
