@@ -12,8 +12,9 @@ Why: on Hopper-v5 A2C's fine-tuning lost the pre-trained gait within 10,000 step
 rollout of 4,000 steps, so a 400,000-step run has only 100 updates, and PyTorch's
 RMSprop starts its square average at zero without bias correction: its first
 step is about 10 x the learning rate on every weight whatever the gradient's
-size. Adam corrects that bias. SAC's entropy coefficient starts at 1, which may
-likewise pull a pre-trained actor back towards a wide, uniform policy.
+size. Adam corrects that bias. SAC's entropy coefficient starts at 1, which might
+likewise pull a pre-trained actor back towards a wide policy (measured: it is not
+the cause; the README's "What the benchmark found, per algorithm" has the findings).
 
 Run from the repository root (one thread), e.g.::
 
@@ -43,7 +44,7 @@ from stable_baselines3.common.monitor import Monitor
 from dgac.algorithms import get_adapter
 from dgac.experiments.evaluation import evaluate, make_env
 from dgac.experiments.training import TrainSettings, build_model
-from imitation import read_rows, start, write_rows
+from imitation import start, write_rows
 
 FIELDS = ["preset", "seed", "check", "timesteps", "weight_change", "action_mse", "ent_coef", "return"]
 
