@@ -147,14 +147,19 @@ def test_exploration_table_averages_training_episodes_at_both_ends_of_the_budget
 
 
 def test_per_algorithm_section_appears_with_other_algorithms(results: Path, tmp_path: Path) -> None:
+    # SAC with a smaller budget (20 steps) than PPO's (30), as off-policy runs in issue 4's grid:
+    # its curves stop at step 20, so scratch's maximum is 80 and its final return 80.
     for method, returns in (("scratch", [0.0, 50.0, 80.0, 100.0]), ("dgac", [60.0, 90.0, 100.0, 120.0])):
-        write_result(results / "Hopper-v5" / f"sac-{method}-seed0.json", _result("Hopper-v5", method, 0, returns, algo="sac"))
+        data = _result("Hopper-v5", method, 0, returns, algo="sac")
+        data["config"]["train"]["steps"] = 20
+        write_result(results / "Hopper-v5" / f"sac-{method}-seed0.json", data)
     out = tmp_path / "REPORT.md"
     write_report(results, out, tmp_path / "figures")
     text = out.read_text()
-    assert "## Per algorithm: from scratch vs dgac" in text and "### sac" in text
-    assert "| Hopper-v5 | from scratch | 0.0 ± n/a (n=1) | 10 | 20 | 100.0 ± n/a (n=1) |" in text
-    assert "| Hopper-v5 | dgac | 60.0 ± n/a (n=1) | 0 | 10 | 120.0 ± n/a (n=1) |" in text
+    assert "## Per algorithm: from scratch vs dgac" in text
+    assert "### sac\n\nBudget: 20 env steps per run.\n" in text
+    assert "| Hopper-v5 | from scratch | 0.0 ± n/a (n=1) | 10 | 20 | 80.0 ± n/a (n=1) |" in text
+    assert "| Hopper-v5 | dgac | 60.0 ± n/a (n=1) | 0 | 10 | 100.0 ± n/a (n=1) |" in text
     # Tables 1-3 stay PPO's.
     assert "| Hopper-v5 | 80 % | 30 | 0.33 | 1.00 | 5.27 |" in text
 

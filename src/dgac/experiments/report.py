@@ -621,11 +621,13 @@ def _per_algo(grid: _Grid) -> list[str]:
     ]
     for algo in grid.algos:
         rows = []
+        budgets: set[int] = set()
         for env_id in grid.envs:
             for method in ("scratch", "dgac"):
                 runs = grid.group(env_id, method, algo=algo)
                 if not runs:
                     continue
+                budgets.update(r.budget for r in runs)
                 cells = []
                 for level in (0.5, 0.8):
                     why, steps = _steps_at(grid, env_id, method, level, algo=algo)
@@ -640,7 +642,10 @@ def _per_algo(grid: _Grid) -> list[str]:
                     ]
                 )
         header = ["task", "method", "initial return", "steps to 50 %", "steps to 80 %", "final return"]
-        lines += [f"### {algo}", "", *_table(header, rows or [[NOT_RUN] + [""] * 5])]
+        # Off-policy runs have a smaller budget than on-policy ones in the same grid (issue 4's
+        # benchmark: 100,000 against 400,000 steps), so each algorithm says its own.
+        budget_line = [f"Budget: {', '.join(f'{b:,}' for b in sorted(budgets))} env steps per run.", ""] if budgets else []
+        lines += [f"### {algo}", "", *budget_line, *_table(header, rows or [[NOT_RUN] + [""] * 5])]
     return lines
 
 
