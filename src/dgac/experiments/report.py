@@ -609,6 +609,11 @@ def _timing(grid: _Grid) -> list[str]:
     return ["## Runs and wall-clock time", "", intro, "", *_table(header, rows or [["—"] * len(header)], align)]
 
 
+def _step_counts(steps: Iterable[int]) -> str:
+    """``100,000, 400,000``: distinct step counts, ascending, with thousands separators."""
+    return ", ".join(f"{b:,}" for b in sorted(set(steps)))
+
+
 def _per_algo(grid: _Grid) -> list[str]:
     if grid.algos == ["ppo"] or not grid.algos:
         return []
@@ -644,7 +649,7 @@ def _per_algo(grid: _Grid) -> list[str]:
         header = ["task", "method", "initial return", "steps to 50 %", "steps to 80 %", "final return"]
         # Off-policy runs have a smaller budget than on-policy ones in the same grid (issue 4's
         # benchmark: 100,000 against 400,000 steps), so each algorithm says its own.
-        budget_line = [f"Budget: {', '.join(f'{b:,}' for b in sorted(budgets))} env steps per run.", ""] if budgets else []
+        budget_line = [f"Budget: {_step_counts(budgets)} env steps per run.", ""] if budgets else []
         lines += [f"### {algo}", "", *budget_line, *_table(header, rows or [[NOT_RUN] + [""] * 5])]
     return lines
 
@@ -748,7 +753,7 @@ def _robot_section(results_dir: Path, out_path: Path, figures: Path) -> tuple[li
         return [*lines, f"{NOT_RUN}.", ""], []
     budgets = sorted({r.steps for r in runs})
     episodes = sorted({r.seed for r in runs})
-    lines += [f"Budget: {', '.join(f'{b:,}' for b in budgets)} env steps per run; seeds: {', '.join(map(str, episodes))}.", ""]
+    lines += [f"Budget: {_step_counts(budgets)} env steps per run; seeds: {', '.join(map(str, episodes))}.", ""]
     rows = []
     for env_id in sorted({r.env_id for r in runs}):
         teacher = next((r.expert_return for r in runs if r.env_id == env_id and r.expert_return is not None), None)
@@ -848,7 +853,7 @@ def build_report(
             "",
         ]
     lines += [
-        (f"Budget: {', '.join(f'{b:,}' for b in budgets) or NOT_RUN} env steps per run; seeds: "
+        (f"Budget: {_step_counts(budgets) or NOT_RUN} env steps per run; seeds: "
         f"{', '.join(map(str, seeds)) or NOT_RUN}. Methods, with the same PPO preset and seeds: PPO from "
         "scratch; bc (actor behaviour-cloned on the demonstrations, value net at its initialisation); dgac "
         "(E_pi + E_v pre-training, Algorithm 1). The paper's numbers are for the -v2 tasks, 10 seeds "
