@@ -27,7 +27,7 @@ import numpy as np
 
 from dgac import _io
 from dgac.pretraining import ActorPretrainSettings, get_preset
-from imitation import actor_phase_curve, start, write_rows
+from imitation import actor_phase_curve, mean_std, start, write_rows
 
 # name -> (algorithm, rollout steps per copy of E_pi, preset fields replaced)
 VARIANTS: dict[str, tuple[str, int, dict[str, float]]] = {
@@ -62,8 +62,9 @@ def run(demos, env_id: str, variant: str, seed: int, epochs: int, every: int) ->
 
 def _cells(group: list[dict]) -> str:
     """The action MSE, policy std and return cells of a table row, over the seeds in ``group``."""
-    mse, std, ret = (np.array([r[k] for r in group]) for k in ("action_mse", "policy_std", "return"))
-    return f"{mse.mean():.3f} ± {mse.std():.3f} | {std.mean():.3f} | {ret.mean():.1f} ± {ret.std():.1f}"
+    std = np.mean([r["policy_std"] for r in group])
+    return (f"{mean_std((r['action_mse'] for r in group), 3)} | {std:.3f} | "
+            f"{mean_std((r['return'] for r in group), 1)}")
 
 
 def main() -> None:

@@ -20,8 +20,9 @@ import sys
 
 import numpy as np
 
+from dgac import _io
 from dgac.pretraining import ActorPretrainSettings, get_preset
-from imitation import actor_phase_curve, start, write_rows
+from imitation import actor_phase_curve, mean_std, start, write_rows
 
 FIELDS = ("gamma", "sigma", "seed", "epoch", "action_mse", "policy_std", "return", "seconds")
 
@@ -67,12 +68,10 @@ def main() -> None:
     keys = sorted({(r["gamma"], r["sigma"], r["epoch"]) for r in rows}, key=lambda k: (-k[0], k[1], k[2]))
     for gamma, sigma, epoch in keys:
         group = [r for r in rows if (r["gamma"], r["sigma"], r["epoch"]) == (gamma, sigma, epoch)]
-        mse = np.array([r["action_mse"] for r in group])
-        std = np.array([r["policy_std"] for r in group])
-        ret = np.array([r["return"] for r in group])
-        lines.append(f"| {gamma:g} | {sigma:g} | {int(epoch)} | {mse.mean():.3f} ± {mse.std():.3f} | "
-                     f"{std.mean():.3f} | {ret.mean():.0f} ± {ret.std():.0f} |")
-    (out / "REPORT.md").write_text("\n".join(lines) + "\n")
+        std = np.mean([r["policy_std"] for r in group])
+        lines.append(f"| {gamma:g} | {sigma:g} | {int(epoch)} | {mean_std((r['action_mse'] for r in group), 3)} | "
+                     f"{std:.3f} | {mean_std((r['return'] for r in group), 0)} |")
+    _io.write_text(out / "REPORT.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

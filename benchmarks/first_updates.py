@@ -31,9 +31,7 @@ per preset, seed and check; a (preset, seed) already there is skipped) and
 from __future__ import annotations
 
 import argparse
-import statistics
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -46,7 +44,7 @@ from dgac.algorithms import get_adapter
 from dgac.experiments.evaluation import evaluate, make_env
 from dgac._io import write_text
 from dgac.experiments.training import EVAL_SEED_OFFSET, TrainSettings, build_model
-from imitation import start, write_rows
+from imitation import mean_std, start, write_rows
 
 FIELDS = ["preset", "seed", "check", "timesteps", "weight_change", "action_mse", "ent_coef", "return"]
 
@@ -154,12 +152,6 @@ def setup_sentences(args: argparse.Namespace) -> str:
     return text
 
 
-def mean_std(rows: list[dict[str, Any]], key: str, digits: int) -> str:
-    """``mean ± population std`` of ``key`` over ``rows``."""
-    values = [r[key] for r in rows]
-    return f"{statistics.fmean(values):.{digits}f} ± {statistics.pstdev(values):.{digits}f}"
-
-
 def write_report(out: Path, rows: list[dict], args: argparse.Namespace) -> None:
     """Per preset and check: mean ± population std over seeds of each figure."""
     algo = args.algo
@@ -182,9 +174,10 @@ def write_report(out: Path, rows: list[dict], args: argparse.Namespace) -> None:
         mine = [r for r in rows if r["preset"] == preset]
         for check in sorted({int(r["check"]) for r in mine}):
             at = [r for r in mine if int(r["check"]) == check]
-            coef = f" {mean_std(at, 'ent_coef', 3)} |" if with_coef else ""
-            lines.append(f"| `{preset}` | {int(at[0]['timesteps']):,} | {len(at)} | {mean_std(at, 'weight_change', 5)} | "
-                         f"{mean_std(at, 'action_mse', 4)} |{coef} {mean_std(at, 'return', 1)} |")
+            change, mse, ret = (mean_std((r[key] for r in at), digits)
+                                for key, digits in (("weight_change", 5), ("action_mse", 4), ("return", 1)))
+            coef = f" {mean_std((r['ent_coef'] for r in at), 3)} |" if with_coef else ""
+            lines.append(f"| `{preset}` | {int(at[0]['timesteps']):,} | {len(at)} | {change} | {mse} |{coef} {ret} |")
     write_text(out / "REPORT.md", "\n".join(lines) + "\n")
 
 

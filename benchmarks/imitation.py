@@ -1,7 +1,8 @@
-"""Shared by the actor-phase benchmarks: how closely a policy in training imitates the expert, and CSV I/O.
+"""Shared by the actor-phase benchmarks: how closely a policy in training imitates the expert, CSV I/O, and
+the ``mean ± std`` cells of their reports.
 
-Imported by ``actor_phase.py``, ``actor_learners.py`` and ``initial_std.py`` (run from the repository
-root, so this folder is on ``sys.path``).
+Imported by ``actor_phase.py``, ``actor_learners.py``, ``initial_std.py`` and ``first_updates.py`` (run from
+the repository root, so this folder is on ``sys.path``).
 """
 
 from __future__ import annotations
@@ -12,8 +13,10 @@ from collections.abc import Iterable
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import torch
 
+from dgac import _io
 from dgac.data import Demonstrations, load_demonstrations
 from dgac.experiments.evaluation import evaluate
 from dgac.pretraining import ActorPretrainSettings, policy_kwargs_for
@@ -78,9 +81,13 @@ def read_rows(path: Path, text_fields: Iterable[str] = ()) -> list[dict]:
 
 def write_rows(path: Path, rows: list[dict], fields: Iterable[str]) -> None:
     """Write a results CSV atomically (temp file, then rename)."""
-    tmp = path.with_suffix(".tmp")
-    with tmp.open("w", newline="") as handle:
+    with _io.atomic_path(path) as tmp, tmp.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(fields), lineterminator="\n")
         writer.writeheader()
         writer.writerows(rows)
-    tmp.replace(path)
+
+
+def mean_std(values: Iterable[float], digits: int) -> str:
+    """``mean ± std`` of ``values`` (population std, as ``np.std``) to ``digits`` decimals."""
+    arr = np.asarray(list(values), dtype=float)
+    return f"{arr.mean():.{digits}f} ± {arr.std():.{digits}f}"

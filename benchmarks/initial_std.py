@@ -25,8 +25,9 @@ import sys
 
 import numpy as np
 
+from dgac import _io
 from dgac.pretraining import ActorPretrainSettings, get_preset
-from imitation import actor_phase_curve, start, write_rows
+from imitation import actor_phase_curve, mean_std, start, write_rows
 
 FIELDS = ("initial_std", "sigma", "seed", "epoch", "action_mse", "policy_std", "return", "seconds")
 PRESET = "preset"
@@ -82,14 +83,10 @@ def main() -> None:
                   key=lambda k: (k[0] != PRESET, k[0], k[1], k[2]))
     for initial_std, sigma, epoch in keys:
         group = [r for r in rows if (r["initial_std"], r["sigma"], r["epoch"]) == (initial_std, sigma, epoch)]
-        mse = np.array([r["action_mse"] for r in group])
-        std = np.array([r["policy_std"] for r in group])
-        ret = np.array([r["return"] for r in group])
-        lines.append(f"| {initial_std} | {sigma:g} | {int(epoch)} | {mse.mean():.4f} ± {mse.std():.4f} | "
-                     f"{std.mean():.3f} | {ret.mean():.0f} ± {ret.std():.0f} (n={len(group)}) |")
-    tmp = out / "REPORT.md.tmp"
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(out / "REPORT.md")
+        std = np.mean([r["policy_std"] for r in group])
+        lines.append(f"| {initial_std} | {sigma:g} | {int(epoch)} | {mean_std((r['action_mse'] for r in group), 4)} | "
+                     f"{std:.3f} | {mean_std((r['return'] for r in group), 0)} (n={len(group)}) |")
+    _io.write_text(out / "REPORT.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

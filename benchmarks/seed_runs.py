@@ -12,6 +12,8 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from dgac import _io
+
 
 def dgac_command() -> str:
     """The ``dgac`` entry point beside the running interpreter (the project's venv)."""
@@ -47,9 +49,7 @@ def run_seeds(seeds: Iterable[int], jobs: int, run_seed: Callable[[int], None]) 
 
 def write_report(out: str | Path, text: str) -> None:
     """Write ``out/REPORT.md`` atomically (temp file, then rename) and print it."""
-    tmp = Path(out) / ".REPORT.md.tmp"
-    tmp.write_text(text)
-    tmp.replace(Path(out) / "REPORT.md")
+    _io.write_text(Path(out) / "REPORT.md", text)
     print(text)
 
 
