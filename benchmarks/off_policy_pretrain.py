@@ -33,13 +33,17 @@ def main() -> None:
     parser.add_argument("--demos", default="data/demos/Hopper-v5/dataset")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--critic-epochs", type=int, default=None, help="K_v (default: the settings' default)")
+    parser.add_argument("--preset", default=None, help="the algorithm's preset (default: its default, sb3)")
+    parser.add_argument("--sigma", type=float, default=None, help="E_pi's kernel width, off_policy_sigma (default: the settings' default)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     demos = load_for_env(args.demos, args.env)
-    settings = PretrainSettings(algo=args.algo, seed=args.seed)
+    settings = PretrainSettings(algo=args.algo, seed=args.seed, **({"preset": args.preset} if args.preset else {}))
     if args.critic_epochs is not None:
         # The returns measured depend only on the actor; a shorter critic phase saves time.
         settings = replace(settings, critic=replace(settings.critic, epochs=args.critic_epochs))
+    if args.sigma is not None:
+        settings = replace(settings, actor=replace(settings.actor, off_policy_sigma=args.sigma))
     times: dict[str, float] = {}
     # Time each phase by wrapping the pre-trainer's two steps.
     pretrainer_cls = pipeline.PRETRAINERS[pipeline.get_preset(settings.preset, settings.algo).family]
@@ -69,7 +73,7 @@ def main() -> None:
     adapter.transfer(model, nets)
     result = evaluate(model, make_env(args.env), episodes=5, seed=args.seed + EVAL_SEED_OFFSET)
     print(json.dumps({
-        "algo": args.algo, "seed": args.seed, **{k: round(v, 1) for k, v in times.items()},
+        "algo": args.algo, "env": args.env, "preset": settings.preset, "sigma": settings.actor.resolved_off_policy_sigma(), "seed": args.seed, **{k: round(v, 1) for k, v in times.items()},
         "action_mse": round(mse, 4), "critic_mse": [round(x, 1) for x in nets.critic_losses[-1]],
         "initial_return": round(result.mean, 1), "initial_return_std": round(result.std, 1),
         "expert_return": demos.metadata.get("expert_mean_return"),

@@ -8,7 +8,9 @@ with exploration noise) is pi', and its twin Q-nets learn the auxiliary
 Q'(s, a) of E_pi's similarity reward and are discarded. The discount is
 ``settings.gamma`` (0 by default): E_pi's next state does not depend on the
 action, so Q' of the immediate reward ranks actions exactly as the discounted
-one would, and needs no bootstrapping.
+one would, and needs no bootstrapping. E_pi's Gaussian kernel is wider than the
+on-policy phase's (``off_policy_sigma``, 0.5 against 0.2): Q' is fitted to the
+kernel's raw value, which at 0.2 is nearly 0 for most actions in 6 dimensions.
 
 Critic phase (eq. 6 for a Q-critic). The target algorithm's critic is Q(s, a),
 so both Q-nets are regressed at the expert's action: ``Q_i(s^D_t, a^D_t) -> G_t +
@@ -57,8 +59,9 @@ def build_off_policy_actor_model(
 
     Args:
         demos: The demonstrations.
-        settings: Actor-phase settings: ``n_envs`` copies of E_pi, discount ``gamma``,
-            ``off_policy_gradient_steps`` after every step of the copies.
+        settings: Actor-phase settings: ``n_envs`` copies of E_pi with the kernel width
+            ``off_policy_sigma``, discount ``gamma``, ``off_policy_gradient_steps`` after
+            every step of the copies.
         hyperparams: Off-policy preset (learning rate, batch size, networks, ...).
         policy_kwargs: SB3 policy keyword arguments (shared with the target model).
         seed: Seed of the model and of E_pi.
@@ -77,7 +80,10 @@ def build_off_policy_actor_model(
         # E_pi's whole phase fits; no need to allocate the preset's million transitions.
         buffer_size=min(hyperparams.buffer_size, settings.off_policy_steps),
     )
-    env = DummyVecEnv([lambda: Monitor(make_actor_env(demos, settings))] * settings.n_envs)
+    # Off-policy learners fit Q' to the kernel's raw value, so they take the wider
+    # kernel of ``off_policy_sigma`` (see its docstring).
+    env_settings = replace(settings, sigma=settings.resolved_off_policy_sigma())
+    env = DummyVecEnv([lambda: Monitor(make_actor_env(demos, env_settings))] * settings.n_envs)
     model = hp.build_model(env, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
     assert isinstance(model, OffPolicyAlgorithm)
     return model

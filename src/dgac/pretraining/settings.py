@@ -12,6 +12,9 @@ from dgac.pretraining.presets import OFF_POLICY, default_preset, get_preset
 LEARNERS = ("ppo", "target", "bc")
 """Values of :attr:`ActorPretrainSettings.learner`."""
 
+OFF_POLICY_SIGMA = 0.5
+"""The kernel width SAC and TD3 learn pi' with when :attr:`ActorPretrainSettings.off_policy_sigma` is unset."""
+
 
 def _positive(owner: str, name: str, value: float) -> None:
     if not value > 0:
@@ -58,7 +61,9 @@ class ActorPretrainSettings:
     similarity: str = "gaussian"
     """How E_pi scores the agent's action: ``gaussian`` kernel or exact ``likelihood`` (eq. 1)."""
     sigma: float = 0.2
-    """Width of the Gaussian kernel, per normalised action dimension."""
+    """Width of the Gaussian kernel, per normalised action dimension, for the on-policy actor phase.
+
+    SAC and TD3 take ``off_policy_sigma`` instead."""
     reward_transform: str = "minmax"
     """g in eq. 1: ``minmax`` (expert rewards mapped to [0, 1]) or ``raw`` (the paper's)."""
     gamma: float = 0.0
@@ -117,12 +122,30 @@ class ActorPretrainSettings:
     With 8 copies, 2 steps is one gradient step per 4 E_pi steps (SB3's default is
     one per step): a gradient step of 256x256 nets costs far more than an E_pi step,
     and 10,000 of them imitate the expert (README, "Algorithms")."""
+    off_policy_sigma: float | None = None
+    """Width of the Gaussian kernel when SAC or TD3 learn pi' in E_pi; None: 0.5 (``OFF_POLICY_SIGMA``).
+
+    Wider than ``sigma`` because these learners see the kernel's raw value: PPO
+    normalises its advantages, so even the kernel's far tail gives it a gradient,
+    but SAC and TD3 fit Q' to the reward itself, and at 0.2 a random action in
+    HalfCheetah-v5's 6 dimensions scores 0.004 on average (0.18 at 0.5). There
+    SAC's pi' barely moved from the zero action at 0.2 (action MSE 0.66; acting 0
+    gives 0.69) and reached 0.12 at 0.5; TD3's 0.18 and 0.06 (0.09 at 0.35 and
+    0.10 at 1.0; seed 0). On Hopper-v5 0.5 imitated more closely too (README, "Algorithms")."""
+
+    def resolved_off_policy_sigma(self) -> float:
+        """The kernel width of the off-policy actor phase: ``off_policy_sigma``, or ``OFF_POLICY_SIGMA``."""
+        return OFF_POLICY_SIGMA if self.off_policy_sigma is None else self.off_policy_sigma
 
     def __post_init__(self) -> None:
         for name in ("epochs", "steps_per_epoch", "sigma", "n_envs", "off_policy_steps", "off_policy_gradient_steps"):
             _positive("actor", name, getattr(self, name))
         if self.initial_std is not None and not self.initial_std > 0:
             raise DgacError(f"actor.initial_std must be positive (or none for the preset's), got {self.initial_std}")
+        if self.off_policy_sigma is not None and not self.off_policy_sigma > 0:
+            raise DgacError(
+                f"actor.off_policy_sigma must be positive (or none for {OFF_POLICY_SIGMA}), got {self.off_policy_sigma}"
+            )
         if self.target_kl is not None and not self.target_kl > 0:
             raise DgacError(f"actor.target_kl must be positive (or none for the preset's), got {self.target_kl}")
         if self.learner not in LEARNERS + (None,):
