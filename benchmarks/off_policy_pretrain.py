@@ -1,12 +1,18 @@
-"""Time and imitation quality of dgac's SAC / TD3 pre-training on the shipped Hopper demonstrations.
+"""Time and imitation quality of dgac's SAC / TD3 pre-training on the shipped demonstrations.
 
-Runs :func:`dgac.pretraining.pretrain` with the default settings for one
-algorithm and prints, as one JSON line: the actor phase's wall time, the action
-MSE of the deterministic actor on the demonstration states against the expert's
-actions, the critic phase's wall time and MSE (wall and CPU seconds of each phase), and the return of the transferred
-model before any Hopper step (5 evaluation episodes).
+Runs :func:`dgac.pretraining.pretrain` with the default settings (but for
+``--sigma``, ``--ent-coef`` and ``--critic-epochs``) for one algorithm and prints,
+as one JSON line: the actor phase's wall time, the action MSE of the
+deterministic actor on the demonstration states against the expert's actions,
+the critic phase's wall time and MSE (wall and CPU seconds of each phase), and
+the return of the transferred model before any step of the target env (5
+evaluation episodes).
 
-    OMP_NUM_THREADS=1 python benchmarks/off_policy_pretrain.py --algo sac
+    OMP_NUM_THREADS=1 PYTHONPATH=src python benchmarks/off_policy_pretrain.py --algo sac
+
+With ``--out DIR`` the line is also added to ``DIR/results.jsonl`` and
+``DIR/REPORT.md`` is rewritten from all its lines (the kernel-width comparison in
+``benchmarks/results/off-policy-sigma``).
 """
 
 from __future__ import annotations
@@ -15,11 +21,14 @@ import argparse
 import json
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import torch
 
+from dgac import _io
 from dgac.algorithms import get_adapter
+from dgac.data import load_demonstrations
 from dgac.experiments.evaluation import evaluate, make_env
 from dgac.experiments.teach import load_for_env
 from dgac.experiments.training import EVAL_SEED_OFFSET
@@ -33,17 +42,20 @@ def main() -> None:
     parser.add_argument("--demos", default="data/demos/Hopper-v5/dataset")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--critic-epochs", type=int, default=None, help="K_v (default: the settings' default)")
-    parser.add_argument("--preset", default=None, help="the algorithm's preset (default: its default, sb3)")
+    parser.add_argument("--out", default=None, help="folder whose results.jsonl gets the line and whose REPORT.md is rewritten")
+    parser.add_argument("--ent-coef", default=None, help="SAC's entropy coefficient in E_pi, off_policy_ent_coef (default: the settings')")
     parser.add_argument("--sigma", type=float, default=None, help="E_pi's kernel width, off_policy_sigma (default: the settings' default)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     demos = load_for_env(args.demos, args.env)
-    settings = PretrainSettings(algo=args.algo, seed=args.seed, **({"preset": args.preset} if args.preset else {}))
+    settings = PretrainSettings(algo=args.algo, seed=args.seed)
     if args.critic_epochs is not None:
         # The returns measured depend only on the actor; a shorter critic phase saves time.
         settings = replace(settings, critic=replace(settings.critic, epochs=args.critic_epochs))
     if args.sigma is not None:
         settings = replace(settings, actor=replace(settings.actor, off_policy_sigma=args.sigma))
+    if args.ent_coef is not None:
+        settings = replace(settings, actor=replace(settings.actor, off_policy_ent_coef=args.ent_coef))
     times: dict[str, float] = {}
     # Time each phase by wrapping the pre-trainer's two steps.
     pretrainer_cls = pipeline.PRETRAINERS[pipeline.get_preset(settings.preset, settings.algo).family]
@@ -72,13 +84,54 @@ def main() -> None:
     model = adapter.build(make_env(args.env), nets.hyperparams, nets.policy_kwargs, seed=args.seed)
     adapter.transfer(model, nets)
     result = evaluate(model, make_env(args.env), episodes=5, seed=args.seed + EVAL_SEED_OFFSET)
-    print(json.dumps({
-        "algo": args.algo, "env": args.env, "preset": settings.preset, "sigma": settings.actor.resolved_off_policy_sigma(), "seed": args.seed, **{k: round(v, 1) for k, v in times.items()},
+    row = {
+        "algo": args.algo, "env": args.env, "demos": args.demos, "seed": args.seed,
+        "sigma": settings.actor.resolved_off_policy_sigma(),
+        "ent_coef": settings.actor.resolved_off_policy_ent_coef() if args.algo == "sac" else None,
+        **{k: round(v, 1) for k, v in times.items()},
         "action_mse": round(mse, 4), "critic_mse": [round(x, 1) for x in nets.critic_losses[-1]],
         "initial_return": round(result.mean, 1), "initial_return_std": round(result.std, 1),
         "expert_return": demos.metadata.get("expert_mean_return"),
-    }))
+    }
+    print(json.dumps(row))
+    if args.out:
+        out = Path(args.out)
+        raw = out / "results.jsonl"
+        lines = raw.read_text().splitlines() if raw.exists() else []
+        _io.write_text(raw, "\n".join([*lines, json.dumps(row)]) + "\n")
+        write_report(out)
 
+
+def write_report(out: Path) -> None:
+    """``out/REPORT.md``: one row per line of ``out/results.jsonl``, by env, algorithm, kernel width and SAC's entropy start."""
+    rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    rows.sort(key=lambda r: (r["env"], r["algo"], r["sigma"], r["ent_coef"] or "", r["seed"]))
+    lines = [
+        "# Off-policy actor phase: E_pi's kernel width and SAC's entropy coefficient",
+        "",
+        "Generated by `benchmarks/off_policy_pretrain.py` from `results.jsonl` beside it. Each row is one run of",
+        "",
+        "    OMP_NUM_THREADS=1 PYTHONPATH=src python benchmarks/off_policy_pretrain.py --algo ALGO --env ENV \\",
+        "        --demos data/demos/ENV/dataset --critic-epochs 1 --sigma SIGMA [--ent-coef X] --out " + out.as_posix(),
+        "",
+        "with dgac's default actor phase otherwise (40,000 E_pi steps, 10,000 gradient steps). Action MSE: the "
+        "deterministic actor's against the expert's on every demonstration state (acting 0 for scale); return: "
+        "5 episodes of the target env before any step of it (the critic phase is cut to one round: the return "
+        "depends on the actor only). SAC's entropy coefficient is learned from the value given (`auto`: from 1, "
+        "the `sb3` preset's). Actor-phase seconds are CPU seconds on a shared 2-core machine.",
+        "",
+        "| env | algo | sigma | SAC's entropy coef. | seed | action MSE | acting 0 | return before any step | actor phase (s) |",
+        "|---|---|---:|---|---:|---:|---:|---:|---:|",
+    ]
+    zero: dict[str, float] = {}
+    for r in rows:
+        if r["demos"] not in zero:
+            zero[r["demos"]] = float(np.mean(load_demonstrations(r["demos"]).all_actions() ** 2))
+        coef = f"`{r['ent_coef']}`" if r["ent_coef"] else "—"
+        lines.append(f"| {r['env']} | {r['algo']} | {r['sigma']:g} | {coef} | {r['seed']} | {r['action_mse']:.4f} | "
+                     f"{zero[r['demos']]:.4f} | {r['initial_return']:.1f} ± {r['initial_return_std']:.1f} | "
+                     f"{r['actor_cpu_s']:.0f} |")
+    _io.write_text(out / "REPORT.md", "\n".join(lines) + "\n")
 
 if __name__ == "__main__":
     main()

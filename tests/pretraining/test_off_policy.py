@@ -39,6 +39,20 @@ def test_off_policy_learners_take_the_wider_kernel(tiny_demos: Demonstrations, o
     assert model.env.envs[0].unwrapped.similarity.sigma == expected
 
 
+@pytest.mark.parametrize(("off_policy_ent_coef", "expected"), [(None, 0.01), ("auto_0.3", 0.3)])
+def test_sac_learns_pi_prime_with_a_small_entropy_weight(tiny_demos: Demonstrations, off_policy_ent_coef, expected) -> None:
+    hp = get_preset(None, "sac")
+    settings = ActorPretrainSettings(n_envs=1, off_policy_steps=8, off_policy_ent_coef=off_policy_ent_coef)
+    model = build_off_policy_actor_model(tiny_demos, settings, hp, hp.policy_kwargs(), seed=0)
+    assert model.log_ent_coef.exp().item() == pytest.approx(expected)
+    assert hp.ent_coef == "auto"  # the target's preset (fine-tuning's) is not changed
+
+
+def test_off_policy_ent_coef_is_checked() -> None:
+    with pytest.raises(DgacError, match=r"^actor.off_policy_ent_coef must be 'auto', 'auto_X' \(X > 0\) or a number X >= 0, got 'x'$"):
+        ActorPretrainSettings(off_policy_ent_coef="x")
+
+
 def test_off_policy_sigma_must_be_positive() -> None:
     with pytest.raises(DgacError, match=r"^actor.off_policy_sigma must be positive \(or none for 0.5\), got 0.0$"):
         ActorPretrainSettings(off_policy_sigma=0.0)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import gymnasium as gym
 import pytest
 import torch
@@ -63,6 +65,26 @@ def test_off_policy_presets_are_sb3s_defaults() -> None:
     assert sac.policy_kwargs() == {"net_arch": {"pi": [256, 256], "qf": [256, 256]}, "activation_fn": torch.nn.ReLU}
     assert (sac.learning_rate, sac.batch_size, sac.tau, sac.ent_coef) == (3e-4, 256, 0.005, "auto")
     assert (td3.learning_rate, td3.policy_delay, td3.action_noise) == (1e-3, 2, 0.1)
+
+
+@pytest.mark.parametrize("value", ["auto", "auto_0.1", "0.2", "0"])
+def test_sac_takes_the_entropy_coefficients_sb3_takes(value: str) -> None:
+    assert get_preset(f"sb3:ent_coef={value}", "sac").model_kwargs()["ent_coef"] == (value if "auto" in value else float(value))
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ("ent_coef=foo", "ent_coef must be 'auto', 'auto_X' (X > 0) or a number X >= 0, got 'foo'"),
+        ("ent_coef=auto_0", "ent_coef must be 'auto', 'auto_X' (X > 0) or a number X >= 0, got 'auto_0'"),
+        ("ent_coef=-1", "ent_coef must be 'auto', 'auto_X' (X > 0) or a number X >= 0, got '-1'"),
+        ("target_entropy=x", "target_entropy must be 'auto' or a number, got 'x'"),
+    ],
+)
+def test_a_bad_sac_entropy_setting_is_a_one_line_error(change: str, message: str) -> None:
+    # SB3 would only fail inside SAC's constructor, with a traceback.
+    with pytest.raises(DgacError, match=f"^{re.escape(message)}$"):
+        get_preset(f"sb3:{change}", "sac")
 
 
 def test_a_preset_name_can_change_fields_after_a_colon() -> None:

@@ -42,7 +42,7 @@ from dgac.envs import SIMILARITIES, DemoCriticEnv
 from dgac.errors import DgacError
 from dgac.pretraining.actor import make_actor_env
 from dgac.pretraining.critic import CriticBatch, CriticFrameSampler, regression_steps
-from dgac.pretraining.presets import OffPolicyHyperparams
+from dgac.pretraining.presets import OffPolicyHyperparams, SACHyperparams
 from dgac.pretraining.settings import ActorPretrainSettings, CriticPretrainSettings
 
 
@@ -61,7 +61,7 @@ def build_off_policy_actor_model(
         demos: The demonstrations.
         settings: Actor-phase settings: ``n_envs`` copies of E_pi with the kernel width
             ``off_policy_sigma``, discount ``gamma``, ``off_policy_gradient_steps`` after
-            every step of the copies.
+            every step of the copies, SAC's entropy coefficient ``off_policy_ent_coef``.
         hyperparams: Off-policy preset (learning rate, batch size, networks, ...).
         policy_kwargs: SB3 policy keyword arguments (shared with the target model).
         seed: Seed of the model and of E_pi.
@@ -80,6 +80,10 @@ def build_off_policy_actor_model(
         # E_pi's whole phase fits; no need to allocate the preset's million transitions.
         buffer_size=min(hyperparams.buffer_size, settings.off_policy_steps),
     )
+    if isinstance(hp, SACHyperparams):
+        # E_pi's reward is at most 1 per step: a small entropy weight, not the
+        # preset's start at 1 (see ``off_policy_ent_coef``).
+        hp = replace(hp, ent_coef=settings.resolved_off_policy_ent_coef())
     # Off-policy learners fit Q' to the kernel's raw value, so they take the wider
     # kernel of ``off_policy_sigma`` (see its docstring).
     env_settings = replace(settings, sigma=settings.resolved_off_policy_sigma())

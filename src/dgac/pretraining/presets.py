@@ -426,6 +426,12 @@ class SACHyperparams(OffPolicyHyperparams):
     target_entropy: str = "auto"
     """Target entropy of the learned coefficient (``auto``: minus the action dimension) or a number."""
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_ent_coef(self.ent_coef, "ent_coef")
+        if self.target_entropy != "auto" and not _is_number(self.target_entropy):
+            raise DgacError(f"target_entropy must be 'auto' or a number, got {self.target_entropy!r}")
+
     def algorithm_class(self) -> type[BaseAlgorithm]:
         return SAC
 
@@ -487,6 +493,27 @@ class TD3Hyperparams(OffPolicyHyperparams):
 def _rollout_batch(batch_size: int, n_steps: int, total: int) -> int:
     """The minibatch size for a rollout of ``total`` steps: full if it was full, else no larger."""
     return total if batch_size == n_steps else min(batch_size, total)
+
+
+def check_ent_coef(value: str, name: str) -> None:
+    """Raise a one-line error unless ``value`` is an entropy coefficient SB3's SAC takes.
+
+    That is ``auto``, ``auto_X`` (learned, starting at X > 0) or a fixed number X >= 0.
+    """
+    if value == "auto":
+        return
+    learned = value.startswith("auto_")
+    number = value[len("auto_"):] if learned else value
+    if not (_is_number(number) and (float(number) > 0 if learned else float(number) >= 0)):
+        raise DgacError(f"{name} must be 'auto', 'auto_X' (X > 0) or a number X >= 0, got {value!r}")
+
+
+def _is_number(value: str) -> bool:
+    try:
+        float(value)
+    except ValueError:
+        return False
+    return True
 
 
 def _number_or_text(value: str) -> float | str:

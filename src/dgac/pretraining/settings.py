@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from dgac.errors import DgacError
 from dgac.pretraining.bc import BCSettings
-from dgac.pretraining.presets import OFF_POLICY, default_preset, get_preset
+from dgac.pretraining.presets import OFF_POLICY, check_ent_coef, default_preset, get_preset
 
 
 LEARNERS = ("ppo", "target", "bc")
@@ -14,6 +14,9 @@ LEARNERS = ("ppo", "target", "bc")
 
 OFF_POLICY_SIGMA = 0.5
 """The kernel width SAC and TD3 learn pi' with when :attr:`ActorPretrainSettings.off_policy_sigma` is unset."""
+
+OFF_POLICY_ENT_COEF = "auto_0.01"
+"""SAC's entropy coefficient in E_pi when :attr:`ActorPretrainSettings.off_policy_ent_coef` is unset."""
 
 
 def _positive(owner: str, name: str, value: float) -> None:
@@ -133,6 +136,21 @@ class ActorPretrainSettings:
     gives 0.69) and reached 0.12 at 0.5; TD3's 0.18 and 0.06 (0.09 at 0.35 and
     0.10 at 1.0; seed 0). On Hopper-v5 0.5 imitated more closely too (README, "Algorithms")."""
 
+    off_policy_ent_coef: str | None = None
+    """SAC's entropy coefficient in E_pi (``auto_X``: learned from X, or a number); None: ``auto_0.01``.
+
+    Not the target preset's (SB3's ``auto``, learned from 1), which fine-tuning
+    keeps: E_pi pays at most 1 per step (kernel times the [0, 1] expert reward),
+    so an entropy bonus weighted 1 outweighs the imitation until the coefficient
+    has decayed. Starting it at 0.01 (seed 0, ``off_policy_sigma`` 0.5) took the
+    action MSE from 0.12 to 0.055 on HalfCheetah-v5 and the return before any
+    step from -2 to 1087; on Hopper-v5 from 0.024 to 0.012 and 449 to 1076
+    (README, "Algorithms"). TD3 has no entropy term and ignores this."""
+
+    def resolved_off_policy_ent_coef(self) -> str:
+        """SAC's entropy coefficient in E_pi: ``off_policy_ent_coef``, or ``OFF_POLICY_ENT_COEF``."""
+        return OFF_POLICY_ENT_COEF if self.off_policy_ent_coef is None else self.off_policy_ent_coef
+
     def resolved_off_policy_sigma(self) -> float:
         """The kernel width of the off-policy actor phase: ``off_policy_sigma``, or ``OFF_POLICY_SIGMA``."""
         return OFF_POLICY_SIGMA if self.off_policy_sigma is None else self.off_policy_sigma
@@ -146,6 +164,8 @@ class ActorPretrainSettings:
             raise DgacError(
                 f"actor.off_policy_sigma must be positive (or none for {OFF_POLICY_SIGMA}), got {self.off_policy_sigma}"
             )
+        if self.off_policy_ent_coef is not None:
+            check_ent_coef(self.off_policy_ent_coef, "actor.off_policy_ent_coef")
         if self.target_kl is not None and not self.target_kl > 0:
             raise DgacError(f"actor.target_kl must be positive (or none for the preset's), got {self.target_kl}")
         if self.learner not in LEARNERS + (None,):
