@@ -131,21 +131,21 @@ class ActorPretrainSettings:
     Wider than ``sigma`` because these learners see the kernel's raw value: PPO
     normalises its advantages, so even the kernel's far tail gives it a gradient,
     but SAC and TD3 fit Q' to the reward itself, and at 0.2 a random action in
-    HalfCheetah-v5's 6 dimensions scores 0.004 on average (0.18 at 0.5). There
-    SAC's pi' barely moved from the zero action at 0.2 (action MSE 0.66; acting 0
-    gives 0.69) and reached 0.12 at 0.5; TD3's 0.18 and 0.06 (0.09 at 0.35 and
-    0.10 at 1.0; seed 0). On Hopper-v5 0.5 imitated more closely too (README, "Algorithms")."""
-
+    HalfCheetah-v5's 6 dimensions scores 0.004 on average (0.18 at 0.5). There,
+    over seeds 0-2, TD3's pi' reached an action MSE of 0.086 at 0.5 against 1.15
+    at 0.2 (two seeds diverged; acting 0 gives 0.69), and SAC's stayed at the
+    zero action at 0.2 (0.655). On Hopper-v5 0.5 imitates a little more closely,
+    but TD3's pre-trained actor falls sooner (README, "Algorithms")."""
     off_policy_ent_coef: str | None = None
     """SAC's entropy coefficient in E_pi (``auto_X``: learned from X, or a number); None: ``auto_0.01``.
 
     Not the target preset's (SB3's ``auto``, learned from 1), which fine-tuning
     keeps: E_pi pays at most 1 per step (kernel times the [0, 1] expert reward),
     so an entropy bonus weighted 1 outweighs the imitation until the coefficient
-    has decayed. Starting it at 0.01 (seed 0, ``off_policy_sigma`` 0.5) took the
-    action MSE from 0.12 to 0.055 on HalfCheetah-v5 and the return before any
-    step from -2 to 1087; on Hopper-v5 from 0.024 to 0.012 and 449 to 1076
-    (README, "Algorithms"). TD3 has no entropy term and ignores this."""
+    has decayed. With the 0.5 kernel alone SAC's pi' reached an action MSE of 0.12
+    on HalfCheetah-v5 (seed 0); with both, over seeds 0-2, 0.055 and a return of
+    1417 ± 275 before any step (Hopper-v5: 0.012 and 1064 ± 257, against 0.037 and
+    217 before; README, "Algorithms"). TD3 has no entropy term and ignores this."""
 
     def resolved_off_policy_ent_coef(self) -> str:
         """SAC's entropy coefficient in E_pi: ``off_policy_ent_coef``, or ``OFF_POLICY_ENT_COEF``."""
