@@ -49,6 +49,9 @@ def report(out: Path, command: str) -> str:
         else:
             scratch_final.append(float("nan"))
     scratch_after = np.array(scratch_final)
+    ran = scratch_after[~np.isnan(scratch_after)]
+    # nan, not numpy's empty-slice warnings, where no seed ran from scratch.
+    scratch_mean, scratch_std = (ran.mean(), ran.std()) if ran.size else (float("nan"), float("nan"))
     pre = np.array([np.mean(r["pretrained_initial_returns"]) for r in rows])
     scratch = np.array([np.mean(r["scratch_initial_returns"]) for r in rows])
     final = np.array([r["final_mean_return"] for r in rows])
@@ -70,8 +73,7 @@ def report(out: Path, command: str) -> str:
         lines.append(f"| {r['seed']} | {p:.1f} | {s:.1f} | {f:.1f} | {a:.1f} | {r['wall_time_s']:.0f} |")
     lines += [
         f"| **mean ± std** | **{pre.mean():.1f} ± {pre.std():.1f}** | **{scratch.mean():.1f} ± {scratch.std():.1f}** "
-        f"| **{final.mean():.1f} ± {final.std():.1f}** | **{np.nanmean(scratch_after):.1f} ± "
-        f"{np.nanstd(scratch_after):.1f}** | |",
+        f"| **{final.mean():.1f} ± {final.std():.1f}** | **{scratch_mean:.1f} ± {scratch_std:.1f}** | |",
         "",
         "The last-but-one column is `dgac train` from scratch with the same seed and budget "
         "(`--scratch`; nan where it was not run).",
