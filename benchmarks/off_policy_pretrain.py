@@ -29,6 +29,7 @@ import torch
 from dgac import _io
 from dgac.algorithms import get_adapter
 from dgac.data import load_demonstrations
+from dgac.envs import GaussianKernel
 from dgac.experiments.evaluation import evaluate, make_env
 from dgac.experiments.teach import load_for_env
 from dgac.experiments.training import EVAL_SEED_OFFSET
@@ -123,15 +124,38 @@ def write_report(out: Path) -> None:
         "| env | algo | sigma | SAC's entropy coef. | seed | action MSE | acting 0 | return before any step | actor phase (s) |",
         "|---|---|---:|---|---:|---:|---:|---:|---:|",
     ]
-    zero: dict[str, float] = {}
+    demos = {path: load_demonstrations(path) for path in sorted({r["demos"] for r in rows})}
+    zero = {path: float(np.mean(d.all_actions() ** 2)) for path, d in demos.items()}
     for r in rows:
-        if r["demos"] not in zero:
-            zero[r["demos"]] = float(np.mean(load_demonstrations(r["demos"]).all_actions() ** 2))
         coef = f"`{r['ent_coef']}`" if r["ent_coef"] else "—"
         lines.append(f"| {r['env']} | {r['algo']} | {r['sigma']:g} | {coef} | {r['seed']} | {r['action_mse']:.4f} | "
                      f"{zero[r['demos']]:.4f} | {r['initial_return']:.1f} ± {r['initial_return_std']:.1f} | "
                      f"{r['actor_cpu_s']:.0f} |")
+    lines += [
+        "",
+        "Why a wider kernel: the mean kernel score E_pi pays a uniformly random action on the demonstration "
+        "states (rng seed 0), that is, an actor that has not learned yet:",
+        "",
+        "| env | " + " | ".join(f"sigma {sigma:g}" for sigma in RANDOM_ACTION_SIGMAS) + " |",
+        "|---|" + "---:|" * len(RANDOM_ACTION_SIGMAS),
+    ]
+    for env_id, path in sorted({(r["env"], r["demos"]) for r in rows}):
+        scores = [random_action_score(demos[path], sigma) for sigma in RANDOM_ACTION_SIGMAS]
+        lines.append(f"| {env_id} | " + " | ".join(f"{x:.4f}" for x in scores) + " |")
     _io.write_text(out / "REPORT.md", "\n".join(lines) + "\n")
+
+
+RANDOM_ACTION_SIGMAS = (0.2, 0.5)
+
+
+def random_action_score(demos, sigma: float) -> float:
+    """Mean of E_pi's Gaussian kernel (dgac's own) between uniform random actions and the expert's, seed 0."""
+    kernel = GaussianKernel(demos.action_space, sigma=sigma)
+    rng = np.random.default_rng(0)
+    observations, expert = demos.all_observations(), demos.all_actions()
+    low, high = demos.action_space.low, demos.action_space.high
+    actions = rng.uniform(low, high, size=expert.shape)
+    return float(np.mean([kernel(o, a, e) for o, a, e in zip(observations, actions, expert, strict=True)]))
 
 if __name__ == "__main__":
     main()

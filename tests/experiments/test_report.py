@@ -160,6 +160,8 @@ def test_per_algorithm_section_appears_with_other_algorithms(results: Path, tmp_
     assert "### sac\n\nBudget: 20 env steps per run.\n" in text
     assert "| Hopper-v5 | from scratch | 0.0 ± n/a (n=1) | 10 | 20 | 80.0 ± n/a (n=1) |" in text
     assert "| Hopper-v5 | dgac | 60.0 ± n/a (n=1) | 0 | 10 | 100.0 ± n/a (n=1) |" in text
+    # Curve means over SAC's own 20 steps: (0 + 50 + 80) / 3 and (60 + 90 + 100) / 3.
+    assert "| task | from scratch | dgac |\n|---|---:|---:|\n| Hopper-v5 | 43.3 | 83.3 |\n" in text
     # Tables 1-3 stay PPO's.
     assert "| Hopper-v5 | 80 % | 30 | 0.33 | 1.00 | 5.27 |" in text
 

@@ -625,14 +625,16 @@ def _per_algo(grid: _Grid) -> list[str]:
         "",
     ]
     for algo in grid.algos:
-        rows = []
+        rows, areas = [], []
         budgets: set[int] = set()
         for env_id in grid.envs:
+            area = {}
             for method in ("scratch", "dgac"):
                 runs = grid.group(env_id, method, algo=algo)
                 if not runs:
                     continue
                 budgets.update(r.budget for r in runs)
+                area[method] = f"{mean_curve(runs)[1].mean():.1f}"
                 cells = []
                 for level in (0.5, 0.8):
                     why, steps = _steps_at(grid, env_id, method, level, algo=algo)
@@ -646,11 +648,16 @@ def _per_algo(grid: _Grid) -> list[str]:
                         _mean_std([float(r.returns[-1]) for r in runs]),
                     ]
                 )
+            if area:
+                areas.append([env_id, area.get("scratch", NOT_RUN), area.get("dgac", NOT_RUN)])
         header = ["task", "method", "initial return", "steps to 50 %", "steps to 80 %", "final return"]
         # Off-policy runs have a smaller budget than on-policy ones in the same grid (issue 4's
         # benchmark: 100,000 against 400,000 steps), so each algorithm says its own.
         budget_line = [f"Budget: {_step_counts(budgets)} env steps per run.", ""] if budgets else []
         lines += [f"### {algo}", "", *budget_line, *_table(header, rows or [[NOT_RUN] + [""] * 5])]
+        if areas:
+            lines += ["Curve mean (the mean learning curve's average over the budget, as in the Summary):", "",
+                      *_table(["task", "from scratch", "dgac"], areas)]
     return lines
 
 

@@ -509,11 +509,7 @@ def check_ent_coef(value: str, name: str) -> None:
 
 
 def _is_number(value: str) -> bool:
-    try:
-        float(value)
-    except ValueError:
-        return False
-    return True
+    return isinstance(_number_or_text(value), float)
 
 
 def _number_or_text(value: str) -> float | str:
