@@ -1,0 +1,146 @@
+"""Re-fit a pre-trained SAC / TD3 model's Q-nets with ``CriticPretrainSettings.q_margin``, and measure their slope.
+
+Loads a ``dgac pretrain --algo sac|td3`` model (its actor is kept), fits fresh
+Q-nets to the demonstrations exactly as ``dgac pretrain`` does (same seed, same
+E_v, ``dgac.pretraining.off_policy.pretrain_q_critic``) but with ``--q-margin``,
+and saves the model with the new Q-nets to ``MODELS/ALGO-ENV-margin-M-seedS.zip`` for
+``first_updates.py --init``. With ``--q-margin 0`` the Q-nets equal the loaded
+model's (a check that the re-fit is the pipeline's).
+
+Why: SAC's and TD3's fine-tuning moves the pre-trained actor away from the expert
+within 1,000 steps, and the measurements point at the Q-nets' slope in the action
+(README, "What the benchmark found, per algorithm"). For each model this records,
+over every demonstration state:
+
+- ``slope_alignment``: the mean cosine between the gradient of the smaller Q-value
+  in the action at the deterministic actor's action and ``a^D - mu(s)`` (1: the
+  slope leads to the expert's action; about 0: no direction);
+- ``rank``: the fraction of uniformly random actions that Q ranks below ``a^D``;
+- ``q_mse``: the Q-nets' squared error at ``a^D`` against the regression target.
+
+Run from the repository root (one thread), e.g.::
+
+    OMP_NUM_THREADS=1 PYTHONPATH=src python benchmarks/q_margin.py --algo sac --env HalfCheetah-v5 \
+        --demos data/demos/HalfCheetah-v5/dataset --init runs/bench/mujoco/HalfCheetah-v5/sac-dgac-ep50-seed0/init.zip \
+        --seed 0 --q-margin 0 0.05 0.2
+
+Rows go to ``OUT_DIR/results.csv`` (a margin already there is skipped) and
+``REPORT.md`` beside it is rewritten from them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dgac import _io
+from dgac.envs import DemoCriticEnv
+from dgac.data.recording import load_sb3_model
+from dgac.pretraining import CriticPretrainSettings
+from dgac.pretraining.critic import CriticFrameSampler
+from dgac.pretraining.off_policy import pretrain_q_critic, q_targets
+from dgac.pretraining.pipeline import build_policy
+from dgac.pretraining.presets import get_preset
+from imitation import start, write_rows
+
+FIELDS = ["seed", "q_margin", "slope_alignment", "rank", "q_mse", "seconds"]
+
+
+def refit(model, demos, *, algo: str, seed: int, q_margin: float) -> tuple[object, float]:
+    """Fresh Q-nets fitted as ``dgac pretrain`` fits them (seed + 1 initialisation, seed for E_v), with the margin."""
+    hyperparams = get_preset("sb3", algo)
+    critic = build_policy(demos, hyperparams, dict(model.policy_kwargs), seed=seed + 1)
+    env = DemoCriticEnv(demos, gamma=hyperparams.gamma, order="shuffled")
+    settings = CriticPretrainSettings(q_margin=q_margin or None)
+    started = time.process_time()
+    pretrain_q_critic(critic, model.policy, env, settings, seed=seed)
+    return critic, time.process_time() - started
+
+
+def measure(critic, actor_policy, demos, *, seed: int) -> dict:
+    """``slope_alignment``, ``rank`` and ``q_mse`` over every demonstration state (see the module docstring)."""
+    obs = torch.as_tensor(demos.all_observations(), dtype=torch.float32)
+    expert = torch.as_tensor(actor_policy.scale_action(demos.all_actions()), dtype=torch.float32)
+    with torch.no_grad():
+        mu = actor_policy._predict(obs, deterministic=True)
+    action = mu.clone().requires_grad_(True)
+    q = torch.min(torch.cat(critic.critic(obs, action), dim=1), dim=1).values
+    (grad,) = torch.autograd.grad(q.sum(), action)
+    cosine = torch.nn.functional.cosine_similarity(grad, expert - mu, dim=1)
+    generator = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        q_expert = torch.min(torch.cat(critic.critic(obs, expert), dim=1), dim=1).values
+        below = []
+        for _ in range(8):
+            random = torch.rand(expert.shape, generator=generator) * 2 - 1
+            q_random = torch.min(torch.cat(critic.critic(obs, random), dim=1), dim=1).values
+            below.append((q_random < q_expert).float().mean())
+    sampler = CriticFrameSampler(DemoCriticEnv(demos, gamma=0.99, order="sequential"), seed=seed)
+    batch = sampler.sample(demos.num_transitions)
+    targets = q_targets(critic, actor_policy, batch)
+    with torch.no_grad():
+        scaled = torch.as_tensor(actor_policy.scale_action(batch.actions).astype(np.float32))
+        qs = critic.critic(torch.as_tensor(batch.observations), scaled)
+        mse = float(np.mean([float(torch.mean((qi.squeeze(-1) - targets) ** 2)) for qi in qs]))
+    return {"slope_alignment": float(cosine.mean()), "rank": float(torch.stack(below).mean()), "q_mse": mse}
+
+
+def write_report(out: Path, rows: list[dict], args: argparse.Namespace) -> None:
+    lines = [
+        f"# Q-nets fitted with a margin (`--critic-q-margin`), {args.algo} on {args.env}",
+        "",
+        "Generated by `benchmarks/q_margin.py` from `results.csv`: the Q-nets of the seed's "
+        f"`dgac pretrain --algo {args.algo}` model re-fitted with each margin (its actor kept). Over every "
+        "demonstration state: slope alignment is the mean cosine between the smaller Q-value's gradient in the "
+        "action at the deterministic actor's action and the step to the expert's action; rank is the fraction "
+        "of uniformly random actions ranked below the expert's; Q MSE is at the expert's action against the "
+        "regression target; seconds is the critic phase's CPU time on one thread.",
+        "",
+        "| seed | q_margin | slope alignment | rank | Q MSE | seconds |",
+        "|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in sorted(rows, key=lambda r: (int(r["seed"]), float(r["q_margin"]))):
+        lines.append(f"| {int(r['seed'])} | {float(r['q_margin']):g} | {float(r['slope_alignment']):.3f} | "
+                     f"{float(r['rank']):.3f} | {float(r['q_mse']):.1f} | {float(r['seconds']):.0f} |")
+    _io.write_text(out / "REPORT.md", "\n".join(lines) + "\n")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--algo", required=True, choices=["sac", "td3"])
+    parser.add_argument("--env", required=True)
+    parser.add_argument("--demos", required=True)
+    parser.add_argument("--init", required=True, help="model zip from dgac pretrain --algo ALGO --seed SEED")
+    parser.add_argument("--seed", type=int, default=0, help="the seed --init was pre-trained with")
+    parser.add_argument("--q-margin", type=float, nargs="+", required=True)
+    parser.add_argument("--out", default=None, help="results folder (default benchmarks/results/q-margin-ALGO-ENV)")
+    parser.add_argument("--models", default="runs/q-margin", help="where the re-fitted models go (not committed)")
+    args = parser.parse_args()
+    out, path, rows, demos = start(args, f"q-margin-{args.algo}")
+    model = load_sb3_model(args.init)
+    done = {(int(r["seed"]), float(r["q_margin"])) for r in rows}
+    for margin in args.q_margin:
+        if (args.seed, margin) in done:
+            continue
+        critic, seconds = refit(model, demos, algo=args.algo, seed=args.seed, q_margin=margin)
+        rows.append({"seed": args.seed, "q_margin": margin, **measure(critic, model.policy, demos, seed=args.seed),
+                     "seconds": seconds})
+        print(rows[-1], flush=True)
+        if margin == 0:
+            loaded = model.policy.critic.state_dict()
+            gap = max(float((v - loaded[k]).abs().max()) for k, v in critic.critic.state_dict().items())
+            print(f"margin 0: largest difference from the loaded Q-nets' weights {gap:.3g}", flush=True)
+        state = model.policy.state_dict()
+        state.update({k: v for k, v in critic.state_dict().items() if k.startswith(("critic.", "critic_target."))})
+        model.policy.load_state_dict(state)
+        _io.save_zip(Path(args.models) / f"{args.algo}-{args.env}-margin-{margin:g}-seed{args.seed}.zip", model.save)
+        write_rows(path, rows, FIELDS)
+        write_report(out, rows, args)
+
+
+if __name__ == "__main__":
+    main()
