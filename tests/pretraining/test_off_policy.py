@@ -9,22 +9,9 @@ import torch
 from dgac.data import Demonstrations
 from dgac.envs import DemoCriticEnv
 from dgac.errors import DgacError
-from dgac.pretraining import (
-    ActorPretrainSettings,
-    CriticPretrainSettings,
-    PretrainSettings,
-    build_policy,
-    get_preset,
-    policy_kwargs_for,
-)
+from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, build_policy, get_preset, policy_kwargs_for
 from dgac.pretraining.critic import CriticFrameSampler
-from dgac.pretraining.off_policy import (
-    MARGIN_SAMPLES,
-    build_off_policy_actor_model,
-    margin_loss,
-    pretrain_q_critic,
-    q_targets,
-)
+from dgac.pretraining.off_policy import build_off_policy_actor_model, pretrain_q_critic, q_targets
 
 
 def fresh_policy(demos: Demonstrations, algo: str, seed: int = 0):
@@ -127,66 +114,3 @@ def test_q_fit_is_deterministic(tiny_demos: Demonstrations) -> None:
         runs.append(policy.state_dict())
     for key in runs[0]:
         assert torch.equal(runs[0][key], runs[1][key])
-
-
-class _DistanceCritic:
-    """Q_i(s, a) = offset_i - slope * d(a, a^D) for one fixed a^D (``CriticPretrainSettings.q_margin``'s d)."""
-
-    def __init__(self, expert: torch.Tensor, slope: float, offsets: tuple[float, float]) -> None:
-        self.expert, self.slope, self.offsets = expert, slope, offsets
-
-    def __call__(self, observations: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        distance = torch.mean((actions - self.expert) ** 2, dim=-1, keepdim=True) / 4.0
-        return tuple(offset - self.slope * distance for offset in self.offsets)
-
-
-@pytest.mark.parametrize(("slope", "margin"), [(10.0, 10.0), (10.0, 3.0), (0.0, 0.0)])
-def test_margin_loss_is_zero_when_q_already_falls_by_the_margin(slope: float, margin: float) -> None:
-    expert = torch.tensor([0.5, -0.25])
-    critic = _DistanceCritic(expert, slope, (3.0, -1.0))
-    observations, actions = torch.zeros((5, 3)), expert.expand(5, 2)
-    loss = margin_loss(critic, observations, actions, critic(observations, actions), margin, torch.Generator().manual_seed(0))
-    assert float(loss) == pytest.approx(0.0, abs=1e-6)  # float32 rounding where slope == margin
-
-
-def test_margin_loss_of_a_flat_q_is_the_largest_sampled_margin() -> None:
-    # Flat Q: each Q-net's hinge is max_k margin * d(a_k, a^D), the same for both nets.
-    expert = torch.tensor([1.0, -1.0, 0.0])
-    critic = _DistanceCritic(expert, 0.0, (2.0, 5.0))
-    observations, actions = torch.zeros((7, 4)), expert.expand(7, 3)
-    loss = margin_loss(critic, observations, actions, critic(observations, actions), 8.0, torch.Generator().manual_seed(3))
-    generator = torch.Generator().manual_seed(3)
-    uniform = torch.rand((7, MARGIN_SAMPLES // 2, 3), generator=generator) * 2 - 1
-    near = torch.clamp(expert + torch.randn((7, MARGIN_SAMPLES - MARGIN_SAMPLES // 2, 3), generator=generator) * 0.2, -1, 1)
-    distance = torch.mean((torch.cat([uniform, near], dim=1) - expert) ** 2, dim=-1) / 4.0
-    assert float(loss) == pytest.approx(2 * float(torch.mean(8.0 * distance.max(dim=1).values)), rel=1e-6)
-    assert 0.0 < float(loss) <= 2 * 8.0
-
-
-def test_q_fit_with_a_margin_ranks_random_actions_below_the_experts(tiny_demos: Demonstrations) -> None:
-    env = DemoCriticEnv(tiny_demos, gamma=0.99, order="shuffled")
-    batch = CriticFrameSampler(DemoCriticEnv(tiny_demos, gamma=0.99), seed=0).sample(12)
-    observations = torch.as_tensor(batch.observations)
-    ranks = {}
-    for q_margin in (None, 0.5):
-        policy = fresh_policy(tiny_demos, "sac")
-        settings = CriticPretrainSettings(epochs=2, steps_per_epoch=12, iterations=100, batch_size=0, q_margin=q_margin)
-        pretrain_q_critic(policy, fresh_policy(tiny_demos, "sac", seed=1), env, settings, seed=0)
-        expert = torch.as_tensor(policy.scale_action(batch.actions).astype(np.float32))
-        with torch.no_grad():
-            q_expert = torch.min(*policy.critic(observations, expert))
-            random = torch.rand((64, *expert.shape), generator=torch.Generator().manual_seed(1)) * 2 - 1
-            q_random = torch.stack([torch.min(*policy.critic(observations, r)) for r in random])
-        ranks[q_margin] = float((q_random < q_expert).float().mean())
-    # Measured: 0.99 with the margin, 0.70 without.
-    assert ranks[0.5] > 0.95 and ranks[None] < 0.8
-
-
-def test_q_margin_is_checked() -> None:
-    with pytest.raises(DgacError, match=r"^critic.q_margin must be 0 or positive \(or none for no margin\), got -0.1$"):
-        CriticPretrainSettings(q_margin=-0.1)
-
-
-def test_q_margin_is_refused_for_a_v_critic() -> None:
-    with pytest.raises(DgacError, match=r"^critic.q_margin shapes a Q\(s, a\) critic, but ppo's critic is V\(s\); use it with sac or td3, or leave it unset$"):
-        PretrainSettings(algo="ppo", critic=CriticPretrainSettings(q_margin=0.1))

@@ -21,9 +21,7 @@ fixed for the round, as SB3's SAC/TD3 targets do, without SAC's entropy bonus
 (the soft value's ``-alpha log pi`` term): that is our departure, since alpha is
 only known once fine-tuning starts. Both Q-nets start from their own random
 initialisations and are fitted independently; the target critic is then copied
-from them. Optionally (``q_margin``, our addition after DQfD) a hinge also asks
-Q to rank sampled actions below the expert's, so that the slope the actor climbs
-in fine-tuning points towards the demonstrated action.
+from them.
 """
 
 from __future__ import annotations
@@ -168,16 +166,11 @@ def pretrain_q_critic(
         # The critics see actions scaled to [-1, 1], as SB3 stores them in its buffer.
         actions = torch.as_tensor(policy.scale_action(batch.actions).astype(np.float32))
         before = _q_mse(critic, observations, actions, targets)
-        # The margin's scale is fixed per round, so that the hinge has a fixed target.
-        margin = (settings.q_margin or 0.0) * float(torch.mean(torch.abs(targets)))
 
         def loss(idx: torch.Tensor) -> torch.Tensor:
             qs = critic(observations[idx], actions[idx])
             # Sum, not mean: each Q-net gets the gradient of its own regression.
-            total = sum(torch.mean((q.squeeze(-1) - targets[idx]) ** 2) for q in qs)
-            if margin > 0:
-                total = total + margin_loss(critic, observations[idx], actions[idx], qs, margin, generator)
-            return total  # type: ignore[return-value]
+            return sum(torch.mean((q.squeeze(-1) - targets[idx]) ** 2) for q in qs)  # type: ignore[return-value]
 
         regression_steps(loss, optimizer, n=observations.shape[0], settings=settings, generator=generator)
         losses.append((before, _q_mse(critic, observations, actions, targets)))
@@ -186,52 +179,6 @@ def pretrain_q_critic(
     policy.critic_target.load_state_dict(critic.state_dict())  # type: ignore[attr-defined]
     policy.set_training_mode(False)
     return losses
-
-
-MARGIN_SAMPLES = 4
-"""Actions sampled per state for the margin term: half uniform in [-1, 1], half near a^D.
-
-Few, because each one costs a forward and backward pass of both Q-nets per
-state; the uniform ones shape Q far from a^D, the near ones its slope at a^D."""
-MARGIN_NEAR_STD = 0.2
-"""Std per dimension of the near samples around a^D (in the scaled action space)."""
-
-
-def margin_loss(
-    critic: Any,
-    observations: torch.Tensor,
-    expert_actions: torch.Tensor,
-    expert_qs: tuple[torch.Tensor, ...],
-    margin: float,
-    generator: torch.Generator,
-) -> torch.Tensor:
-    """DQfD's large-margin hinge for twin Q-nets over sampled actions (see ``CriticPretrainSettings.q_margin``).
-
-    For each Q-net, the mean over states of ``max(0, max_k [Q(s, a_k) + margin d(a_k, a^D)] - Q(s, a^D))``,
-    summed over the Q-nets.
-
-    Args:
-        critic: SB3's ``ContinuousCritic`` (called as ``critic(obs, actions)``).
-        observations: ``(B, obs_dim)`` float32 demonstration states.
-        expert_actions: ``(B, act_dim)`` float32 expert actions, scaled to [-1, 1].
-        expert_qs: Each Q-net's ``(B, 1)`` values at ``(observations, expert_actions)``.
-        margin: Margin at ``d = 1``, in the units of Q.
-        generator: Source of the sampled actions.
-    """
-    batch, dim = expert_actions.shape
-    half = MARGIN_SAMPLES // 2
-    uniform = torch.rand((batch, half, dim), generator=generator) * 2 - 1
-    noise = torch.randn((batch, MARGIN_SAMPLES - half, dim), generator=generator) * MARGIN_NEAR_STD
-    near = torch.clamp(expert_actions.unsqueeze(1) + noise, -1.0, 1.0)
-    sampled = torch.cat([uniform, near], dim=1)  # (B, K, act_dim)
-    distance = torch.mean((sampled - expert_actions.unsqueeze(1)) ** 2, dim=-1) / 4.0  # (B, K), in [0, 1]
-    repeated = observations.unsqueeze(1).expand(batch, MARGIN_SAMPLES, observations.shape[-1])
-    sampled_qs = critic(repeated.reshape(batch * MARGIN_SAMPLES, -1), sampled.reshape(batch * MARGIN_SAMPLES, dim))
-    total = torch.zeros(())
-    for q_sampled, q_expert in zip(sampled_qs, expert_qs):
-        worst = torch.max(q_sampled.reshape(batch, MARGIN_SAMPLES) + margin * distance, dim=1).values
-        total = total + torch.mean(torch.relu(worst - q_expert.squeeze(-1)))
-    return total
 
 
 def _q_mse(critic: Any, observations: torch.Tensor, actions: torch.Tensor, targets: torch.Tensor) -> float:

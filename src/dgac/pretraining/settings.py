@@ -208,19 +208,6 @@ class CriticPretrainSettings:
     K_v x 80 steps to reach the scale of MuJoCo returns-to-go (hundreds)."""
     order: str = "shuffled"
     """Frame order of E_v: ``sequential`` episodes or ``shuffled`` frames."""
-    q_margin: float | None = None
-    """SAC and TD3 only: a large-margin term on the Q-nets, as a fraction of the round's mean |target|.
-
-    None (or 0) fits Q only at the expert's action, as eq. 6 fits v'. Then Q's
-    slope in the action, which SAC's and TD3's actors climb, is whatever the
-    network makes of it, and fine-tuning's first updates move the pre-trained
-    actor away from the expert (measured: README, "What the benchmark found, per
-    algorithm"). A positive ``m`` also asks, at each demonstration state,
-    ``Q(s, a) + m |G| d(a, a^D) <= Q(s, a^D)`` for sampled actions ``a`` (a hinge,
-    as DQfD's supervised margin loss J_E, Hester et al. 2018), where ``|G|`` is the
-    round's mean absolute target and ``d`` the mean squared difference per action
-    dimension over 4 (0 at ``a^D``, 1 at the opposite corner of [-1, 1]). Not the
-    paper's method: its critic is V(s), which has no action to rank."""
 
     def __post_init__(self) -> None:
         if self.epochs < 0:
@@ -229,8 +216,6 @@ class CriticPretrainSettings:
             _positive("critic", name, getattr(self, name))
         if self.batch_size < 0:
             raise DgacError(f"critic.batch_size must be 0 (full batch) or positive, got {self.batch_size}")
-        if self.q_margin is not None and not self.q_margin >= 0:
-            raise DgacError(f"critic.q_margin must be 0 or positive (or none for no margin), got {self.q_margin}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -273,9 +258,4 @@ class PretrainSettings:
             raise DgacError(
                 f"actor.learner 'bc' cannot pre-train {self.algo}'s actor (behaviour cloning fits an SB3 "
                 "ActorCriticPolicy's mean action: ppo, a2c, trpo); leave it unset or use 'target'"
-            )
-        if self.critic.q_margin and hyperparams.family != OFF_POLICY:
-            raise DgacError(
-                f"critic.q_margin shapes a Q(s, a) critic, but {self.algo}'s critic is V(s); "
-                "use it with sac or td3, or leave it unset"
             )
