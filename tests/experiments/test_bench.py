@@ -216,8 +216,9 @@ def test_dgac_with_a_cloned_actor_is_named_by_its_learner_and_records_its_clonin
     # Without the bc learner the block stays unset, as in every result recorded before it existed.
     (default,) = plan(_settings(methods=("dgac",), demos_root=str(demos_root)), results_dir=tmp_path, runs_dir=tmp_path)
     assert default.name == "ppo-dgac-ep1-seed0" and default.config["pretrain"]["bc"] is None
-    with pytest.raises(DgacError, match=r"^actor.learner 'bc' cannot pre-train sac's actor"):
-        plan(replace(settings, algos=("sac",), preset=None), results_dir=tmp_path, runs_dir=tmp_path)
+    # SAC and TD3 clone their squashed action the same way.
+    off_policy = plan(replace(settings, algos=("sac", "td3"), preset=None), results_dir=tmp_path, runs_dir=tmp_path)
+    assert sorted(s.name for s in off_policy) == ["sac-bc-seed0", "sac-dgac-bc-seed0", "td3-bc-seed0", "td3-dgac-bc-seed0"]
 
 
 def test_a_grid_mixes_algorithms_each_with_its_default_preset(tmp_path: Path, demos_root: Path) -> None:

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import gymnasium as gym
+import numpy as np
 import pytest
 import torch
 
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
 from dgac.pretraining import get_preset
-from dgac.pretraining.bc import BCSettings, actor_parameters, clone_actor, mean_action
+from dgac.pretraining.bc import BCSettings, actor_parameters, clone_actor, deterministic_action, mean_action
 
 
 def _policy(demos: Demonstrations, seed: int = 0) -> torch.nn.Module:
@@ -60,3 +61,41 @@ def test_action_scale_of_unbounded_dimensions_is_one() -> None:
         action_space = gym.spaces.Box(low=-float("inf"), high=float("inf"), shape=(1,))
 
     assert _action_scale(P()).tolist() == [1.0]  # type: ignore[arg-type]
+
+
+def _off_policy(demos: Demonstrations, algo: str, seed: int = 0):
+    from dgac.pretraining import build_policy
+
+    hp = get_preset(None, algo)
+    return build_policy(demos, hp, hp.policy_kwargs(), seed=seed)
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_bc_fits_the_squashed_action_of_sac_and_td3(pendulum_demos: Demonstrations, algo: str) -> None:
+    policy = _off_policy(pendulum_demos, algo)
+    before = {k: v.clone() for k, v in policy.state_dict().items()}
+    losses = clone_actor(policy, pendulum_demos, BCSettings(epochs=20, batch_size=64, learning_rate=3e-3), seed=0)
+    assert len(losses) == 20 and losses[-1] < 0.2 * losses[0]
+    after = policy.state_dict()
+    # Only the actor moves (SAC: not its log-std head); TD3's actor target is copied from it.
+    for key in after:
+        moved = not torch.equal(before[key], after[key])
+        expected = key.startswith(("actor.", "actor_target.")) and "log_std" not in key
+        assert moved == expected, key
+        if key.startswith("actor_target."):
+            assert torch.equal(after[key], after["actor." + key[len("actor_target."):]])
+    obs = torch.as_tensor(pendulum_demos.all_observations(), dtype=torch.float32)
+    with torch.no_grad():
+        played = policy._predict(obs, deterministic=True).numpy()  # SB3's deterministic action, in [-1, 1]
+        mapped = deterministic_action(policy, obs).numpy()
+    assert mapped == pytest.approx(policy.unscale_action(played), abs=1e-6)
+    scaled_error = played - policy.scale_action(pendulum_demos.all_actions())
+    assert float(np.mean(scaled_error**2)) == pytest.approx(losses[-1], rel=0.5)
+
+
+def test_bc_refuses_a_policy_it_cannot_clone(tiny_demos: Demonstrations) -> None:
+    class Other(torch.nn.Module):
+        actor = torch.nn.Linear(1, 1)
+
+    with pytest.raises(DgacError, match=r"^behaviour cloning fits an SB3 ActorCriticPolicy \(ppo, a2c, trpo\) or a SAC / TD3 policy, got Other$"):
+        clone_actor(Other(), tiny_demos, BCSettings(epochs=1), seed=0)  # type: ignore[arg-type]

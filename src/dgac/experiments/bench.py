@@ -382,16 +382,12 @@ def _initial_model(spec: RunSpec, run_dir: Path) -> str | None:
         if nets.actor_losses:
             info["bc_losses"] = nets.actor_losses
     else:
-        from stable_baselines3.common.policies import ActorCriticPolicy
-
         from dgac.pretraining.bc import clone_actor
 
         assert spec.bc is not None
-        # The very model PPO from scratch starts with (same seed), so bc differs
-        # from scratch in the actor's weights only.
+        # The very model the algorithm from scratch starts with (same seed), so bc
+        # differs from scratch in the actor's weights only.
         model = scratch_model(ts.env_id, algo=ts.algo, preset=ts.preset, seed=ts.seed)
-        if not isinstance(model.policy, ActorCriticPolicy):
-            raise DgacError(f"method bc needs an actor-critic policy; {ts.algo}'s is {type(model.policy).__name__}")
         info["bc_losses"] = clone_actor(model.policy, demos, spec.bc, seed=ts.seed)
     info["pretrain_time_s"] = time.perf_counter() - started
     _io.write_json(run_dir / "pretrain.json", info)

@@ -16,6 +16,12 @@ what MSE fits, and because the NLL would also shrink the log-std towards the
 residual of 20 near-deterministic expert episodes, collapsing the exploration that
 PPO starts fine-tuning with; the log-std stays at the preset's initial value, as
 it does for PPO from scratch.
+
+SAC's and TD3's actors squash their action with tanh; the same loss is taken on
+the squashed action (SAC's tanh of its Gaussian mean), so that the regression
+saturates tanh only where the expert's actions sit at the bounds. SAC's log-std
+head is left out, as the Gaussian's log-std is, though it reads the same hidden
+layers, which move.
 """
 
 from __future__ import annotations
@@ -25,7 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+from stable_baselines3.sac.policies import Actor as SACActor
+from stable_baselines3.td3.policies import Actor as TD3Actor
 
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
@@ -48,8 +56,22 @@ class BCSettings:
                 raise DgacError(f"bc.{name} must be positive, got {getattr(self, name)}")
 
 
-def actor_parameters(policy: ActorCriticPolicy) -> Iterator[torch.nn.Parameter]:
-    """The parameters the mean action depends on, and only those (no value net, no log-std)."""
+def actor_parameters(policy: BasePolicy) -> Iterator[torch.nn.Parameter]:
+    """The parameters the cloned action depends on, and only those (no value net or Q-nets, no log-std).
+
+    An ``ActorCriticPolicy``'s mean-action path, or an SB3 SAC / TD3 policy's
+    ``actor`` without SAC's log-std head.
+    """
+    if not isinstance(policy, ActorCriticPolicy):
+        actor = _off_policy_actor(policy)
+        # SAC's log-std head (a layer, or gSDE's parameter) stays, as the Gaussian's log-std does.
+        log_std = getattr(actor, "log_std", None)
+        if isinstance(log_std, torch.nn.Module):
+            skip = {id(p) for p in log_std.parameters()}
+        else:
+            skip = set() if log_std is None else {id(log_std)}
+        yield from (p for p in actor.parameters() if id(p) not in skip)
+        return
     if not policy.share_features_extractor:
         yield from policy.pi_features_extractor.parameters()
     elif any(True for _ in policy.features_extractor.parameters()):
@@ -60,7 +82,17 @@ def actor_parameters(policy: ActorCriticPolicy) -> Iterator[torch.nn.Parameter]:
     yield from policy.action_net.parameters()
 
 
-def _action_scale(policy: ActorCriticPolicy) -> np.ndarray:
+def _off_policy_actor(policy: BasePolicy) -> torch.nn.Module:
+    actor = getattr(policy, "actor", None)
+    if not isinstance(actor, (SACActor, TD3Actor)):
+        raise DgacError(
+            f"behaviour cloning fits an SB3 ActorCriticPolicy (ppo, a2c, trpo) or a SAC / TD3 policy, "
+            f"got {type(policy).__name__}"
+        )
+    return actor
+
+
+def _action_scale(policy: BasePolicy) -> np.ndarray:
     """Per-dimension factor mapping an action difference onto the ``[-1, 1]`` scale."""
     low = policy.action_space.low.astype(np.float64)
     high = policy.action_space.high.astype(np.float64)
@@ -75,14 +107,31 @@ def mean_action(policy: ActorCriticPolicy, observations: torch.Tensor) -> torch.
     return policy.action_net(policy.mlp_extractor.forward_actor(features))
 
 
-def clone_actor(policy: ActorCriticPolicy, demos: Demonstrations, settings: BCSettings, *, seed: int) -> list[float]:
-    """Fit ``policy``'s mean action to the demonstrations' actions, in place.
+def deterministic_action(policy: BasePolicy, observations: torch.Tensor) -> torch.Tensor:
+    """The action deterministic evaluation plays, in the env's units (before clipping).
 
-    Only :func:`actor_parameters` are updated; the value net and the log-std keep
-    their values.
+    An ``ActorCriticPolicy``'s mean action; a SAC / TD3 actor's squashed action
+    (SAC's tanh of its Gaussian mean, TD3's tanh output) mapped from [-1, 1]
+    onto the action bounds, as SB3 maps it.
+    """
+    if isinstance(policy, ActorCriticPolicy):
+        return mean_action(policy, observations)
+    actor = _off_policy_actor(policy)
+    squashed = actor(observations, deterministic=True) if isinstance(actor, SACActor) else actor(observations)
+    low = torch.as_tensor(policy.action_space.low, dtype=torch.float32)
+    high = torch.as_tensor(policy.action_space.high, dtype=torch.float32)
+    return low + (squashed + 1.0) * 0.5 * (high - low)
+
+
+def clone_actor(policy: BasePolicy, demos: Demonstrations, settings: BCSettings, *, seed: int) -> list[float]:
+    """Fit ``policy``'s deterministic action to the demonstrations' actions, in place.
+
+    Only :func:`actor_parameters` are updated; the value net (or Q-nets) and the
+    log-std keep their values. TD3's actor target is then copied from its actor,
+    as SB3 starts them equal.
 
     Args:
-        policy: An SB3 actor-critic policy with a Box action space.
+        policy: An SB3 actor-critic policy, or a SAC / TD3 policy, with a Box action space.
         demos: The demonstrations (every frame is used, in a seeded shuffled order).
         settings: Epochs, batch size, learning rate.
         seed: Seed of the minibatch order.
@@ -90,10 +139,10 @@ def clone_actor(policy: ActorCriticPolicy, demos: Demonstrations, settings: BCSe
     Returns:
         The mean normalised-action MSE of each epoch (over its minibatches).
     """
+    params = list(actor_parameters(policy))  # first: it refuses a policy it cannot clone
     observations = torch.as_tensor(demos.all_observations(), dtype=torch.float32)
     actions = torch.as_tensor(demos.all_actions(), dtype=torch.float32)
     scale = torch.as_tensor(_action_scale(policy), dtype=torch.float32)
-    params = list(actor_parameters(policy))
     optimizer = torch.optim.Adam(params, lr=settings.learning_rate)
     rng = np.random.default_rng(seed)
     n = len(observations)
@@ -106,7 +155,7 @@ def clone_actor(policy: ActorCriticPolicy, demos: Demonstrations, settings: BCSe
             batches = 0
             for start in range(0, n, settings.batch_size):
                 index = order[start : start + settings.batch_size]
-                error = (mean_action(policy, observations[index]) - actions[index]) * scale
+                error = (deterministic_action(policy, observations[index]) - actions[index]) * scale
                 loss = torch.mean(error**2)
                 optimizer.zero_grad()
                 loss.backward()
@@ -116,4 +165,7 @@ def clone_actor(policy: ActorCriticPolicy, demos: Demonstrations, settings: BCSe
             losses.append(total / batches)
     finally:
         policy.set_training_mode(False)
+    actor_target = getattr(policy, "actor_target", None)
+    if actor_target is not None:
+        actor_target.load_state_dict(policy.actor.state_dict())  # type: ignore[union-attr]
     return losses

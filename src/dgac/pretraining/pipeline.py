@@ -249,6 +249,17 @@ class OffPolicyPretrainer(Pretrainer):
 
     family = OFF_POLICY
 
+    def _clone_actor(
+        self, demos: Demonstrations, settings: PretrainSettings, hyperparams: Hyperparams, policy_kwargs: dict[str, Any]
+    ) -> tuple[BasePolicy, list[float]] | None:
+        if settings.actor.learner != "bc":
+            return None
+        # Departs from Algorithm 1, lines 2-5, as for the on-policy family: the
+        # actor's squashed deterministic action regressed onto the expert's.
+        policy = build_policy(demos, hyperparams, policy_kwargs, seed=settings.seed)
+        losses = clone_actor(policy, demos, settings.bc or BCSettings(), seed=settings.seed)
+        return policy, losses
+
     def build_actor_model(
         self,
         demos: Demonstrations,

@@ -103,12 +103,12 @@ class ActorPretrainSettings:
     ``paper`` preset on the target preset's network) loads into A2C and TRPO as
     it is; their own actor phases imitated the Hopper-v5 expert far less closely
     in the same 200,000 E_pi steps (README, "Algorithms"). SAC's and TD3's actors
-    are not PPO's, so only ``target`` applies to them.
+    are not PPO's, so ``ppo`` does not apply to them.
 
     ``bc`` is not the paper's method: pi' is behaviour-cloned on the demonstrations
     (the ``bc`` benchmark method's regression, ``PretrainSettings.bc``) instead of
-    learned in E_pi, and the critic phase fits v' as usual; on-policy algorithms
-    only. It tests the two findings of the benchmark together: supervised
+    learned in E_pi, and the critic phase fits v' (or Q') as usual; for SAC and
+    TD3 the actor's squashed action is regressed. It tests the two findings of the benchmark together: supervised
     regression imitates the expert more closely than E_pi (HalfCheetah-v5), and
     the pre-trained v' is what keeps a demonstrated gait through PPO's
     fine-tuning (Hopper-v5; README, "Benchmarks"). The actor epochs and the other
@@ -253,9 +253,4 @@ class PretrainSettings:
             raise DgacError(
                 f"actor.learner 'ppo' cannot pre-train {self.algo}'s actor (it is not an SB3 ActorCriticPolicy); "
                 "leave it unset or use 'target'"
-            )
-        if self.actor.learner == "bc" and hyperparams.family == OFF_POLICY:
-            raise DgacError(
-                f"actor.learner 'bc' cannot pre-train {self.algo}'s actor (behaviour cloning fits an SB3 "
-                "ActorCriticPolicy's mean action: ppo, a2c, trpo); leave it unset or use 'target'"
             )
