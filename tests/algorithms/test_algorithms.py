@@ -201,9 +201,10 @@ def test_critic_phase_can_be_skipped(pendulum_demos: Demonstrations, algo: str) 
         CriticPretrainSettings(epochs=-1)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "a2c", "trpo"])
+@pytest.mark.parametrize("algo", ["ppo", "a2c", "trpo", "sac", "td3"])
 def test_bc_actor_learner_clones_the_actor_and_runs_the_critic_phase(pendulum_demos: Demonstrations, algo: str) -> None:
-    """``actor.learner='bc'``: pi' is ``clone_actor`` on the fresh target network; v' is the usual critic phase."""
+    """``actor.learner='bc'``: pi' is ``clone_actor`` on the fresh target network (TD3's actor target equal to
+    its actor); v' (or Q') is the usual critic phase."""
     from dataclasses import replace
 
     bc = BCSettings(epochs=2, batch_size=64)
@@ -214,25 +215,12 @@ def test_bc_actor_learner_clones_the_actor_and_runs_the_critic_phase(pendulum_de
     actor, want = nets.actor.state_dict(), expected.state_dict()
     assert sorted(actor) == sorted(want) and all(torch.equal(actor[k], want[k]) for k in want)
     assert type(nets.actor) is type(nets.critic) and len(nets.critic_losses) == 1
+    if algo == "td3":
+        assert all(torch.equal(actor["actor_target." + k[len("actor."):]], v) for k, v in actor.items() if k.startswith("actor."))
+    if algo in ("sac", "td3"):
+        return
     # The on-policy critic phase does not read the actor: v' is the one the paper's actor phase gets.
     paper = pretrain(pendulum_demos, replace(settings, actor=TINY["actor"], bc=None)).critic.state_dict()
     critic = nets.critic.state_dict()
     assert all(torch.equal(critic[k], paper[k]) for k in paper)
 
-
-@pytest.mark.parametrize("algo", ["sac", "td3"])
-def test_bc_actor_learner_clones_the_off_policy_actor_and_fits_q(pendulum_demos: Demonstrations, algo: str) -> None:
-    """SAC / TD3 with ``actor.learner='bc'``: pi' is ``clone_actor`` on the fresh policy (TD3's actor target
-    equal to its actor); the Q-nets are fitted as usual, bootstrapping with that pi'."""
-    from dataclasses import replace
-
-    bc = BCSettings(epochs=2, batch_size=64)
-    settings = PretrainSettings(actor=replace(TINY["actor"], learner="bc"), critic=TINY["critic"], algo=algo, seed=3, bc=bc)
-    nets = pretrain(pendulum_demos, settings)
-    expected = build_policy(pendulum_demos, nets.hyperparams, nets.policy_kwargs, seed=3)
-    assert nets.actor_losses == clone_actor(expected, pendulum_demos, bc, seed=3)
-    actor, want = nets.actor.state_dict(), expected.state_dict()
-    assert sorted(actor) == sorted(want) and all(torch.equal(actor[k], want[k]) for k in want)
-    if algo == "td3":
-        assert all(torch.equal(actor["actor_target." + k[len("actor."):]], v) for k, v in actor.items() if k.startswith("actor."))
-    assert len(nets.critic_losses) == 1

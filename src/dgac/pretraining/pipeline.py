@@ -136,7 +136,15 @@ class Pretrainer:
         self, demos: Demonstrations, settings: PretrainSettings, hyperparams: Hyperparams, policy_kwargs: dict[str, Any]
     ) -> tuple[BasePolicy, list[float]] | None:
         """pi' and its losses when ``settings.actor.learner`` is a supervised one; None: learn it in E_pi."""
-        return None
+        if settings.actor.learner != "bc":
+            return None
+        # Departs from Algorithm 1, lines 2-5 (ActorPretrainSettings.learner): the
+        # target's own network, its deterministic action (the Gaussian's mean, or
+        # SAC's / TD3's squashed action) regressed onto the expert's; E_pi is not
+        # built. The log-std keeps the preset's initial value, as for bc.
+        policy = build_policy(demos, hyperparams, policy_kwargs, seed=settings.seed)
+        losses = clone_actor(policy, demos, settings.bc or BCSettings(), seed=settings.seed)
+        return policy, losses
 
     def build_actor_model(
         self,
@@ -174,19 +182,6 @@ class OnPolicyPretrainer(Pretrainer):
 
     family = ON_POLICY
     default_learner = "ppo"
-
-    def _clone_actor(
-        self, demos: Demonstrations, settings: PretrainSettings, hyperparams: Hyperparams, policy_kwargs: dict[str, Any]
-    ) -> tuple[BasePolicy, list[float]] | None:
-        if settings.actor.learner != "bc":
-            return None
-        # Departs from Algorithm 1, lines 2-5 (ActorPretrainSettings.learner): the
-        # target's own network, its mean action regressed onto the expert's; E_pi
-        # is not built. The log-std keeps the preset's initial value, as for bc.
-        policy = build_policy(demos, hyperparams, policy_kwargs, seed=settings.seed)
-        assert isinstance(policy, ActorCriticPolicy)
-        losses = clone_actor(policy, demos, settings.bc or BCSettings(), seed=settings.seed)
-        return policy, losses
 
     def build_actor_model(
         self,
@@ -248,17 +243,6 @@ class OffPolicyPretrainer(Pretrainer):
     """SAC, TD3: the algorithm on E_pi, then both Q(s, a^D) regressed on returns-to-go."""
 
     family = OFF_POLICY
-
-    def _clone_actor(
-        self, demos: Demonstrations, settings: PretrainSettings, hyperparams: Hyperparams, policy_kwargs: dict[str, Any]
-    ) -> tuple[BasePolicy, list[float]] | None:
-        if settings.actor.learner != "bc":
-            return None
-        # Departs from Algorithm 1, lines 2-5, as for the on-policy family: the
-        # actor's squashed deterministic action regressed onto the expert's.
-        policy = build_policy(demos, hyperparams, policy_kwargs, seed=settings.seed)
-        losses = clone_actor(policy, demos, settings.bc or BCSettings(), seed=settings.seed)
-        return policy, losses
 
     def build_actor_model(
         self,
