@@ -74,9 +74,11 @@ class DemoCloningCallback(BaseCallback):
     the algorithm's optimizer state is left alone). Off-policy algorithms only.
     """
 
-    def __init__(self, demos, *, learning_rate: float, batch_size: int, seed: int) -> None:
+    def __init__(self, demos, *, learning_rate: float, batch_size: int, seed: int, steps: int = 1,
+                 decay_steps: int = 0) -> None:
         super().__init__()
-        self.demos, self.learning_rate, self.batch_size = demos, learning_rate, batch_size
+        self.demos, self.learning_rate, self.batch_size, self.steps = demos, learning_rate, batch_size, steps
+        self.decay_steps = decay_steps
         self.generator = np.random.default_rng(seed)
 
     def _on_training_start(self) -> None:
@@ -88,12 +90,20 @@ class DemoCloningCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         actor = self.model.policy.actor
-        idx = torch.as_tensor(self.generator.integers(0, len(self.observations), self.batch_size))
         kwargs = {"deterministic": True} if "deterministic" in actor.forward.__code__.co_varnames else {}
-        loss = torch.mean((actor(self.observations[idx], **kwargs) - self.actions[idx]) ** 2)
-        self.optimizer.zero_grad()
-        loss.backward()
-        self.optimizer.step()
+        if self.decay_steps:
+            # Linear decay of the cloning's learning rate to 0 over --bc-decay-steps env steps.
+            fraction = max(0.0, 1.0 - self.num_timesteps / self.decay_steps)
+            for group in self.optimizer.param_groups:
+                group["lr"] = self.learning_rate * fraction
+            if fraction == 0.0:
+                return True
+        for _ in range(self.steps):
+            idx = torch.as_tensor(self.generator.integers(0, len(self.observations), self.batch_size))
+            loss = torch.mean((actor(self.observations[idx], **kwargs) - self.actions[idx]) ** 2)
+            self.optimizer.zero_grad()
+            loss.backward()
+            self.optimizer.step()
         return True
 
 
@@ -120,7 +130,8 @@ def preset_curve(preset: str, args, demos) -> list[dict]:
     # --freeze-actor-steps: the actor gets no gradient until then (the critic and,
     # for SAC, the entropy coefficient still learn); checked between chunks of --every.
     set_actor_trainable(model, args.freeze_actor_steps <= 0)
-    cloning = (DemoCloningCallback(demos, learning_rate=args.bc_learning_rate, batch_size=256, seed=args.seed)
+    cloning = (DemoCloningCallback(demos, learning_rate=args.bc_learning_rate, batch_size=256, seed=args.seed,
+                                   steps=args.bc_steps, decay_steps=args.bc_decay_steps)
                if args.bc_learning_rate > 0 else None)
     for check in range(args.checks + 1):
         if check:
@@ -149,6 +160,12 @@ def setup_sentences(args: argparse.Namespace) -> str:
     if args.bc_learning_rate > 0:
         text += (" After each env step the actor takes one behaviour-cloning step on 256 demonstration states "
                  f"(Adam of its own, lr {args.bc_learning_rate:g}; `--bc-learning-rate`).")
+        if args.bc_steps > 1:
+            text = text.replace("one behaviour-cloning step", f"{args.bc_steps} behaviour-cloning steps")
+            text = text.replace("`--bc-learning-rate`)", f"`--bc-learning-rate`, `--bc-steps {args.bc_steps}`)")
+        if args.bc_decay_steps:
+            text += (f" The cloning's learning rate falls linearly to 0 over the first {args.bc_decay_steps:,} "
+                     "steps (`--bc-decay-steps`).")
     return text
 
 
@@ -197,6 +214,10 @@ def main() -> None:
                         help="no actor updates for this many steps (a multiple of --every) while the critic learns")
     parser.add_argument("--bc-learning-rate", type=float, default=0.0,
                         help="after each env step, one behaviour-cloning step on the actor at this rate (off-policy; 0: none)")
+    parser.add_argument("--bc-steps", type=int, default=1,
+                        help="behaviour-cloning steps after each env step with --bc-learning-rate")
+    parser.add_argument("--bc-decay-steps", type=int, default=0,
+                        help="the cloning's learning rate falls linearly to 0 over this many env steps (0: constant)")
     parser.add_argument("--made-with", default="default settings",
                         help="how the --init models were pre-trained, for the report (e.g. '--critic-epochs 0')")
     parser.add_argument("--out", default=None)
