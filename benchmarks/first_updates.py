@@ -107,6 +107,30 @@ class DemoCloningCallback(BaseCallback):
         return True
 
 
+def anchor_td3_actor_loss(model: BaseAlgorithm, alpha: float) -> None:
+    """A candidate remedy, not dgac's method: TD3's actor loss anchored to the pre-trained actor, as TD3+BC anchors it.
+
+    TD3's actor loss is ``-Q1(s, actor(s))`` on replay states (SB3 calls
+    ``critic.q1_forward`` for it and for nothing else), so wrapping that call on this
+    model turns the loss into TD3+BC's form (Fujimoto & Gu, 2021) with a frozen
+    copy of the starting actor in place of the dataset's actions:
+    ``-Q1 + (mean|Q1| / alpha) mean((a - prior(s))^2)``.
+    """
+    import copy
+
+    prior = copy.deepcopy(model.policy.actor).requires_grad_(False)
+    q1_forward = model.critic.q1_forward
+
+    def anchored(obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        q = q1_forward(obs, actions)
+        with torch.no_grad():
+            scale = q.abs().mean() / alpha
+            target = prior(obs)
+        return q - scale * torch.mean((actions - target) ** 2, dim=-1, keepdim=True)
+
+    model.critic.q1_forward = anchored
+
+
 def entropy_coefficient(model: BaseAlgorithm) -> float:
     """SAC's current entropy coefficient (learned or fixed); NaN for other algorithms."""
     log_coef = getattr(model, "log_ent_coef", None)
@@ -123,6 +147,8 @@ def preset_curve(preset: str, args, demos) -> list[dict]:
     model = build_model(settings, env, init=args.init, tensorboard_log=None)
     if args.replay_demos:
         get_adapter(args.algo).seed_replay_buffer(model, demos)
+    if args.anchor_alpha > 0:
+        anchor_td3_actor_loss(model, args.anchor_alpha)
     start_weights = [p.detach().clone() for p in actor_parameters(model)]
     obs, act = demos.all_observations(), demos.all_actions()
     eval_env = gym.make(args.env)
@@ -157,6 +183,9 @@ def setup_sentences(args: argparse.Namespace) -> str:
         text += " The replay buffer starts with the demonstrations (`--replay-demos`)."
     if args.freeze_actor_steps > 0:
         text += f" The actor is frozen for the first {args.freeze_actor_steps:,} steps (`--freeze-actor-steps`)."
+    if args.anchor_alpha > 0:
+        text += (" TD3's actor loss is anchored to a frozen copy of the starting actor as TD3+BC anchors it, "
+                 f"-Q1 + (mean|Q1| / {args.anchor_alpha:g}) mean((a - prior(s))^2) on replay states (`--anchor-alpha`).")
     if args.bc_learning_rate > 0:
         text += (" After each env step the actor takes one behaviour-cloning step on 256 demonstration states "
                  f"(Adam of its own, lr {args.bc_learning_rate:g}; `--bc-learning-rate`).")
@@ -216,6 +245,8 @@ def main() -> None:
                         help="after each env step, one behaviour-cloning step on the actor at this rate (off-policy; 0: none)")
     parser.add_argument("--bc-steps", type=int, default=1,
                         help="behaviour-cloning steps after each env step with --bc-learning-rate")
+    parser.add_argument("--anchor-alpha", type=float, default=0.0,
+                        help="td3: anchor the actor loss to the starting actor, TD3+BC's way, with this alpha (0: none)")
     parser.add_argument("--bc-decay-steps", type=int, default=0,
                         help="the cloning's learning rate falls linearly to 0 over this many env steps (0: constant)")
     parser.add_argument("--made-with", default="default settings",
