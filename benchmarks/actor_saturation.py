@@ -83,7 +83,8 @@ def measure(model, demos, env_id: str, *, seed: int) -> dict:
 
 
 def write_report(out, rows: list[dict], args: argparse.Namespace, demos) -> None:
-    expert = np.abs(demos.all_actions()) > SATURATED * np.abs(demos.action_space.high)
+    low, high = demos.action_space.low, demos.action_space.high
+    expert = np.abs(2.0 * (demos.all_actions() - low) / (high - low) - 1.0) > SATURATED  # as SB3 scales actions
     lines = [
         f"# Saturation of SAC / TD3 actors ({args.env})",
         "",

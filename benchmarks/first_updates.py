@@ -31,6 +31,7 @@ per preset, seed and check; a (preset, seed) already there is skipped) and
 from __future__ import annotations
 
 import argparse
+import copy
 from pathlib import Path
 
 import gymnasium as gym
@@ -41,6 +42,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
 from dgac.algorithms import get_adapter
+from dgac.pretraining.bc import action_scale, deterministic_action
 from dgac.experiments.evaluation import evaluate, make_env
 from dgac._io import write_text
 from dgac.experiments.training import EVAL_SEED_OFFSET, TrainSettings, build_model
@@ -82,15 +84,15 @@ class DemoCloningCallback(BaseCallback):
         self.generator = np.random.default_rng(seed)
 
     def _on_training_start(self) -> None:
-        actor = self.model.policy.actor
+        policy = self.model.policy
         self.observations = torch.as_tensor(self.demos.all_observations(), dtype=torch.float32)
-        self.actions = torch.as_tensor(self.model.policy.scale_action(self.demos.all_actions()), dtype=torch.float32)
+        self.actions = torch.as_tensor(self.demos.all_actions(), dtype=torch.float32)
+        self.scale = torch.as_tensor(action_scale(policy), dtype=torch.float32)
         if not hasattr(self, "optimizer"):
-            self.optimizer = torch.optim.Adam(actor.parameters(), lr=self.learning_rate)
+            self.optimizer = torch.optim.Adam(policy.actor.parameters(), lr=self.learning_rate)
 
     def _on_step(self) -> bool:
-        actor = self.model.policy.actor
-        kwargs = {"deterministic": True} if "deterministic" in actor.forward.__code__.co_varnames else {}
+        policy = self.model.policy
         if self.decay_steps:
             # Linear decay of the cloning's learning rate to 0 over --bc-decay-steps env steps.
             fraction = max(0.0, 1.0 - self.num_timesteps / self.decay_steps)
@@ -100,7 +102,9 @@ class DemoCloningCallback(BaseCallback):
                 return True
         for _ in range(self.steps):
             idx = torch.as_tensor(self.generator.integers(0, len(self.observations), self.batch_size))
-            loss = torch.mean((actor(self.observations[idx], **kwargs) - self.actions[idx]) ** 2)
+            # dgac's cloning loss (the squashed action's error on the [-1, 1] scale).
+            error = (deterministic_action(policy, self.observations[idx]) - self.actions[idx]) * self.scale
+            loss = torch.mean(error**2)
             self.optimizer.zero_grad()
             loss.backward()
             self.optimizer.step()
@@ -116,8 +120,6 @@ def anchor_td3_actor_loss(model: BaseAlgorithm, alpha: float) -> None:
     copy of the starting actor in place of the dataset's actions:
     ``-Q1 + (mean|Q1| / alpha) mean((a - prior(s))^2)``.
     """
-    import copy
-
     prior = copy.deepcopy(model.policy.actor).requires_grad_(False)
     q1_forward = model.critic.q1_forward
 
@@ -187,11 +189,10 @@ def setup_sentences(args: argparse.Namespace) -> str:
         text += (" TD3's actor loss is anchored to a frozen copy of the starting actor as TD3+BC anchors it, "
                  f"-Q1 + (mean|Q1| / {args.anchor_alpha:g}) mean((a - prior(s))^2) on replay states (`--anchor-alpha`).")
     if args.bc_learning_rate > 0:
-        text += (" After each env step the actor takes one behaviour-cloning step on 256 demonstration states "
-                 f"(Adam of its own, lr {args.bc_learning_rate:g}; `--bc-learning-rate`).")
-        if args.bc_steps > 1:
-            text = text.replace("one behaviour-cloning step", f"{args.bc_steps} behaviour-cloning steps")
-            text = text.replace("`--bc-learning-rate`)", f"`--bc-learning-rate`, `--bc-steps {args.bc_steps}`)")
+        steps = "one behaviour-cloning step" if args.bc_steps == 1 else f"{args.bc_steps} behaviour-cloning steps"
+        flags = "`--bc-learning-rate`" + (f", `--bc-steps {args.bc_steps}`" if args.bc_steps > 1 else "")
+        text += (f" After each env step the actor takes {steps} on 256 demonstration states "
+                 f"(Adam of its own, lr {args.bc_learning_rate:g}; {flags}).")
         if args.bc_decay_steps:
             text += (f" The cloning's learning rate falls linearly to 0 over the first {args.bc_decay_steps:,} "
                      "steps (`--bc-decay-steps`).")

@@ -55,12 +55,12 @@ def test_settings_are_validated(field: str) -> None:
 
 
 def test_action_scale_of_unbounded_dimensions_is_one() -> None:
-    from dgac.pretraining.bc import _action_scale
+    from dgac.pretraining.bc import action_scale
 
     class P:
         action_space = gym.spaces.Box(low=-float("inf"), high=float("inf"), shape=(1,))
 
-    assert _action_scale(P()).tolist() == [1.0]  # type: ignore[arg-type]
+    assert action_scale(P()).tolist() == [1.0]  # type: ignore[arg-type]
 
 
 def _off_policy(demos: Demonstrations, algo: str, seed: int = 0):

@@ -92,7 +92,7 @@ def _off_policy_actor(policy: BasePolicy) -> torch.nn.Module:
     return actor
 
 
-def _action_scale(policy: BasePolicy) -> np.ndarray:
+def action_scale(policy: BasePolicy) -> np.ndarray:
     """Per-dimension factor mapping an action difference onto the ``[-1, 1]`` scale."""
     low = policy.action_space.low.astype(np.float64)
     high = policy.action_space.high.astype(np.float64)
@@ -118,6 +118,7 @@ def deterministic_action(policy: BasePolicy, observations: torch.Tensor) -> torc
         return mean_action(policy, observations)
     actor = _off_policy_actor(policy)
     squashed = actor(observations, deterministic=True) if isinstance(actor, SACActor) else actor(observations)
+    # SB3's ``unscale_action`` is NumPy's; the same map in torch keeps the gradient.
     low = torch.as_tensor(policy.action_space.low, dtype=torch.float32)
     high = torch.as_tensor(policy.action_space.high, dtype=torch.float32)
     return low + (squashed + 1.0) * 0.5 * (high - low)
@@ -142,7 +143,7 @@ def clone_actor(policy: BasePolicy, demos: Demonstrations, settings: BCSettings,
     params = list(actor_parameters(policy))  # first: it refuses a policy it cannot clone
     observations = torch.as_tensor(demos.all_observations(), dtype=torch.float32)
     actions = torch.as_tensor(demos.all_actions(), dtype=torch.float32)
-    scale = torch.as_tensor(_action_scale(policy), dtype=torch.float32)
+    scale = torch.as_tensor(action_scale(policy), dtype=torch.float32)
     optimizer = torch.optim.Adam(params, lr=settings.learning_rate)
     rng = np.random.default_rng(seed)
     n = len(observations)

@@ -108,8 +108,8 @@ class ActorPretrainSettings:
     ``bc`` is not the paper's method: pi' is behaviour-cloned on the demonstrations
     (the ``bc`` benchmark method's regression, ``PretrainSettings.bc``) instead of
     learned in E_pi, and the critic phase fits v' (or Q') as usual; for SAC and
-    TD3 the actor's squashed action is regressed. It tests the two findings of the benchmark together: supervised
-    regression imitates the expert more closely than E_pi (HalfCheetah-v5), and
+    TD3 the actor's squashed action is regressed. It tests the two findings of
+    the benchmark together: supervised regression imitates the expert more closely than E_pi (HalfCheetah-v5), and
     the pre-trained v' is what keeps a demonstrated gait through PPO's
     fine-tuning (Hopper-v5; README, "Benchmarks"). The actor epochs and the other
     E_pi settings do not apply."""
