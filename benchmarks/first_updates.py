@@ -31,7 +31,6 @@ per preset, seed and check; a (preset, seed) already there is skipped) and
 from __future__ import annotations
 
 import argparse
-import copy
 from pathlib import Path
 
 import gymnasium as gym
@@ -111,26 +110,9 @@ class DemoCloningCallback(BaseCallback):
         return True
 
 
-def anchor_td3_actor_loss(model: BaseAlgorithm, alpha: float) -> None:
-    """A candidate remedy, not dgac's method: TD3's actor loss anchored to the pre-trained actor, as TD3+BC anchors it.
-
-    TD3's actor loss is ``-Q1(s, actor(s))`` on replay states (SB3 calls
-    ``critic.q1_forward`` for it and for nothing else), so wrapping that call on this
-    model turns the loss into TD3+BC's form (Fujimoto & Gu, 2021) with a frozen
-    copy of the starting actor in place of the dataset's actions:
-    ``-Q1 + (mean|Q1| / alpha) mean((a - prior(s))^2)``.
-    """
-    prior = copy.deepcopy(model.policy.actor).requires_grad_(False)
-    q1_forward = model.critic.q1_forward
-
-    def anchored(obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        q = q1_forward(obs, actions)
-        with torch.no_grad():
-            scale = q.abs().mean() / alpha
-            target = prior(obs)
-        return q - scale * torch.mean((actions - target) ** 2, dim=-1, keepdim=True)
-
-    model.critic.q1_forward = anchored
+def anchored(preset: str, alpha: float) -> str:
+    """``preset`` with dgac's TD3 actor anchor (``actor_anchor_alpha``) added, for ``--anchor-alpha``."""
+    return preset + ("," if ":" in preset else ":") + f"actor_anchor_alpha={alpha!r}"
 
 
 def entropy_coefficient(model: BaseAlgorithm) -> float:
@@ -144,13 +126,13 @@ def entropy_coefficient(model: BaseAlgorithm) -> float:
 
 def preset_curve(preset: str, args, demos) -> list[dict]:
     """Rows for one preset: check 0 (the pre-trained actor as loaded), then one every ``args.every`` steps."""
-    settings = TrainSettings(env_id=args.env, algo=args.algo, preset=preset, seed=args.seed, steps=1)
+    # The rows keep the preset's name as given; --anchor-alpha is reported in the setup.
+    train_preset = anchored(preset, args.anchor_alpha) if args.anchor_alpha > 0 else preset
+    settings = TrainSettings(env_id=args.env, algo=args.algo, preset=train_preset, seed=args.seed, steps=1)
     env = Monitor(make_env(args.env))
     model = build_model(settings, env, init=args.init, tensorboard_log=None)
     if args.replay_demos:
         get_adapter(args.algo).seed_replay_buffer(model, demos)
-    if args.anchor_alpha > 0:
-        anchor_td3_actor_loss(model, args.anchor_alpha)
     start_weights = [p.detach().clone() for p in actor_parameters(model)]
     obs, act = demos.all_observations(), demos.all_actions()
     eval_env = gym.make(args.env)
@@ -247,7 +229,8 @@ def main() -> None:
     parser.add_argument("--bc-steps", type=int, default=1,
                         help="behaviour-cloning steps after each env step with --bc-learning-rate")
     parser.add_argument("--anchor-alpha", type=float, default=0.0,
-                        help="td3: anchor the actor loss to the starting actor, TD3+BC's way, with this alpha (0: none)")
+                        help="td3: anchor the actor loss to the starting actor, TD3+BC's way, with this alpha "
+                             "(dgac's preset field actor_anchor_alpha; 0: none)")
     parser.add_argument("--bc-decay-steps", type=int, default=0,
                         help="the cloning's learning rate falls linearly to 0 over this many env steps (0: constant)")
     parser.add_argument("--made-with", default="default settings",

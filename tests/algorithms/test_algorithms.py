@@ -224,3 +224,16 @@ def test_bc_actor_learner_clones_the_actor_and_runs_the_critic_phase(pendulum_de
     critic = nets.critic.state_dict()
     assert all(torch.equal(critic[k], paper[k]) for k in paper)
 
+
+
+def test_pre_training_ignores_td3s_fine_tuning_anchor(pendulum_demos: Demonstrations) -> None:
+    from stable_baselines3.td3.policies import TD3Policy
+
+    settings = PretrainSettings(**TINY, algo="td3", seed=3)
+    plain = pretrain(pendulum_demos, settings)
+    anchored = pretrain(pendulum_demos, PretrainSettings(**TINY, algo="td3", preset="sb3:actor_anchor_alpha=0.5", seed=3))
+    assert anchored.hyperparams == plain.hyperparams and anchored.policy_kwargs == plain.policy_kwargs
+    for ours, theirs in ((anchored.actor, plain.actor), (anchored.critic, plain.critic)):
+        assert type(ours) is TD3Policy
+        for key, value in theirs.state_dict().items():
+            torch.testing.assert_close(ours.state_dict()[key], value, rtol=0, atol=0)

@@ -233,3 +233,23 @@ def test_a_grid_mixes_algorithms_each_with_its_default_preset(tmp_path: Path, de
     result = run_one(specs["sac-dgac-ep1-seed0"])
     assert result["config"]["algo"] == "sac" and result["env_steps"] == 200
     assert result["eval"]["timesteps"] == [0, 100, 200]
+
+
+def test_an_anchored_td3_grid_runs_from_its_pretrained_starts_only(tmp_path: Path, demos_root: Path) -> None:
+    import torch
+    from stable_baselines3 import TD3
+
+    anchored = "sb3:actor_anchor_alpha=0.5,learning_starts=50"
+    with pytest.raises(DgacError, match=r"anchors the actor to a pre-trained start, which scratch runs lack; run --methods bc dgac"):
+        _settings(algos=("td3",), methods=("scratch", "bc"), preset=anchored)
+    settings = _settings(algos=("td3",), methods=("bc",), preset=anchored, steps=200, eval_every=100,
+                         demos_root=str(demos_root))
+    (spec,) = plan(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")
+    assert spec.config["hyperparams"]["actor_anchor_alpha"] == 0.5
+    run_one(spec)
+    # The cloned actor is the start, and so the anchor; the pre-trained model itself is a plain TD3's.
+    start = TD3.load(Path(spec.run_dir) / "init.zip", device="cpu").policy
+    final = TD3.load(Path(spec.run_dir) / "model.zip", device="cpu").policy
+    assert not hasattr(start, "actor_prior")
+    for key, value in start.actor.state_dict().items():
+        torch.testing.assert_close(final.actor_prior.state_dict()[key], value, rtol=0, atol=0)

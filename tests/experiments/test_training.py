@@ -133,3 +133,44 @@ def test_an_off_policy_run_resumes_with_its_replay_buffer(tmp_path: Path, monkey
     assert sizes == [149]
     assert int(result.progress[-1]["timesteps"]) == 300
     assert not (tmp_path / "run" / "replay_buffer.pkl").exists()
+
+
+ANCHORED = TrainSettings(env_id="Pendulum-v1", algo="td3", preset="sb3:actor_anchor_alpha=0.5,learning_starts=50",
+                         steps=300, eval_every=150, eval_episodes=1, seed=1)
+
+
+def test_an_anchored_td3_run_needs_a_start(tmp_path: Path) -> None:
+    with pytest.raises(DgacError, match=r"^preset 'sb3:actor_anchor_alpha=0.5,learning_starts=50' anchors the actor "
+                                        r"to the one it starts from, so it needs a pre-trained start: give --init"):
+        train(ANCHORED, tmp_path / "run")
+
+
+def test_an_anchored_td3_run_keeps_its_starts_actor_as_the_anchor_across_a_resume(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import torch
+    from stable_baselines3 import TD3
+
+    from dgac.experiments.teach import scratch_model
+
+    start = scratch_model("Pendulum-v1", algo="td3", preset="sb3", seed=7)
+    start.save(tmp_path / "start.zip")
+    start_actor = start.policy.actor.state_dict()
+    real = training._Run.record
+
+    def record_then_crash(self, model):
+        real(self, model)
+        if model.num_timesteps == 150:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(training._Run, "record", record_then_crash)
+    with pytest.raises(KeyboardInterrupt):
+        train(ANCHORED, tmp_path / "run", init=tmp_path / "start.zip")
+    monkeypatch.setattr(training._Run, "record", real)
+    result = train(ANCHORED, tmp_path / "run", init=tmp_path / "start.zip")
+    assert [int(r["timesteps"]) for r in result.progress] == [0, 150, 300]
+    final = TD3.load(result.model_path, device="cpu").policy
+    assert final.actor_anchor_alpha == 0.5
+    for key, value in start_actor.items():
+        torch.testing.assert_close(final.actor_prior.state_dict()[key], value, rtol=0, atol=0)
+    assert any(not torch.equal(final.actor.state_dict()[k], v) for k, v in start_actor.items())

@@ -41,3 +41,90 @@ def test_normalizer_uses_demo_statistics(pendulum_demos: Demonstrations) -> None
     features = policy.extract_features(obs, policy.pi_features_extractor)
     torch.testing.assert_close(features.mean(0), torch.zeros(3), atol=1e-4, rtol=0)
     torch.testing.assert_close(features.std(0, unbiased=False), torch.ones(3), atol=1e-3, rtol=0)
+
+
+# ------------------------------------------------------------ the anchored TD3 actor loss
+def _td3(preset: str, seed: int = 0):
+    import gymnasium as gym
+
+    from dgac.algorithms import get_adapter
+
+    hp = get_preset(preset, "td3")
+    return get_adapter("td3").build(gym.make("Pendulum-v1"), hp, hp.policy_kwargs(), seed=seed)
+
+
+def test_the_anchored_q1_forward_is_td3_plus_bc_with_the_prior_in_place_of_the_data() -> None:
+    from dgac.pretraining.policies import AnchoredTD3Policy
+
+    model = _td3("sb3:actor_anchor_alpha=0.5")
+    policy = model.policy
+    assert isinstance(policy, AnchoredTD3Policy)
+    generator = torch.Generator().manual_seed(0)
+    obs = torch.randn(32, 3, generator=generator)
+    actions = torch.rand(32, 1, generator=generator) * 2 - 1
+    q = policy.critic.q_networks[0](torch.cat([obs, actions], dim=1))
+    prior = policy.actor_prior(obs)
+    expected = q - q.abs().mean() / 0.5 * ((actions - prior) ** 2).mean(dim=1, keepdim=True)
+    torch.testing.assert_close(policy.critic.q1_forward(obs, actions), expected, rtol=0, atol=0)
+    # At the prior's own actions there is nothing to pay, and the critic's own
+    # forward (its loss, the targets) is SB3's.
+    torch.testing.assert_close(policy.critic.q1_forward(obs, prior), q_at(policy, obs, prior), rtol=0, atol=0)
+    torch.testing.assert_close(policy.critic(obs, actions)[0], q, rtol=0, atol=0)
+    torch.testing.assert_close(policy.critic_target.q1_forward(obs, actions), q_target(policy, obs, actions))
+    # Only the actor's action carries a gradient: the weight and the prior are constants.
+    actions.requires_grad_(True)
+    policy.critic.q1_forward(obs, actions).sum().backward()
+    assert all(p.grad is None for p in policy.actor_prior.parameters())
+
+
+def q_at(policy, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    return policy.critic.q_networks[0](torch.cat([obs, actions], dim=1))
+
+
+def q_target(policy, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    return policy.critic_target.q_networks[0](torch.cat([obs, actions], dim=1))
+
+
+def test_the_anchor_leaves_the_networks_and_the_random_stream_as_without_it() -> None:
+    plain, anchored = _td3("sb3", seed=4).policy, _td3("sb3:actor_anchor_alpha=2.5", seed=4).policy
+    ours = {k: v for k, v in anchored.state_dict().items() if not k.startswith("actor_prior.")}
+    assert ours.keys() == plain.state_dict().keys()
+    for key, value in plain.state_dict().items():
+        torch.testing.assert_close(ours[key], value, rtol=0, atol=0)
+    # The prior starts as the actor, and is not among the parameters SB3's optimizers move.
+    for key, value in anchored.actor.state_dict().items():
+        torch.testing.assert_close(anchored.actor_prior.state_dict()[key], value, rtol=0, atol=0)
+    optimised = {id(p) for opt in (anchored.actor.optimizer, anchored.critic.optimizer) for g in opt.param_groups for p in g["params"]}
+    assert not optimised & {id(p) for p in anchored.actor_prior.parameters()}
+
+
+def test_an_unanchored_state_anchors_to_its_own_actor_and_an_anchored_one_keeps_its_prior() -> None:
+    start = _td3("sb3", seed=1).policy.state_dict()
+    policy = _td3("sb3:actor_anchor_alpha=0.5", seed=2).policy
+    policy.load_state_dict(start)
+    for key, value in policy.actor_prior.state_dict().items():
+        torch.testing.assert_close(value, start["actor." + key], rtol=0, atol=0)
+    # A state that has a prior (a checkpoint of an anchored run) keeps it, whatever its actor is now.
+    saved = policy.state_dict()
+    saved = {**saved, **{k: v + 1.0 for k, v in saved.items() if k.startswith("actor.mu.")}}
+    other = _td3("sb3:actor_anchor_alpha=0.5", seed=3).policy
+    other.load_state_dict(saved)
+    for key, value in other.actor_prior.state_dict().items():
+        torch.testing.assert_close(value, start["actor." + key], rtol=0, atol=0)
+
+
+def test_fine_tuning_moves_the_actor_but_not_its_anchor_and_a_saved_model_resumes_with_it(tmp_path) -> None:
+    from stable_baselines3 import TD3
+
+    model = _td3("sb3:actor_anchor_alpha=0.5,learning_starts=50", seed=0)
+    prior = {k: v.clone() for k, v in model.policy.actor_prior.state_dict().items()}
+    actor = {k: v.clone() for k, v in model.policy.actor.state_dict().items()}
+    model.learn(200)
+    assert any(not torch.equal(v, model.policy.actor.state_dict()[k]) for k, v in actor.items())
+    for key, value in prior.items():
+        torch.testing.assert_close(model.policy.actor_prior.state_dict()[key], value, rtol=0, atol=0)
+    model.save(tmp_path / "anchored.zip")
+    loaded = TD3.load(tmp_path / "anchored.zip", device="cpu")
+    assert loaded.policy.actor_anchor_alpha == 0.5
+    for key, value in prior.items():
+        torch.testing.assert_close(loaded.policy.actor_prior.state_dict()[key], value, rtol=0, atol=0)

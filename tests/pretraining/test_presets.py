@@ -112,3 +112,29 @@ def test_a_preset_name_can_change_fields_after_a_colon() -> None:
 def test_bad_preset_changes_are_one_line_errors(name: str, message: str) -> None:
     with pytest.raises(DgacError, match=message):
         get_preset(name, "sac")
+
+
+def test_td3s_actor_anchor_is_a_fine_tuning_setting_that_needs_a_start() -> None:
+    from stable_baselines3.td3.policies import TD3Policy
+
+    from dgac.pretraining.policies import AnchoredTD3Policy
+
+    anchored, plain = get_preset("sb3:actor_anchor_alpha=0.5", "td3"), get_preset("sb3", "td3")
+    assert anchored.policy_class() is AnchoredTD3Policy and plain.policy_class() is TD3Policy
+    assert anchored.policy_kwargs() == {**plain.policy_kwargs(), "actor_anchor_alpha": 0.5}
+    assert anchored.without_fine_tuning() == plain and plain.without_fine_tuning() == plain
+    assert anchored.needs_start() and not plain.needs_start()
+    assert not any(get_preset(None, algo).needs_start() for algo in ("ppo", "a2c", "trpo", "sac", "td3"))
+
+
+@pytest.mark.parametrize(
+    ("name", "algo", "message"),
+    [
+        ("sb3:actor_anchor_alpha=0", "td3", r"^actor_anchor_alpha must be positive \(or none\), got 0.0$"),
+        ("sb3:actor_anchor_alpha=-1", "td3", r"^actor_anchor_alpha must be positive \(or none\), got -1.0$"),
+        ("sb3:actor_anchor_alpha=0.5", "sac", r"^preset 'sb3:actor_anchor_alpha=0.5': sac has no hyperparameter 'actor_anchor_alpha'"),
+    ],
+)
+def test_a_bad_actor_anchor_is_a_one_line_error(name: str, algo: str, message: str) -> None:
+    with pytest.raises(DgacError, match=message):
+        get_preset(name, algo)

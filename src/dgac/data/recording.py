@@ -148,7 +148,12 @@ def _algorithm_of(data: dict[str, Any], path: str) -> type:
     # SB3 archives do not name their algorithm. Off-policy policies live in the
     # algorithm's own module (stable_baselines3.sac.policies); on-policy ones share
     # ActorCriticPolicy, so we tell them apart by the hyperparameters each stores.
-    module = getattr(data.get("policy_class"), "__module__", "") or ""
+    # A policy subclass (dgac's AnchoredTD3Policy) counts as the SB3 policy it extends.
+    module = next(
+        (c.__module__ for c in getattr(data.get("policy_class"), "__mro__", ())
+         if c.__module__.split(".")[0] in ("stable_baselines3", "sb3_contrib")),
+        "",
+    )
     parts = module.split(".")
     name = parts[1] if len(parts) > 2 and parts[0] in ("stable_baselines3", "sb3_contrib") and parts[1] != "common" else None
     if name is None:

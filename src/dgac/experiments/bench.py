@@ -111,6 +111,11 @@ class BenchSettings:
         for algo in self.algos:
             TrainSettings(env_id=self.envs[0], steps=self.steps, algo=algo, preset=self.preset,
                           eval_every=self.eval_every, eval_episodes=self.eval_episodes)
+            if "scratch" in map(canonical_method, self.methods) and get_preset(self.preset, algo).needs_start():
+                raise DgacError(
+                    f"preset {self.preset!r} anchors the actor to a pre-trained start, which scratch runs lack; "
+                    "run --methods bc dgac and compare with another grid's scratch runs (dgac report --baseline-results)"
+                )
 
 
 @dataclass(frozen=True, kw_only=True)

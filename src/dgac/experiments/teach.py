@@ -94,8 +94,12 @@ class _CriticProgress:
 
 
 def scratch_model(env_id: str, *, algo: str, preset: str | None, seed: int) -> BaseAlgorithm:
-    """The untrained model that training from scratch would start with (``preset`` None: the algorithm's default)."""
-    hyperparams = get_preset(preset, algo)
+    """The untrained model that training from scratch would start with (``preset`` None: the algorithm's default).
+
+    Built without the preset's fine-tuning-only settings (TD3's actor anchor), which
+    act on a start and so have none to act on here; the networks are the same.
+    """
+    hyperparams = get_preset(preset, algo).without_fine_tuning()
     return get_adapter(algo).build(make_env(env_id), hyperparams, hyperparams.policy_kwargs(), seed=seed)
 
 

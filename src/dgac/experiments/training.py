@@ -203,12 +203,18 @@ def build_model(settings: TrainSettings, env: Any, *, init: str | None, tensorbo
     """Create the target model, initialised from a pre-trained model zip if ``init`` is given.
 
     The hyperparameters are always the preset's; the network (shape and any fixed
-    observation normaliser) comes from ``init``, whose weights are loaded whole.
+    observation normaliser) comes from ``init``, whose weights are loaded whole (an
+    anchored TD3 policy takes the loaded actor as its anchor).
     """
     adapter = get_adapter(settings.algo)
     hyperparams = get_preset(settings.preset, settings.algo)
     policy_kwargs = hyperparams.policy_kwargs()
     source = None
+    if init is None and hyperparams.needs_start():
+        raise DgacError(
+            f"preset {settings.preset!r} anchors the actor to the one it starts from, so it needs a pre-trained "
+            "start: give --init MODEL.zip (from dgac pretrain), or drop actor_anchor_alpha"
+        )
     if init is not None:
         source = load_sb3_model(init)
         if not isinstance(source, adapter.algorithm_class):

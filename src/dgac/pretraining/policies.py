@@ -1,6 +1,6 @@
 """SB3 policy pieces shared by pre-training and fine-tuning.
 
-Both are used through SB3's public extension points (``policy_class``,
+All are used through SB3's public extension points (``policy_class``,
 ``features_extractor_class``), so every model stays a stock SB3 / sb3-contrib
 model that the algorithm's own ``load`` restores.
 """
@@ -13,8 +13,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.policies import ActorCriticPolicy, ContinuousCritic
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.td3.policies import TD3Policy
 
 from dgac.errors import DgacError
 
@@ -127,3 +128,105 @@ class FixedObservationNormalizer(BaseFeaturesExtractor):
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         flat = torch.flatten(observations, start_dim=1)
         return torch.clamp((flat - self.mean) / self.std, -self.clip, self.clip)
+
+
+class AnchoredContinuousCritic(ContinuousCritic):
+    """SB3's twin Q critic whose ``q1_forward`` adds TD3+BC's anchor to the actor loss.
+
+    SB3's TD3 calls ``critic.q1_forward(s, actor(s))`` for its actor loss and for
+    nothing else (its critic loss and targets call ``forward``), so this is where
+    the actor loss can change without touching TD3's training loop. With a
+    ``prior`` set, it returns ``Q1(s, a) - (mean|Q1| / alpha) mean((a - prior(s))^2)``
+    (the mean of the squares over action dimensions, the weight over the batch,
+    neither with a gradient), which makes TD3's loss ``-mean(Q1) + (mean|Q1| /
+    alpha) mean((a - prior(s))^2)``: TD3+BC's (Fujimoto & Gu 2021, eq. 3, divided
+    by its lambda = alpha / mean|Q|), with the prior's actions in place of the
+    dataset's. Without a prior (the critic target's), it is ``ContinuousCritic``'s.
+
+    Args:
+        actor_anchor_alpha: TD3+BC's alpha (smaller: closer to the prior).
+        *args, **kwargs: As for ``ContinuousCritic``.
+    """
+
+    def __init__(self, *args: Any, actor_anchor_alpha: float, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.actor_anchor_alpha = float(actor_anchor_alpha)
+        # A callable, not a submodule: the prior's weights belong to the policy,
+        # and the critic's parameters (its optimizer's, its Polyak pairs) stay SB3's.
+        self.prior: Callable[[torch.Tensor], torch.Tensor] | None = None
+
+    def q1_forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        q = super().q1_forward(obs, actions)
+        if self.prior is None:
+            return q
+        return q - self._anchor(obs, actions, q)
+
+    def _anchor(self, obs: torch.Tensor, actions: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """The anchor term per state, shape (batch, 1): only ``actions`` carries a gradient."""
+        assert self.prior is not None
+        with torch.no_grad():
+            weight = q.abs().mean() / self.actor_anchor_alpha
+            target = self.prior(obs)
+        return weight * torch.mean((actions - target) ** 2, dim=-1, keepdim=True)
+
+
+class AnchoredTD3Policy(TD3Policy):
+    """``TD3Policy`` whose actor loss is anchored to the actor it starts from (not in the paper).
+
+    A frozen copy of the actor, ``actor_prior``, is kept in the policy's state dict
+    (so a saved run resumes with the same anchor) and is what
+    :class:`AnchoredContinuousCritic` anchors the actor to. Loading a state dict
+    without one (a pre-trained, unanchored TD3 model's) sets it to that state's
+    actor: the anchor is the start, not the initialisation. Measured on
+    HalfCheetah-v5 from a behaviour-cloned start, alpha 0.5 held the start where
+    TD3's own loss lost it within 1,000 steps (README, "Algorithms").
+
+    Args:
+        actor_anchor_alpha: TD3+BC's alpha (positive; smaller: closer to the start).
+        *args, **kwargs: As for ``TD3Policy``.
+    """
+
+    critic: AnchoredContinuousCritic
+    critic_target: AnchoredContinuousCritic
+
+    def __init__(self, *args: Any, actor_anchor_alpha: float, **kwargs: Any) -> None:
+        if not actor_anchor_alpha > 0:
+            raise DgacError(f"actor_anchor_alpha must be positive, got {actor_anchor_alpha}")
+        self.actor_anchor_alpha = float(actor_anchor_alpha)
+        super().__init__(*args, **kwargs)
+
+    def _build(self, lr_schedule: Callable[[float], float]) -> None:
+        super()._build(lr_schedule)
+        # Built under a forked RNG, so that the anchor leaves the run's random
+        # stream (later layers, noise, minibatches) as it is without one.
+        with torch.random.fork_rng(devices=[]):
+            self.actor_prior = self.make_actor(features_extractor=None)
+        self.actor_prior.load_state_dict(self.actor.state_dict())
+        self.actor_prior.requires_grad_(False)
+        self.actor_prior.set_training_mode(False)
+        self.critic.prior = self._prior_action
+
+    def _prior_action(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.actor_prior(obs)
+
+    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> AnchoredContinuousCritic:
+        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
+        return AnchoredContinuousCritic(**critic_kwargs, actor_anchor_alpha=self.actor_anchor_alpha).to(self.device)
+
+    def load_state_dict(self, state_dict: Any, strict: bool = True, assign: bool = False) -> Any:
+        """``torch.nn.Module.load_state_dict``; a state without ``actor_prior`` anchors to its own actor."""
+        return super().load_state_dict(self._with_prior(state_dict), strict=strict, assign=assign)
+
+    @staticmethod
+    def _with_prior(state_dict: Any) -> Any:
+        if any(key.startswith("actor_prior.") for key in state_dict):
+            return state_dict
+        prior = {
+            "actor_prior." + key[len("actor."):]: value for key, value in state_dict.items() if key.startswith("actor.")
+        }
+        return {**state_dict, **prior}
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data["actor_anchor_alpha"] = self.actor_anchor_alpha
+        return data

@@ -46,7 +46,7 @@ from stable_baselines3.sac.policies import SACPolicy
 from stable_baselines3.td3.policies import TD3Policy
 
 from dgac.errors import DgacError
-from dgac.pretraining.policies import SplitLrActorCriticPolicy
+from dgac.pretraining.policies import AnchoredTD3Policy, SplitLrActorCriticPolicy
 from dgac.pretraining.value_fit import PPOWithValueFit
 
 _ACTIVATIONS: dict[str, type[torch.nn.Module]] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
@@ -119,6 +119,19 @@ class Hyperparams:
             device="cpu",
             **self.model_kwargs(),
         )
+
+    def without_fine_tuning(self) -> Hyperparams:
+        """These hyperparameters less those that act only in fine-tuning, which pre-training uses.
+
+        The pre-training phases and the pre-trained model are built from them, so
+        a fine-tuning setting (TD3's ``actor_anchor_alpha``) changes neither, and
+        the pre-trained model loads with the stock class's ``load``.
+        """
+        return self
+
+    def needs_start(self) -> bool:
+        """Whether fine-tuning with these needs a pre-trained start (a setting that acts on the start it is given)."""
+        return self.without_fine_tuning() != self
 
     def _activation(self) -> type[torch.nn.Module]:
         return _ACTIVATIONS[self.activation]
@@ -462,12 +475,37 @@ class TD3Hyperparams(OffPolicyHyperparams):
     """Bound of the target policy smoothing noise."""
     action_noise: float = 0.1
     """Std of the Gaussian exploration noise on the normalised action (0: none, SB3's default)."""
+    actor_anchor_alpha: float | None = None
+    """Fine-tuning only: anchor the actor to the one it starts from, with TD3+BC's alpha; None: TD3's own actor loss.
+
+    Not in the paper. TD3's actor loss becomes ``-mean(Q1(s, a)) + (mean|Q1| /
+    alpha) mean((a - a_0(s))^2)`` on replay states, with ``a`` the actor's action
+    and ``a_0`` a frozen copy of the starting actor (the pre-trained model's):
+    TD3+BC's form with the start in place of the dataset's actions
+    (:class:`~dgac.pretraining.policies.AnchoredTD3Policy`). Smaller alpha holds the
+    actor closer to its start. It needs a pre-trained start (``--init``, or the
+    ``bc``/``dgac`` methods); pre-training itself ignores it. Written
+    ``--preset sb3:actor_anchor_alpha=0.5``."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.actor_anchor_alpha is not None and not self.actor_anchor_alpha > 0:
+            raise DgacError(f"actor_anchor_alpha must be positive (or none), got {self.actor_anchor_alpha}")
 
     def algorithm_class(self) -> type[BaseAlgorithm]:
         return TD3
 
     def policy_class(self) -> type[BasePolicy]:
-        return TD3Policy
+        return TD3Policy if self.actor_anchor_alpha is None else AnchoredTD3Policy
+
+    def policy_kwargs(self) -> dict[str, Any]:
+        kwargs = super().policy_kwargs()
+        if self.actor_anchor_alpha is not None:
+            kwargs["actor_anchor_alpha"] = self.actor_anchor_alpha
+        return kwargs
+
+    def without_fine_tuning(self) -> TD3Hyperparams:
+        return replace(self, actor_anchor_alpha=None)
 
     def model_kwargs(self) -> dict[str, Any]:
         return {
