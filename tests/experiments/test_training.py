@@ -104,21 +104,27 @@ def test_an_init_model_of_another_algorithm_is_refused(tmp_path: Path) -> None:
         train(SETTINGS, tmp_path / "run", init=tmp_path / "sac.zip")
 
 
-def test_an_off_policy_run_resumes_with_its_replay_buffer(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    settings = TrainSettings(env_id="Pendulum-v1", algo="sac", steps=300, eval_every=150, eval_episodes=1)
+def _train_until_a_crash_at(steps: int, settings: TrainSettings, out: Path, monkeypatch: pytest.MonkeyPatch,
+                            **kwargs: object) -> None:
+    """Run ``train`` until it is interrupted right after its evaluation at ``steps``, as a killed run would be."""
     real = training._Run.record
-    sizes = []
 
     def record_then_crash(self, model):
         real(self, model)
-        if model.num_timesteps == 150:
+        if model.num_timesteps == steps:
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(training._Run, "record", record_then_crash)
-    with pytest.raises(KeyboardInterrupt):
-        train(settings, tmp_path / "run")
+    with monkeypatch.context() as patch:
+        patch.setattr(training._Run, "record", record_then_crash)
+        with pytest.raises(KeyboardInterrupt):
+            train(settings, out, **kwargs)
+
+
+def test_an_off_policy_run_resumes_with_its_replay_buffer(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    settings = TrainSettings(env_id="Pendulum-v1", algo="sac", steps=300, eval_every=150, eval_episodes=1)
+    sizes = []
+    _train_until_a_crash_at(150, settings, tmp_path / "run", monkeypatch)
     assert (tmp_path / "run" / "replay_buffer.pkl").exists()
-    monkeypatch.setattr(training._Run, "record", real)
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
     real_load = OffPolicyAlgorithm.load_replay_buffer
@@ -156,17 +162,7 @@ def test_an_anchored_td3_run_keeps_its_starts_actor_as_the_anchor_across_a_resum
     start = scratch_model("Pendulum-v1", algo="td3", preset="sb3", seed=7)
     start.save(tmp_path / "start.zip")
     start_actor = start.policy.actor.state_dict()
-    real = training._Run.record
-
-    def record_then_crash(self, model):
-        real(self, model)
-        if model.num_timesteps == 150:
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(training._Run, "record", record_then_crash)
-    with pytest.raises(KeyboardInterrupt):
-        train(ANCHORED, tmp_path / "run", init=tmp_path / "start.zip")
-    monkeypatch.setattr(training._Run, "record", real)
+    _train_until_a_crash_at(150, ANCHORED, tmp_path / "run", monkeypatch, init=tmp_path / "start.zip")
     result = train(ANCHORED, tmp_path / "run", init=tmp_path / "start.zip")
     assert [int(r["timesteps"]) for r in result.progress] == [0, 150, 300]
     final = TD3.load(result.model_path, device="cpu").policy
