@@ -139,8 +139,8 @@ class AnchoredContinuousCritic(ContinuousCritic):
     ``prior`` set, it returns ``Q1(s, a) - (mean|Q1| / alpha) mean((a - prior(s))^2)``
     (the mean of the squares over action dimensions, the weight over the batch,
     neither with a gradient), which makes TD3's loss ``-mean(Q1) + (mean|Q1| /
-    alpha) mean((a - prior(s))^2)``: TD3+BC's (Fujimoto & Gu 2021, eq. 3, divided
-    by its lambda = alpha / mean|Q|), with the prior's actions in place of the
+    alpha) mean((a - prior(s))^2)``: TD3+BC's actor loss (Fujimoto & Gu 2021) divided
+    by its lambda = alpha / mean|Q|, with the prior's actions in place of the
     dataset's. Without a prior (the critic target's), it is ``ContinuousCritic``'s.
 
     Args:
