@@ -72,9 +72,16 @@ def test_the_anchored_q1_forward_is_td3_plus_bc_with_the_prior_in_place_of_the_d
     torch.testing.assert_close(policy.critic(obs, actions)[0], q, rtol=0, atol=0)
     torch.testing.assert_close(policy.critic_target.q1_forward(obs, actions), q_target(policy, obs, actions))
     # Only the actor's action carries a gradient: the weight and the prior are constants.
-    actions.requires_grad_(True)
-    policy.critic.q1_forward(obs, actions).sum().backward()
-    assert all(p.grad is None for p in policy.actor_prior.parameters())
+    ours = actions.clone().requires_grad_(True)
+    policy.critic.q1_forward(obs, ours).sum().backward()
+    theirs = actions.clone().requires_grad_(True)
+    q = q_at(policy, obs, theirs)
+    (q - q.detach().abs().mean() / 0.5 * ((theirs - prior.detach()) ** 2).mean(dim=1, keepdim=True)).sum().backward()
+    torch.testing.assert_close(ours.grad, theirs.grad)
+    with_weight_gradient = actions.clone().requires_grad_(True)
+    q = q_at(policy, obs, with_weight_gradient)
+    (q - q.abs().mean() / 0.5 * ((with_weight_gradient - prior.detach()) ** 2).mean(dim=1, keepdim=True)).sum().backward()
+    assert not torch.allclose(ours.grad, with_weight_gradient.grad)
 
 
 def q_at(policy, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -86,7 +93,11 @@ def q_target(policy, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
 
 
 def test_the_anchor_leaves_the_networks_and_the_random_stream_as_without_it() -> None:
-    plain, anchored = _td3("sb3", seed=4).policy, _td3("sb3:actor_anchor_alpha=2.5", seed=4).policy
+    plain = _td3("sb3", seed=4).policy
+    plain_stream = torch.get_rng_state()
+    anchored = _td3("sb3:actor_anchor_alpha=2.5", seed=4).policy
+    # Building the prior draws nothing from torch's generator (it is made under a fork).
+    assert torch.equal(torch.get_rng_state(), plain_stream)
     ours = {k: v for k, v in anchored.state_dict().items() if not k.startswith("actor_prior.")}
     assert ours.keys() == plain.state_dict().keys()
     for key, value in plain.state_dict().items():
