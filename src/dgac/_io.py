@@ -1,8 +1,9 @@
-"""Atomic file writes shared by every package.
+"""Atomic file writes and run-directory locks shared by every package.
 
 Every file the library writes goes through here, so that an interrupted run never
 leaves a half-written model, dataset or CSV behind: we write to a temporary file in
-the same directory and ``os.replace`` it over the target (atomic on POSIX).
+the same directory and ``os.replace`` it over the target (atomic on POSIX). A run
+directory has one writer at a time: :func:`run_lock`.
 """
 
 from __future__ import annotations
@@ -10,11 +11,17 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shlex
 import shutil
+import sys
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
+
+import filelock
+
+from dgac.errors import DgacError
 
 
 def _umask() -> int:
@@ -97,3 +104,76 @@ def atomic_dir(target: str | os.PathLike[str]) -> Iterator[Path]:
     finally:
         if tmp.exists():
             shutil.rmtree(tmp)
+
+
+LOCK_NAME = ".lock"
+"""The lock file :func:`run_lock` holds in a run directory."""
+
+HOLDER_NAME = ".lock.holder"
+"""JSON beside the lock naming the process that holds it (pid and command line)."""
+
+
+def _command_line() -> str:
+    argv = [Path(sys.argv[0]).name, *sys.argv[1:]] if sys.argv and sys.argv[0] else ["python"]
+    line = shlex.join(argv)
+    return line if len(line) <= 200 else line[:197] + "..."
+
+
+def _holder(directory: Path) -> str:
+    try:
+        info = json.loads((directory / HOLDER_NAME).read_text(encoding="utf-8"))
+        return f"pid {int(info['pid'])} ({info['command']})"
+    except (OSError, ValueError, KeyError, TypeError):
+        # The holder has the lock but has not written its name yet (or was killed
+        # between the two): the lock itself is what counts.
+        return "another process"
+
+
+@contextlib.contextmanager
+def run_lock(directory: str | os.PathLike[str]) -> Iterator[Path]:
+    """Hold ``directory``'s lock for the block: one writer per run directory.
+
+    The lock is an OS file lock on ``directory/.lock`` (via ``filelock``), so the
+    kernel drops it when its process dies, even by ``kill -9``; nothing stale is left
+    to clean up. It does not wait: if another process holds it this raises at once.
+    It is re-entrant within a thread of one process, so ``teach`` can hold it and
+    call ``train`` on the same directory, which takes it again.
+
+    Args:
+        directory: The run directory; created if missing (validate settings first).
+
+    Yields:
+        The directory.
+
+    Raises:
+        DgacError: Another process holds the lock; the message names its pid and
+            command line.
+    """
+    directory = Path(directory).absolute()
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise DgacError(f"{directory} is not a directory; pass a directory path as --out") from None
+    except OSError as error:
+        raise DgacError(f"cannot create {directory}: {error.strerror}; pass a writable --out") from None
+    # One instance per lock path (is_singleton), so that nested run_lock calls share a
+    # re-entrant counter; every call passes the same arguments, as filelock requires.
+    lock = filelock.FileLock(directory / LOCK_NAME, timeout=0, is_singleton=True)
+    try:
+        lock.acquire()
+    except filelock.Timeout:
+        raise DgacError(
+            f"{directory} is in use by {_holder(directory)}; wait for it to finish or use another --out"
+        ) from None
+    except OSError as error:
+        raise DgacError(f"cannot lock {directory}: {error.strerror}; pass a writable --out") from None
+    outermost = lock.lock_counter == 1
+    try:
+        if outermost:
+            write_json(directory / HOLDER_NAME, {"pid": os.getpid(), "command": _command_line()})
+        yield directory
+    finally:
+        if outermost:
+            with contextlib.suppress(OSError):
+                (directory / HOLDER_NAME).unlink()
+        lock.release()

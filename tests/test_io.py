@@ -1,0 +1,115 @@
+"""Atomic writes and the one-writer-per-run-directory lock."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from dgac._io import HOLDER_NAME, _command_line, run_lock
+from dgac.errors import DgacError
+
+# Holds the lock on argv[1] until it reads a line on stdin, then writes a marker file
+# inside the locked block (so we can check it was not disturbed) and exits 0.
+_HOLDER = """
+import sys
+from pathlib import Path
+from dgac._io import run_lock
+
+with run_lock(sys.argv[1]) as d:
+    print("locked", flush=True)
+    sys.stdin.readline()
+    (d / "done").write_text("ok")
+"""
+
+# Tries the lock once and prints the one-line error (or "locked").
+_TRY = """
+import sys
+from dgac._io import run_lock
+from dgac.errors import DgacError
+
+try:
+    with run_lock(sys.argv[1]):
+        print("locked")
+except DgacError as error:
+    print(error)
+"""
+
+
+@pytest.fixture
+def holder(tmp_path: Path) -> Iterator[subprocess.Popen[str]]:
+    """A second process holding ``tmp_path / 'run'``'s lock until fed a line."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _HOLDER, str(tmp_path / "run")],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout is not None and proc.stdout.readline() == "locked\n"
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+
+
+def _try_in_other_process(directory: Path) -> str:
+    return subprocess.run(
+        [sys.executable, "-c", _TRY, str(directory)], capture_output=True, text=True, check=True
+    ).stdout.strip()
+
+
+def test_second_process_gets_one_line_error_naming_the_holder(tmp_path: Path, holder: subprocess.Popen[str]) -> None:
+    run = tmp_path / "run"
+    with pytest.raises(DgacError) as caught:
+        with run_lock(run):
+            pytest.fail("took a lock another process holds")
+    message = str(caught.value)
+    assert "\n" not in message
+    assert message.startswith(f"{run} is in use by pid {holder.pid} (")
+    assert "-c" in message and message.endswith("; wait for it to finish or use another --out")
+    # The holder is unaffected: it finishes its block and exits cleanly.
+    assert holder.stdin is not None
+    holder.stdin.write("go\n")
+    holder.stdin.flush()
+    assert holder.wait(timeout=60) == 0
+    assert (run / "done").read_text() == "ok"
+    assert not (run / HOLDER_NAME).exists()
+    with run_lock(run):
+        assert json.loads((run / HOLDER_NAME).read_text())["pid"] == os.getpid()
+
+
+def test_lock_is_dropped_when_its_holder_is_killed(tmp_path: Path, holder: subprocess.Popen[str]) -> None:
+    holder.send_signal(signal.SIGKILL)
+    holder.wait(timeout=60)
+    # The killed holder's name is still on disk, but the OS dropped its lock.
+    assert (tmp_path / "run" / HOLDER_NAME).exists()
+    with run_lock(tmp_path / "run"):
+        assert json.loads((tmp_path / "run" / HOLDER_NAME).read_text())["pid"] == os.getpid()
+
+
+def test_reentrant_in_one_process_and_exclusive_across_processes(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    with run_lock(run):
+        with run_lock(run):
+            assert "is in use by pid" in _try_in_other_process(run)
+        # Leaving the inner block keeps the outer one's lock and holder record.
+        expected = f"{run} is in use by pid {os.getpid()} ({_command_line()}); wait for it to finish or use another --out"
+        assert _try_in_other_process(run) == expected
+    assert _try_in_other_process(run) == "locked"
+
+
+def test_directory_is_created_and_a_file_is_refused(tmp_path: Path) -> None:
+    with run_lock(tmp_path / "a" / "b") as directory:
+        assert directory == tmp_path / "a" / "b" and directory.is_dir()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(DgacError, match="is not a directory"):
+        with run_lock(tmp_path / "file"):
+            pass
