@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import gymnasium as gym
@@ -67,3 +69,44 @@ def pendulum_demos() -> Demonstrations:
         seed=0,
         env_id="Pendulum-v1",
     )
+
+
+# Holds run_lock(argv[1]) until it reads a line on stdin, then writes a marker file
+# inside the locked block (so a test can check it was not disturbed) and exits 0.
+_LOCK_HOLDER = """
+import sys
+from dgac._io import run_lock
+
+with run_lock(sys.argv[1]) as d:
+    print("locked", flush=True)
+    sys.stdin.readline()
+    (d / "holder-done").write_text("ok")
+"""
+
+
+@pytest.fixture
+def lock_holder() -> Iterator[Callable[[Path], subprocess.Popen[str]]]:
+    """Start another process holding a directory's run lock; feed it a line to let it finish."""
+    procs: list[subprocess.Popen[str]] = []
+
+    def hold(directory: Path) -> subprocess.Popen[str]:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", _LOCK_HOLDER, str(directory)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+        )
+        procs.append(proc)
+        assert proc.stdout is not None and proc.stdout.readline() == "locked\n"
+        return proc
+
+    yield hold
+    for proc in procs:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+
+
+def release(proc: subprocess.Popen[str]) -> int:
+    """Let a ``lock_holder`` process finish its block; its exit status."""
+    assert proc.stdin is not None
+    proc.stdin.write("go\n")
+    proc.stdin.flush()
+    return proc.wait(timeout=60)

@@ -7,26 +7,14 @@ import os
 import signal
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 from dgac._io import HOLDER_NAME, _command_line, run_lock
 from dgac.errors import DgacError
-
-# Holds the lock on argv[1] until it reads a line on stdin, then writes a marker file
-# inside the locked block (so we can check it was not disturbed) and exits 0.
-_HOLDER = """
-import sys
-from pathlib import Path
-from dgac._io import run_lock
-
-with run_lock(sys.argv[1]) as d:
-    print("locked", flush=True)
-    sys.stdin.readline()
-    (d / "done").write_text("ok")
-"""
+from tests.conftest import release
 
 # Tries the lock once and prints the one-line error (or "locked").
 _TRY = """
@@ -43,21 +31,9 @@ except DgacError as error:
 
 
 @pytest.fixture
-def holder(tmp_path: Path) -> Iterator[subprocess.Popen[str]]:
-    """A second process holding ``tmp_path / 'run'``'s lock until fed a line."""
-    proc = subprocess.Popen(
-        [sys.executable, "-c", _HOLDER, str(tmp_path / "run")],
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        assert proc.stdout is not None and proc.stdout.readline() == "locked\n"
-        yield proc
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        proc.wait()
+def holder(tmp_path: Path, lock_holder: Callable[[Path], subprocess.Popen[str]]) -> subprocess.Popen[str]:
+    """Another process holding ``tmp_path / 'run'``'s lock until released."""
+    return lock_holder(tmp_path / "run")
 
 
 def _try_in_other_process(directory: Path) -> str:
@@ -76,11 +52,8 @@ def test_second_process_gets_one_line_error_naming_the_holder(tmp_path: Path, ho
     assert message.startswith(f"{run} is in use by pid {holder.pid} (")
     assert "-c" in message and message.endswith("; wait for it to finish or use another --out")
     # The holder is unaffected: it finishes its block and exits cleanly.
-    assert holder.stdin is not None
-    holder.stdin.write("go\n")
-    holder.stdin.flush()
-    assert holder.wait(timeout=60) == 0
-    assert (run / "done").read_text() == "ok"
+    assert release(holder) == 0
+    assert (run / "holder-done").read_text() == "ok"
     assert not (run / HOLDER_NAME).exists()
     with run_lock(run):
         assert json.loads((run / HOLDER_NAME).read_text())["pid"] == os.getpid()

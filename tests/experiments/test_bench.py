@@ -5,8 +5,10 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from subprocess import Popen
 
 import pytest
 
@@ -16,6 +18,7 @@ from dgac.experiments import bench
 from dgac.experiments.bench import BenchSettings, plan, read_result, run_bench, run_one, training_episodes
 from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings
 from dgac.pretraining.bc import BCSettings
+from tests.conftest import release
 
 TINY_PRETRAIN = PretrainSettings(
     actor=ActorPretrainSettings(epochs=1, steps_per_epoch=256, n_envs=2),
@@ -253,3 +256,13 @@ def test_an_anchored_td3_grid_runs_from_its_pretrained_starts_only(tmp_path: Pat
     assert not hasattr(start, "actor_prior")
     for key, value in start.actor.state_dict().items():
         torch.testing.assert_close(final.actor_prior.state_dict()[key], value, rtol=0, atol=0)
+
+
+def test_a_run_another_process_holds_is_refused_untouched(tmp_path: Path, lock_holder: Callable[[Path], Popen[str]]) -> None:
+    (spec,) = plan(_settings(), results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")
+    holder = lock_holder(Path(spec.run_dir))
+    with pytest.raises(DgacError, match=rf"is in use by pid {holder.pid} \("):
+        run_one(spec)
+    # Nothing written into the holder's directory: no error.log, no training files.
+    assert sorted(p.name for p in Path(spec.run_dir).iterdir()) == [".lock", ".lock.holder"]
+    assert release(holder) == 0

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from subprocess import Popen
 
 import pytest
 import torch
@@ -16,6 +18,7 @@ from dgac.errors import DgacError
 from dgac.experiments import experts
 from dgac.experiments.experts import ExpertSettings, train_expert
 from dgac.experiments.packaging import package_demos, package_teacher_demos, sha256
+from tests.conftest import release
 
 SETTINGS = ExpertSettings(
     env_id="Pendulum-v1",
@@ -158,3 +161,11 @@ def test_ars_expert_checkpoints_between_updates_and_resumes(tmp_path: Path, monk
     # Pendulum episodes are 200 steps and an ARS update evaluates 2 of them.
     assert saved == [(400, True), (800, True), (1200, True)]
     assert ARS.load(path).num_timesteps == 1200
+
+
+def test_an_expert_directory_has_one_writer(tmp_path: Path, lock_holder: Callable[[Path], Popen[str]]) -> None:
+    holder = lock_holder(tmp_path / "expert")
+    with pytest.raises(DgacError, match=rf"expert is in use by pid {holder.pid} \(.*\); wait for it to finish or use another --out$"):
+        train_expert(SETTINGS, tmp_path / "expert")
+    assert sorted(p.name for p in (tmp_path / "expert").iterdir()) == [".lock", ".lock.holder"]
+    assert release(holder) == 0

@@ -11,6 +11,7 @@ either the complete new dataset or untouched.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import re
@@ -152,6 +153,16 @@ def resolve_dataset_path(source: str | os.PathLike[str]) -> Path:
         f"no Minari dataset at {str(source)!r} (looked for data/main_data.hdf5 and data/metadata.json there and "
         "under MINARI_DATASETS_PATH); pass a dataset directory written by 'dgac record' or a local Minari id"
     )
+
+
+def dataset_digest(path: str | os.PathLike[str]) -> str:
+    """SHA-256 over a dataset directory's files (relative names and contents, sorted)."""
+    path = Path(path)
+    digest = hashlib.sha256()
+    for file in sorted(p for p in path.rglob("*") if p.is_file()):
+        digest.update(file.relative_to(path).as_posix().encode() + b"\0")
+        digest.update(hashlib.sha256(file.read_bytes()).digest())
+    return digest.hexdigest()
 
 
 def load_demonstrations(

@@ -31,7 +31,6 @@ pre-training, Algorithm 1).
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
 import os
 import platform
@@ -43,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from dgac import _io
+from dgac.data.minari_io import dataset_digest
 from dgac.errors import DgacError
 from dgac.experiments.training import TrainSettings, read_progress, train
 from dgac.pretraining import PretrainSettings, actor_learner_hyperparams, get_preset
@@ -158,15 +158,6 @@ def _missing_demos(path: Path, env_id: str) -> DgacError:
         f"'dgac expert --env {env_id} --algo sac --out data/experts/{env_id} && "
         f"dgac package --expert-dir data/experts/{env_id} --env {env_id} --out {package}'"
     )
-
-
-def dataset_digest(path: Path) -> str:
-    """SHA-256 over a dataset directory's files (relative names and contents, sorted)."""
-    digest = hashlib.sha256()
-    for file in sorted(p for p in path.rglob("*") if p.is_file()):
-        digest.update(file.relative_to(path).as_posix().encode() + b"\0")
-        digest.update(hashlib.sha256(file.read_bytes()).digest())
-    return digest.hexdigest()
 
 
 def _demos_info(path: Path, env_id: str, cache: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -335,7 +326,9 @@ def _diff(old: Any, new: Any, prefix: str = "") -> str:
 def run_one(spec: RunSpec, *, threads: int = 1) -> dict[str, Any]:
     """Run (or resume, or just collect) one run and write its result file; return the result.
 
-    This is what each Ray task executes; it is also callable directly.
+    This is what each Ray task executes; it is also callable directly. It holds the
+    run directory's lock throughout, so two grids sharing a runs root never write
+    one run at once (the second gets a one-line error naming the first).
     """
     import torch
 
@@ -343,16 +336,19 @@ def run_one(spec: RunSpec, *, threads: int = 1) -> dict[str, Any]:
     if is_finished(spec):
         return read_result(spec.result_path)  # type: ignore[return-value]
     run_dir = Path(spec.run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    try:
-        init = _initial_model(spec, run_dir)
-        _set_aside_monitor(run_dir)
-        train(spec.train, run_dir, init=init)
-        result = {**collect(spec, run_dir), "threads": max(1, threads)}
-    except BaseException:
-        _io.write_text(run_dir / "error.log", traceback.format_exc())
-        raise
-    write_result(spec.result_path, result)
+    # Outside the try: a run another process holds is not this one's to log errors in.
+    with _io.run_lock(run_dir):
+        if is_finished(spec):  # by another process, between the first check and the lock
+            return read_result(spec.result_path)  # type: ignore[return-value]
+        try:
+            init = _initial_model(spec, run_dir)
+            _set_aside_monitor(run_dir)
+            train(spec.train, run_dir, init=init)
+            result = {**collect(spec, run_dir), "threads": max(1, threads)}
+        except BaseException:
+            _io.write_text(run_dir / "error.log", traceback.format_exc())
+            raise
+        write_result(spec.result_path, result)
     return result
 
 

@@ -204,9 +204,16 @@ def train_expert(settings: ExpertSettings, out_dir: str | Path, *, progress_bar:
 
     Returns:
         Path of the saved expert model.
+
+    Raises:
+        DgacError: Another process is writing to ``out_dir``.
     """
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    with _io.run_lock(out_dir):
+        return _train_expert(settings, out_dir, progress_bar=progress_bar)
+
+
+def _train_expert(settings: ExpertSettings, out_dir: Path, *, progress_bar: bool) -> Path:
     algo_cls = _algorithm_classes()[settings.algo]
     env = Monitor(gym.make(settings.env_id))
     done = 0
