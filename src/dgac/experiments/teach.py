@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +13,9 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from dgac import _io
 from dgac.algorithms import get_adapter
 from dgac.data import Demonstrations, load_demonstrations
+from dgac.data.minari_io import dataset_digest, resolve_dataset_path
 from dgac.data.recording import load_sb3_model
+from dgac.errors import DgacError
 from dgac.experiments.evaluation import EvaluationResult, evaluate, make_env
 from dgac.experiments.training import EVAL_SEED_OFFSET, TrainResult, TrainSettings, train
 from dgac.pretraining import PretrainedNets, PretrainSettings, default_preset, get_preset, pretrain
@@ -103,6 +106,60 @@ def scratch_model(env_id: str, *, algo: str, preset: str | None, seed: int) -> B
     return get_adapter(algo).build(make_env(env_id), hyperparams, hyperparams.policy_kwargs(), seed=seed)
 
 
+PRETRAINED = "pretrained.zip"
+"""``teach``'s pre-trained model in its run directory."""
+PRETRAINED_RECORD = "pretrained.json"
+"""What :data:`PRETRAINED` was pre-trained with: the settings and the dataset's digest."""
+
+
+def pretrain_record(settings: PretrainSettings, demos_source: str | os.PathLike[str]) -> dict[str, Any]:
+    """What identifies a pre-trained model: the settings as used and the dataset's SHA-256.
+
+    The digest is over the dataset directory (the one holding ``data/``), as the
+    bench records it, so the same files read from elsewhere are the same dataset.
+    """
+    data_dir = resolve_dataset_path(demos_source)
+    return {
+        "settings": json.loads(json.dumps(asdict(settings))),
+        "demos_sha256": dataset_digest(data_dir.parent),
+        "demos": os.fspath(data_dir.parent.absolute()),
+    }
+
+
+def check_pretrained(out: Path, record: dict[str, Any]) -> None:
+    """Refuse ``out``'s pre-trained model unless it was made with ``record``'s settings and data.
+
+    Raises:
+        DgacError: It has no record, or another one (the message names what differs).
+    """
+    path = out / PRETRAINED_RECORD
+    try:
+        previous = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DgacError(
+            f"{out / PRETRAINED} has no record of what it was pre-trained with ({PRETRAINED_RECORD}); "
+            "use another --out directory, or delete it to start over"
+        ) from None
+    except ValueError:
+        raise DgacError(f"{path} is not valid JSON; use another --out directory, or delete it to start over") from None
+    changes = _changes(previous.get("settings"), record["settings"])
+    if previous.get("demos_sha256") != record["demos_sha256"]:
+        old, now = str(previous.get("demos_sha256"))[:12], record["demos_sha256"][:12]
+        changes.append(f"another dataset (sha256 {old}..., now {now}...)")
+    if changes:
+        raise DgacError(
+            f"{out / PRETRAINED} was pre-trained with other settings: {', '.join(changes)}; "
+            "use another --out directory, or delete it to start over"
+        )
+
+
+def _changes(old: Any, new: Any, prefix: str = "") -> list[str]:
+    """``name=old (now new)`` for each leaf that differs, nested names joined by dots."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        return [c for k in sorted(set(old) | set(new)) for c in _changes(old.get(k), new.get(k), f"{prefix}{k}.")]
+    return [] if old == new else [f"{prefix[:-1]}={old!r} (now {new!r})"]
+
+
 @dataclass(frozen=True, kw_only=True)
 class TeachResult:
     """What ``teach`` measured.
@@ -142,24 +199,40 @@ def teach(
     """Pre-train from ``demos_source``, then train in the target env; resumable.
 
     ``out_dir/pretrained.zip`` is the pre-trained model (kept, so a rerun skips
-    pre-training), ``out_dir`` is also the run directory of the training phase, and
+    pre-training; ``pretrained.json`` beside it records its settings and dataset
+    digest, and a rerun with other ones is refused), ``out_dir`` is also the run
+    directory of the training phase, and
     ``out_dir/teach_summary.json`` records the returns that ``teach`` reports.
     With ``settings.seed_replay_buffer`` the training phase starts with the
-    demonstrations in its replay buffer.
+    demonstrations in its replay buffer. One process at a time: a second one on
+    ``out_dir`` gets a one-line error naming the first.
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    # Held across train(), which takes the same (re-entrant) lock.
+    with _io.run_lock(out):
+        return _teach(demos_source, settings, out, progress_bar=progress_bar)
+
+
+def _teach(demos_source: str | os.PathLike[str], settings: TeachSettings, out: Path, *, progress_bar: bool) -> TeachResult:
     ts = settings.train
-    pretrained_path = out / "pretrained.zip"
-    if not pretrained_path.exists():
+    pretrained_path = out / PRETRAINED
+    pretrain_settings = replace(settings.pretrain, algo=ts.algo, preset=ts.preset, seed=ts.seed)
+    record = pretrain_record(pretrain_settings, demos_source)
+    if pretrained_path.exists():
+        check_pretrained(out, record)
+    else:
+        if (out / "progress.csv").exists() or (out / "checkpoint.zip").exists():
+            raise DgacError(
+                f"{out} holds a training run but not the {PRETRAINED} it started from; "
+                "use another --out directory, or delete it to start over"
+            )
         demos = load_for_env(demos_source, ts.env_id)
         model, _ = pretrain_model(
-            demos,
-            ts.env_id,
-            replace(settings.pretrain, algo=ts.algo, preset=ts.preset, seed=ts.seed),
-            progress_bar=progress_bar,
-            tensorboard_log=str(out / "tb"),
+            demos, ts.env_id, pretrain_settings, progress_bar=progress_bar, tensorboard_log=str(out / "tb")
         )
+        # The record first: the model's arrival is what makes the pair count, so a
+        # kill in between leaves no model, and a rerun pre-trains (and records) again.
+        _io.write_json(out / PRETRAINED_RECORD, record)
         _io.save_zip(pretrained_path, model.save)
     replay = os.fspath(demos_source) if settings.seed_replay_buffer else None
     result = train(ts, out, init=pretrained_path, progress_bar=progress_bar, replay_demos=replay)

@@ -1,0 +1,91 @@
+"""teach: one writer per run directory, and a pre-trained model reused only with its own settings and data."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from subprocess import Popen
+
+import pytest
+
+from dgac.data import Demonstrations, save_demonstrations
+from dgac.errors import DgacError
+from dgac.experiments.teach import PRETRAINED, PRETRAINED_RECORD, TeachSettings, teach
+from dgac.experiments.training import TrainSettings
+from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings
+from tests.conftest import release
+
+SETTINGS = TeachSettings(
+    pretrain=PretrainSettings(
+        actor=ActorPretrainSettings(epochs=1, steps_per_epoch=256, n_envs=2),
+        critic=CriticPretrainSettings(epochs=1, steps_per_epoch=256, iterations=2),
+    ),
+    train=TrainSettings(env_id="Pendulum-v1", steps=256, eval_every=256, eval_episodes=1, preset="sb3"),
+)
+
+
+@pytest.fixture
+def demos(tmp_path: Path, pendulum_demos: Demonstrations) -> Path:
+    return save_demonstrations(pendulum_demos, tmp_path / "demos")
+
+
+def test_a_teach_directory_has_one_writer(tmp_path: Path, demos: Path, lock_holder: Callable[[Path], Popen[str]]) -> None:
+    holder = lock_holder(tmp_path / "run")
+    with pytest.raises(DgacError, match=rf"run is in use by pid {holder.pid} \(.*\); wait for it to finish or use another --out$"):
+        teach(demos, SETTINGS, tmp_path / "run")
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == [".lock", ".lock.holder"]
+    assert release(holder) == 0
+
+
+def test_a_pretrained_model_is_reused_only_with_its_settings_and_dataset(
+    tmp_path: Path, demos: Path, pendulum_demos: Demonstrations
+) -> None:
+    out = tmp_path / "run"
+    first = teach(demos, SETTINGS, out).train.progress
+    record = json.loads((out / PRETRAINED_RECORD).read_text())
+    assert record["settings"]["actor"]["epochs"] == 1 and record["settings"]["preset"] == "sb3"
+    assert len(record["demos_sha256"]) == 64
+    model_bytes = (out / PRETRAINED).read_bytes()
+    # The same settings and data: the finished run is simply returned.
+    assert teach(demos, SETTINGS, out).train.progress == first
+
+    more_epochs = replace(SETTINGS, pretrain=replace(SETTINGS.pretrain, actor=replace(SETTINGS.pretrain.actor, epochs=2)))
+    with pytest.raises(DgacError, match=r"pretrained.zip was pre-trained with other settings: actor.epochs=1 \(now 2\); "
+                       r"use another --out directory, or delete it to start over$"):
+        teach(demos, more_epochs, out)
+    other_seed = replace(SETTINGS, train=replace(SETTINGS.train, seed=3))
+    with pytest.raises(DgacError, match=r"other settings: seed=0 \(now 3\)"):
+        teach(demos, other_seed, out)
+
+    # The same files read from elsewhere are the same data; other episodes are not.
+    copy = Path(shutil.copytree(demos, tmp_path / "copy"))
+    assert teach(copy, SETTINGS, out).train.progress == first
+    fewer = Demonstrations(
+        episodes=pendulum_demos.episodes[:2],
+        observation_space=pendulum_demos.observation_space,
+        action_space=pendulum_demos.action_space,
+        env_id=pendulum_demos.env_id,
+    )
+    save_demonstrations(fewer, demos)
+    with pytest.raises(DgacError, match=r"other settings: another dataset \(sha256 [0-9a-f]{12}\.\.\., now [0-9a-f]{12}\.\.\.\)"):
+        teach(demos, SETTINGS, out)
+    assert (out / PRETRAINED).read_bytes() == model_bytes  # refused, not redone
+
+
+def test_a_pretrained_model_without_its_record_is_refused(tmp_path: Path, demos: Path) -> None:
+    out = tmp_path / "run"
+    teach(demos, SETTINGS, out)
+    (out / PRETRAINED_RECORD).unlink()
+    with pytest.raises(DgacError, match=r"pretrained.zip has no record of what it was pre-trained with \(pretrained.json\)"):
+        teach(demos, SETTINGS, out)
+
+
+def test_a_training_run_without_its_pretrained_model_is_refused(tmp_path: Path, demos: Path) -> None:
+    out = tmp_path / "run"
+    teach(demos, SETTINGS, out)
+    (out / PRETRAINED).unlink()
+    with pytest.raises(DgacError, match=r"holds a training run but not the pretrained.zip it started from"):
+        teach(demos, SETTINGS, out)
