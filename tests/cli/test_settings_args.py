@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import pytest
 
@@ -55,3 +56,25 @@ def test_an_optional_block_left_at_its_defaults_stays_none() -> None:
     assert spec.build(parser.parse_args([])).bc is None
     assert spec.build(parser.parse_args(["--bc-epochs", "100"])).bc is None
     assert spec.build(parser.parse_args(["--bc-epochs", "7"])).bc == BCSettings(epochs=7)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class _Documented:
+    """Settings whose docstrings have a reference line and notes."""
+
+    width: float = 0.5
+    """Kernel width.
+
+    Notes for readers of the code: why 0.5, measured where."""
+    seeds: tuple[int, ...] = (0, 1, 2)
+    """Seeds."""
+
+
+def test_help_is_the_first_paragraph_and_tuples_show_as_typed() -> None:
+    assert field_docs(_Documented) == {"width": "Kernel width.", "seeds": "Seeds."}
+    parser = argparse.ArgumentParser()
+    DataclassArguments(_Documented).add_to(parser)
+    text = " ".join(parser.format_help().split())
+    assert "--width WIDTH Kernel width. (default: 0.5)" in text
+    assert "Seeds. (default: 0 1 2)" in text
+    assert "Notes for readers" not in text

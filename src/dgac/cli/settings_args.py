@@ -1,8 +1,10 @@
 """Generate argparse options from settings dataclasses.
 
 Each field becomes ``--field-name`` (nested dataclasses become
-``--outer-inner``), typed from its annotation, with its attribute docstring as
-help, so the CLI cannot drift from the settings it mirrors.
+``--outer-inner``), typed from its annotation, with the first paragraph of its
+attribute docstring as help, so the CLI cannot drift from the settings it
+mirrors. Further paragraphs are for readers of the code and stay out of
+``--help``, which is a reference of one or two lines per option.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from typing import Any
 
 @functools.cache
 def field_docs(cls: type) -> dict[str, str]:
-    """Attribute docstrings of a dataclass (the string literal after each field)."""
+    """First paragraphs of a dataclass's attribute docstrings (the string literal after each field)."""
     docs: dict[str, str] = {}
     for klass in reversed(cls.__mro__):
         if not dataclasses.is_dataclass(klass):
@@ -40,7 +42,8 @@ def field_docs(cls: type) -> dict[str, str]:
                 and isinstance(nxt.value, ast.Constant)
                 and isinstance(nxt.value.value, str)
             ):
-                docs[node.target.id] = " ".join(inspect.cleandoc(nxt.value.value).replace("``", "").split())
+                summary = inspect.cleandoc(nxt.value.value).split("\n\n", 1)[0]
+                docs[node.target.id] = " ".join(summary.replace("``", "").split())
     return docs
 
 
@@ -130,7 +133,9 @@ class DataclassArguments:
             if has_default:
                 default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
                 kwargs["default"] = default
-                kwargs["help"] += " (default: %(default)s)"
+                # A tuple is shown as it is typed (``--seeds 0 1 2``), not as Python's repr.
+                shown = " ".join(map(str, default)).replace("%", "%%") if isinstance(default, tuple) else "%(default)s"
+                kwargs["help"] += f" (default: {shown})"
             else:
                 kwargs["required"] = True
             if annotation is bool:

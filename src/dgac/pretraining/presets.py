@@ -476,16 +476,10 @@ class TD3Hyperparams(OffPolicyHyperparams):
     action_noise: float = 0.1
     """Std of the Gaussian exploration noise on the normalised action (0: none, SB3's default)."""
     actor_anchor_alpha: float | None = None
-    """Fine-tuning only: anchor the actor to the one it starts from, with TD3+BC's alpha; None: TD3's own actor loss.
+    """Fine-tuning only: TD3+BC's alpha anchoring the actor to its start (smaller holds it closer); None: TD3's own loss.
 
-    Not in the paper. TD3's actor loss becomes ``-mean(Q1(s, a)) + (mean|Q1| /
-    alpha) mean((a - a_0(s))^2)`` on replay states, with ``a`` the actor's action
-    and ``a_0`` a frozen copy of the starting actor (the pre-trained model's):
-    TD3+BC's form with the start in place of the dataset's actions
-    (:class:`~dgac.pretraining.policies.AnchoredTD3Policy`). Smaller alpha holds the
-    actor closer to its start. It needs a pre-trained start (``--init``, or the
-    ``bc``/``dgac`` methods); pre-training itself ignores it. Written
-    ``--preset sb3:actor_anchor_alpha=0.5``."""
+    Needs a pre-trained start; pre-training ignores it
+    (:class:`~dgac.pretraining.policies.AnchoredTD3Policy`; docs/presets.md)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
