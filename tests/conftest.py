@@ -110,3 +110,27 @@ def release(proc: subprocess.Popen[str]) -> int:
     proc.stdin.write("go\n")
     proc.stdin.flush()
     return proc.wait(timeout=60)
+
+
+def on_readonly_fs(argv: list[str], tmp_path: Path, name: str = "readonly") -> subprocess.CompletedProcess[str]:
+    """Run ``argv`` with ``{ro}`` in it replaced by ``tmp_path / name``, a read-only filesystem.
+
+    A read-only tmpfs mounted in a private user and mount namespace (``unshare``),
+    so that the write really fails with EROFS, even for root, whom permission bits
+    do not stop. Skips the test where such namespaces are not available.
+    """
+    import shlex
+    import shutil
+
+    if shutil.which("unshare") is None:
+        pytest.skip("needs unshare(1) for a read-only mount")
+    ro = tmp_path / name
+    ro.mkdir()
+    command = " ".join(shlex.quote(a.replace("{ro}", str(ro))) for a in argv)
+    script = f"mount -t tmpfs -o ro tmpfs {shlex.quote(str(ro))} || exit 99; exec {command}"
+    done = subprocess.run(
+        ["unshare", "--user", "--map-root-user", "--mount", "sh", "-c", script], capture_output=True, text=True
+    )
+    if done.returncode == 99 or "unshare failed" in done.stderr:
+        pytest.skip(f"cannot mount a read-only tmpfs here: {done.stderr.strip()}")
+    return done

@@ -1,4 +1,4 @@
-"""Atomic writes and the one-writer-per-run-directory lock."""
+"""Output checks before any work, and the one-writer-per-run-directory lock."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from dgac._io import HOLDER_NAME, _command_line, run_lock
+from dgac._io import HOLDER_NAME, _command_line, check_out_dir, check_out_file, run_lock
 from dgac.errors import DgacError
-from tests.conftest import release
+from tests.conftest import on_readonly_fs, release
 
 # Tries the lock once and prints the one-line error (or "locked").
 _TRY = """
@@ -83,6 +83,68 @@ def test_directory_is_created_and_a_file_is_refused(tmp_path: Path) -> None:
     with run_lock(tmp_path / "a" / "b") as directory:
         assert directory == tmp_path / "a" / "b" and directory.is_dir()
     (tmp_path / "file").write_text("x")
-    with pytest.raises(DgacError, match="is not a directory"):
+    with pytest.raises(DgacError, match=rf"^--out {tmp_path}/file is a file, not a directory; pass another --out$"):
         with run_lock(tmp_path / "file"):
             pass
+
+
+def test_check_out_dir_accepts_new_and_existing_directories_and_creates_nothing(tmp_path: Path) -> None:
+    assert check_out_dir(tmp_path / "a" / "b") == tmp_path / "a" / "b"
+    assert not (tmp_path / "a").exists()
+    assert check_out_dir(tmp_path) == tmp_path
+    assert list(tmp_path.iterdir()) == []  # the write probe leaves nothing behind
+
+
+def test_check_out_dir_refuses_a_file_and_a_path_under_a_file(tmp_path: Path) -> None:
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(DgacError, match=rf"^--out {tmp_path}/file is a file, not a directory; pass another --out$"):
+        check_out_dir(tmp_path / "file")
+    with pytest.raises(DgacError, match=rf"^cannot create --out {tmp_path}/file/run: {tmp_path}/file is a file; pass another --out$"):
+        check_out_dir(tmp_path / "file" / "run")
+
+
+def test_check_out_file_refuses_a_directory_an_existing_file_and_a_path_under_a_file(tmp_path: Path) -> None:
+    with pytest.raises(DgacError, match=rf"^--out {tmp_path} is a directory; pass a file path, e.g. {tmp_path}/model.zip$"):
+        check_out_file(tmp_path)
+    (tmp_path / "m.zip").write_text("old")
+    with pytest.raises(DgacError, match=r"m.zip exists; pass --overwrite to replace it, or another --out$"):
+        check_out_file(tmp_path / "m.zip")
+    assert check_out_file(tmp_path / "m.zip", overwrite=True) == tmp_path / "m.zip"
+    assert (tmp_path / "m.zip").read_text() == "old"
+    with pytest.raises(DgacError, match=r"m.zip is a file; pass another --out$"):
+        check_out_file(tmp_path / "m.zip" / "x.zip", overwrite=True)
+
+
+_CHECK_RO = """
+import sys
+from dgac._io import check_out_dir, check_out_file, run_lock
+from dgac.errors import DgacError
+
+for check in (check_out_dir, check_out_file, run_lock):
+    try:
+        result = check(sys.argv[1] + "/run")
+        if check is run_lock:
+            result.__enter__()
+        print("accepted")
+    except DgacError as error:
+        print(error)
+"""
+
+
+def test_a_read_only_filesystem_is_refused_in_one_line(tmp_path: Path) -> None:
+    done = on_readonly_fs([sys.executable, "-c", _CHECK_RO, "{ro}"], tmp_path)
+    assert done.returncode == 0, done.stderr
+    ro = tmp_path / "readonly"
+    assert done.stdout.splitlines() == [
+        f"cannot write --out {ro}/run: {ro}: Read-only file system; pass another --out",
+        f"cannot write --out {ro}/run: {ro}: Read-only file system; pass another --out",
+        f"cannot write --out {ro}/run: {ro}: Read-only file system; pass another --out",
+    ]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes in any directory, whatever its mode")
+def test_a_directory_without_write_permission_is_refused(tmp_path: Path) -> None:
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o555)
+    with pytest.raises(DgacError, match=r"Permission denied; pass another --out$"):
+        check_out_dir(locked / "run")

@@ -106,6 +106,68 @@ def atomic_dir(target: str | os.PathLike[str]) -> Iterator[Path]:
             shutil.rmtree(tmp)
 
 
+def _check_writable(directory: Path, target: Path, option: str, what: str) -> None:
+    """Refuse ``target`` unless ``directory``, or its nearest existing ancestor, is a directory we can write in."""
+    ancestor = directory
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise DgacError(f"cannot create {what} {target}: {ancestor} is a file; pass another {option}")
+    try:
+        # Unnamed where the OS allows it (O_TMPFILE), and removed on close anyway.
+        with tempfile.TemporaryFile(dir=ancestor):
+            pass
+    except OSError as error:
+        raise DgacError(f"cannot write {what} {target}: {ancestor}: {error.strerror}; pass another {option}") from None
+
+
+def check_out_dir(path: str | os.PathLike[str], *, option: str = "--out", what: str | None = None) -> Path:
+    """Refuse, before any work, a run directory that cannot be written; create nothing.
+
+    Args:
+        path: The directory (new, or an existing one to resume in).
+        option: The command-line option it came from, for the message.
+        what: What ``path`` is, for the message, where it is not ``option``'s value itself.
+
+    Returns:
+        ``path`` as an absolute path.
+
+    Raises:
+        DgacError: ``path`` is a file, lies under a file, or is on a read-only
+            filesystem or in a directory we may not write in.
+    """
+    path = Path(path).absolute()
+    what = what or option
+    if path.exists() and not path.is_dir():
+        raise DgacError(f"{what} {path} is a file, not a directory; pass another {option}")
+    _check_writable(path, path, option, what)
+    return path
+
+
+def check_out_file(path: str | os.PathLike[str], *, overwrite: bool = False, option: str = "--out") -> Path:
+    """Refuse, before any work, an output file that cannot be written, or exists (unless ``overwrite``).
+
+    Args:
+        path: The file to write.
+        overwrite: Whether an existing file may be replaced.
+        option: The command-line option it came from, for the message.
+
+    Returns:
+        ``path`` as an absolute path.
+
+    Raises:
+        DgacError: ``path`` is a directory, exists without ``overwrite``, or cannot
+            be created (its directory is a file, read-only, or not ours to write).
+    """
+    path = Path(path).absolute()
+    if path.is_dir():
+        raise DgacError(f"{option} {path} is a directory; pass a file path, e.g. {path / 'model.zip'}")
+    if path.exists() and not overwrite:
+        raise DgacError(f"{option} {path} exists; pass --overwrite to replace it, or another {option}")
+    _check_writable(path.parent, path, option, option)
+    return path
+
+
 LOCK_NAME = ".lock"
 """The lock file :func:`run_lock` holds in a run directory."""
 
@@ -140,22 +202,21 @@ def run_lock(directory: str | os.PathLike[str]) -> Iterator[Path]:
     call ``train`` on the same directory, which takes it again.
 
     Args:
-        directory: The run directory; created if missing (validate settings first).
+        directory: The run directory; checked with :func:`check_out_dir`, then
+            created if missing (validate settings first).
 
     Yields:
-        The directory.
+        The directory, as an absolute path.
 
     Raises:
-        DgacError: Another process holds the lock; the message names its pid and
-            command line.
+        DgacError: ``directory`` cannot be a run directory (a file, read-only), or
+            another process holds the lock; the message names its pid and command line.
     """
-    directory = Path(directory).absolute()
+    directory = check_out_dir(directory)
     try:
         directory.mkdir(parents=True, exist_ok=True)
-    except (FileExistsError, NotADirectoryError):
-        raise DgacError(f"{directory} is not a directory; pass a directory path as --out") from None
     except OSError as error:
-        raise DgacError(f"cannot create {directory}: {error.strerror}; pass a writable --out") from None
+        raise DgacError(f"cannot create {directory}: {error.strerror}; pass another --out") from None
     # One instance per lock path (is_singleton), so that nested run_lock calls share a
     # re-entrant counter; every call passes the same arguments, as filelock requires.
     lock = filelock.FileLock(directory / LOCK_NAME, timeout=0, is_singleton=True)
@@ -166,7 +227,7 @@ def run_lock(directory: str | os.PathLike[str]) -> Iterator[Path]:
             f"{directory} is in use by {_holder(directory)}; wait for it to finish or use another --out"
         ) from None
     except OSError as error:
-        raise DgacError(f"cannot lock {directory}: {error.strerror}; pass a writable --out") from None
+        raise DgacError(f"cannot lock {directory}: {error.strerror}; pass another --out") from None
     outermost = lock.lock_counter == 1
     try:
         if outermost:

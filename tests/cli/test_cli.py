@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import sys
 import warnings
 from pathlib import Path
 
@@ -12,6 +13,7 @@ from stable_baselines3 import PPO
 
 from dgac.cli.main import main
 from dgac.data import load_demonstrations
+from tests.conftest import on_readonly_fs
 
 TINY_PRETRAIN = [
     "--actor-epochs", "1", "--actor-steps-per-epoch", "256", "--actor-n-envs", "2",
@@ -165,3 +167,76 @@ def test_dgac_warnings_print_as_one_line(capsys: pytest.CaptureFixture[str]) -> 
         warnings.showwarning = cli_main._show_warning
         warnings.warn("the kernel will pay almost nothing; set --actor-initial-std 0.6", DgacWarning, stacklevel=1)
     assert capsys.readouterr().err == "dgac: warning: the kernel will pay almost nothing; set --actor-initial-std 0.6\n"
+
+
+def _no_work(*args: object, **kwargs: object) -> None:
+    raise AssertionError("the command started working before it checked --out")
+
+
+@pytest.mark.parametrize(
+    ("command", "make", "out", "message"),
+    [
+        ("pretrain", "dir", "m.zip", "--out {t}/m.zip is a directory; pass a file path, e.g. {t}/m.zip/model.zip"),
+        ("pretrain", "file", "m.zip", "--out {t}/m.zip exists; pass --overwrite to replace it, or another --out"),
+        ("pretrain", "file", "m.zip/x.zip", "cannot create --out {t}/m.zip/x.zip: {t}/m.zip is a file; pass another --out"),
+        ("pretrain", "tb-file", "m.zip",
+         "the TensorBoard directory of --out {t}/m_tb is a file, not a directory; pass another --out"),
+        ("teach", "file", "m.zip", "--out {t}/m.zip is a file, not a directory; pass another --out"),
+        ("teach", "file", "m.zip/run", "cannot create --out {t}/m.zip/run: {t}/m.zip is a file; pass another --out"),
+        ("train", "file", "m.zip", "--out {t}/m.zip is a file, not a directory; pass another --out"),
+    ],
+)  # fmt: skip
+def test_a_bad_out_is_refused_before_any_work(
+    command: str, make: str, out: str, message: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    if make == "dir":
+        (tmp_path / "m.zip").mkdir()
+    elif make == "file":
+        (tmp_path / "m.zip").write_text("keep")
+    else:
+        (tmp_path / "m_tb").write_text("keep")
+    for work in ("dgac.experiments.teach.load_for_env", "dgac.experiments.teach.pretrain_model",
+                 "dgac.experiments.training.make_env"):
+        monkeypatch.setattr(work, _no_work)
+    argv = {
+        "pretrain": ["pretrain", "--demos", "d", "--env", "Pendulum-v1"],
+        "teach": ["teach", "--demos", "d", "--env", "Pendulum-v1"],
+        "train": ["train", "--env", "Pendulum-v1"],
+    }[command]
+    assert main([*argv, "--out", str(tmp_path / out)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"dgac: error: {message.format(t=tmp_path)}\n"
+    assert (tmp_path / "m.zip").is_dir() if make == "dir" else (tmp_path / ("m.zip" if make == "file" else "m_tb")).read_text() == "keep"
+
+
+def test_pretrain_overwrites_only_with_overwrite(tmp_path: Path, expert: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    demos = tmp_path / "demos"
+    main(["record", "--expert", str(expert), "--env", "Pendulum-v1", "--episodes", "1", "--out", str(demos)])
+    model = tmp_path / "m.zip"
+    model.write_text("old")
+    args = ["pretrain", "--demos", str(demos), "--env", "Pendulum-v1", "--preset", "sb3", "--out", str(model), *TINY_PRETRAIN]
+    assert main(args) == 2 and model.read_text() == "old"
+    assert main([*args, "--overwrite"]) == 0
+    assert PPO.load(model).observation_space.shape == (3,)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["train", "--env", "Pendulum-v1", "--out", "{ro}/run"],
+         "cannot write --out {ro}/run: {ro}: Read-only file system; pass another --out"),
+        (["teach", "--demos", "d", "--env", "Pendulum-v1", "--out", "{ro}/run"],
+         "cannot write --out {ro}/run: {ro}: Read-only file system; pass another --out"),
+        (["pretrain", "--demos", "d", "--env", "Pendulum-v1", "--out", "{ro}/m.zip"],
+         "cannot write --out {ro}/m.zip: {ro}: Read-only file system; pass another --out"),
+        # The model's directory is writable, its TensorBoard directory ({ro} = .../m_tb) is not.
+        (["pretrain", "--demos", "d", "--env", "Pendulum-v1", "--out", "{t}/m.zip"],
+         "cannot write the TensorBoard directory of --out {ro}: {ro}: Read-only file system; pass another --out"),
+    ],
+)  # fmt: skip
+def test_an_out_on_a_read_only_filesystem_is_one_line(argv: list[str], message: str, tmp_path: Path) -> None:
+    argv = [a.replace("{t}", str(tmp_path)) for a in argv]
+    done = on_readonly_fs([sys.executable, "-m", "dgac.cli.main", *argv], tmp_path, name="m_tb")
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == f"dgac: error: {message.format(ro=tmp_path / 'm_tb')}\n"

@@ -111,7 +111,10 @@ def _add_pretrain(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("pretrain", help="pre-train actor and critic from demonstrations (Algorithm 1)")
     p.add_argument("--demos", required=True, help="Minari dataset directory or local Minari id")
     p.add_argument("--env", required=True, help="Gymnasium id of the target environment")
-    p.add_argument("--out", required=True, help="model zip to write (loads with the algorithm's plain .load)")
+    p.add_argument(
+        "--out", required=True, help="model zip to write (loads with the algorithm's plain .load); logs go to OUT_tb/"
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists (default: refuse)")
     spec = _pretrain_arguments()
     spec.add_to(p)
     p.set_defaults(run=_pretrain, pretrain_spec=spec)
@@ -124,12 +127,18 @@ def _pretrain(args: argparse.Namespace) -> int:
     from dgac.experiments.training import EVAL_SEED_OFFSET
 
     settings = args.pretrain_spec.build(args)
-    demos = load_for_env(args.demos, args.env)
     out = Path(args.out)
-    model, nets = pretrain_model(
-        demos, args.env, settings, progress_bar=True, tensorboard_log=str(out.with_suffix("")) + "_tb"
-    )
-    _io.save_zip(out, model.save)
+    tb = Path(str(out.with_suffix("")) + "_tb")
+    # Before any work: a bad --out found after pre-training would lose all of it.
+    _io.check_out_file(out, overwrite=args.overwrite)
+    _io.check_out_dir(tb, what="the TensorBoard directory of --out")
+    demos = load_for_env(args.demos, args.env)
+    # One pre-training per --out at a time: the lock is in its TensorBoard directory,
+    # and the check is repeated under it, for a run that finished meanwhile.
+    with _io.run_lock(tb):
+        _io.check_out_file(out, overwrite=args.overwrite)
+        model, nets = pretrain_model(demos, args.env, settings, progress_bar=True, tensorboard_log=str(tb))
+        _io.save_zip(out, model.save)
     result = evaluate(model, make_env(args.env), episodes=5, seed=settings.seed + EVAL_SEED_OFFSET)
     _console().print(
         f"pre-trained {settings.algo} on {demos.num_episodes} demonstrations ({demos.num_transitions} steps); saved {out}; "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -206,11 +207,24 @@ def teach(
     With ``settings.seed_replay_buffer`` the training phase starts with the
     demonstrations in its replay buffer. One process at a time: a second one on
     ``out_dir`` gets a one-line error naming the first.
+
+    Raises:
+        DgacError: ``out_dir`` is a file or not writable, another process holds it,
+            or it holds a run with other settings (checked before any work).
     """
-    out = Path(out_dir)
+    out = _io.check_out_dir(out_dir)
+    created = not out.exists()
     # Held across train(), which takes the same (re-entrant) lock.
     with _io.run_lock(out):
-        return _teach(demos_source, settings, out, progress_bar=progress_bar)
+        try:
+            return _teach(demos_source, settings, out, progress_bar=progress_bar)
+        except BaseException:
+            # A teach that fails before it has a pre-trained model (bad demonstrations,
+            # an interrupted pre-training) leaves no directory behind. Removed under
+            # the lock, so that no other process can have started in it.
+            if created and not (out / PRETRAINED).exists():
+                shutil.rmtree(out, ignore_errors=True)
+            raise
 
 
 def _teach(demos_source: str | os.PathLike[str], settings: TeachSettings, out: Path, *, progress_bar: bool) -> TeachResult:
