@@ -1,6 +1,6 @@
 """How saturated an SAC / TD3 actor's squashed (tanh) action is, on the demonstrations and on its own states.
 
-For each model zip (a ``dgac pretrain`` model, or a bench run's ``checkpoint.zip``
+For each model zip (a ``dgac pretrain`` model, or a bench run's ``checkpoints/<steps>/model.zip``
 / ``model.zip``), records the deterministic actor's
 
 - ``demo_saturated``: the fraction of action dimensions with ``|tanh(x)| > 0.99``

@@ -118,7 +118,7 @@ def test_pretrain_and_train_every_algorithm(
     assert main([*train, "--steps", "256", "--eval-every", "128", "--eval-episodes", "1"]) == 0
     with (run / "progress.csv").open() as handle:
         assert [int(r["timesteps"]) for r in csv.DictReader(handle)][:1] == [0]
-    assert (run / "model.zip").exists() and not (run / "replay_buffer.pkl").exists()
+    assert (run / "model.zip").exists() and not (run / "checkpoints").exists()
 
 
 def test_teach_sac_with_a_seeded_replay_buffer(tmp_path: Path, expert: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -117,54 +117,37 @@ def test_a_dataset_read_from_elsewhere_is_the_same_run_but_other_data_is_not(tmp
         bench.is_finished(spec)
 
 
-def test_a_killed_run_resumes_without_lost_or_duplicated_rows(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_killed_run_resumes_to_the_uninterrupted_result(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from dgac.experiments import training
 
-    settings = _settings(steps=2048, eval_every=256)
+    settings = _settings(steps=4096, eval_every=2048)
+    (whole_spec,) = plan(settings, results_dir=tmp_path / "whole-res", runs_dir=tmp_path / "whole-runs")
+    whole = run_one(whole_spec)
     (spec,) = plan(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")
     original = training.EvaluationCallback._on_step
 
-    def killed_at_700(self: training.EvaluationCallback) -> bool:
-        if self.num_timesteps == 700:
-            raise KeyboardInterrupt  # a kill 188 steps after the 512-step checkpoint
+    def killed_at_2500(self: training.EvaluationCallback) -> bool:
+        if self.num_timesteps == 2500:
+            raise KeyboardInterrupt  # a kill 452 steps after the 2,048-step checkpoint
         return original(self)
 
-    monkeypatch.setattr(training.EvaluationCallback, "_on_step", killed_at_700)
+    monkeypatch.setattr(training.EvaluationCallback, "_on_step", killed_at_2500)
     with pytest.raises(KeyboardInterrupt):
         run_one(spec)
     run_dir = Path(spec.run_dir)
-    before = training.read_progress(run_dir / "progress.csv")
-    assert [int(r["timesteps"]) for r in before] == [0, 256, 512]
+    assert [int(r["timesteps"]) for r in training.read_progress(run_dir / "progress.csv")] == [0, 2048]
     assert read_result(spec.result_path) is None
     monkeypatch.setattr(training.EvaluationCallback, "_on_step", original)
 
     result = run_one(spec)
-    # The resumed learn() rolls out 2,048-step batches from 512 but stops at the budget.
-    end = result["env_steps"]
-    assert end == 2048
-    assert result["eval"]["timesteps"] == list(range(0, end + 1, 256))
-    assert result["eval"]["eval_mean_return"][:3] == [r["eval_mean_return"] for r in before]
+    assert result["env_steps"] == 4096
+    assert result["eval"] == whole["eval"] | {"wall_time_s": result["eval"]["wall_time_s"]}
+    # Pendulum's episodes last 200 steps: each of the final trajectory's is counted once.
     episodes = result["train_episodes"]
-    # Pendulum's episodes last 200 steps. The killed segment's episodes ending at
-    # 200 and 400 are kept, the one ending at 600 (after the checkpoint) is dropped
-    # because the resume trains those steps again from 512, with a fresh reset.
-    assert episodes["length"] == [200] * len(episodes["length"])
-    assert episodes["end_step"] == [200, 400, *range(712, end + 1, 200)]
-    assert json.loads((run_dir / "segments.json").read_text()) == [
-        {"file": "segment0.monitor.csv", "start": 0, "cut": 512}
-    ]
+    assert episodes["end_step"] == list(range(200, 4001, 200))
+    assert episodes["return"] == whole["train_episodes"]["return"]
     assert training_episodes(run_dir) == episodes
     assert read_result(spec.result_path) == json.loads(json.dumps(result))
-
-
-def test_interrupted_set_aside_is_completed(tmp_path: Path) -> None:
-    run = tmp_path / "run"
-    run.mkdir()
-    (run / bench.MONITOR).write_text('#{"t_start": 0}\nr,l,t\n1.0,10,0.1\n')
-    (run / bench.SEGMENTS).write_text(json.dumps([{"file": "segment0.monitor.csv", "start": 0, "cut": 10}]))
-    bench._set_aside_monitor(run)
-    assert not (run / bench.MONITOR).exists() and (run / "segment0.monitor.csv").exists()
-    assert training_episodes(run) == {"end_step": [10], "return": [1.0], "length": [10]}
 
 
 def test_importing_dgac_does_not_import_ray() -> None:
@@ -184,7 +167,7 @@ def test_grid_on_ray_end_to_end(tmp_path: Path, demos_root: Path) -> None:
     for name in ("ppo-scratch-seed0", "ppo-bc-seed0", "ppo-dgac-ep1-seed0"):
         result = read_result(tmp_path / "res" / "Pendulum-v1" / f"{name}.json")
         assert result is not None and result["name"] == name
-        assert result["eval"]["timesteps"][0] == 0 and result["env_steps"] == 512  # the budget, not a whole rollout
+        assert result["eval"]["timesteps"][0] == 0 and result["env_steps"] == 2048  # one whole sb3 rollout, trained on
         assert result["env_steps_per_s"] > 0 and set(result["versions"]) >= {"torch", "stable-baselines3"}
         assert (result["pretrain_time_s"] is None) == (name == "ppo-scratch-seed0")
         assert result["threads"] == 1

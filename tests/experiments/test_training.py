@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import torch
 from stable_baselines3 import PPO
 
 from dgac.errors import DgacError
@@ -15,53 +16,145 @@ from dgac.pretraining.value_fit import PPOWithValueFit
 SETTINGS = TrainSettings(env_id="Pendulum-v1", steps=4096, eval_every=1024, eval_episodes=1, preset="sb3", seed=2)
 
 
-def test_progress_rows_start_at_zero_and_follow_the_interval(tmp_path: Path) -> None:
+def test_progress_rows_fall_after_the_update_past_each_interval(tmp_path: Path) -> None:
+    # sb3's PPO collects 2,048-step rollouts: the evaluation due at 1,024 steps waits
+    # for the update on the first rollout, and scores the policy after it.
     result = train(SETTINGS, tmp_path / "run")
     steps = [int(r["timesteps"]) for r in result.progress]
-    assert steps == [0, 1024, 2048, 3072, 4096]
+    assert steps == [0, 2048, 4096]
     assert read_progress(tmp_path / "run" / "progress.csv") == result.progress
     assert (tmp_path / "run" / "model.zip").exists()
     assert (tmp_path / "run" / "train.monitor.csv").exists()
     assert any((tmp_path / "run" / "tb").iterdir())
+    # Only resuming needs checkpoints: a finished run keeps none.
+    assert not (tmp_path / "run" / training.CHECKPOINT).exists()
+    assert not (tmp_path / "run" / training.CHECKPOINTS).exists()
     # A finished run is not trained again.
     again = train(SETTINGS, tmp_path / "run")
     assert again.progress == result.progress
 
 
-def test_interrupted_run_resumes_without_duplicates(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    calls = {"n": 0}
-    real = training._Run.record
+def _weights(path: Path) -> dict[str, torch.Tensor]:
+    return PPO.load(path, device="cpu").policy.state_dict()
 
-    def record_then_crash(self, model):
-        real(self, model)
-        calls["n"] += 1
-        if calls["n"] == 2:  # after the evaluations at 0 and 1024 steps, mid-rollout
+
+def test_a_one_rollout_run_trains_on_its_rollout(tmp_path: Path) -> None:
+    from dgac.experiments.teach import scratch_model
+
+    scratch_model("Pendulum-v1", algo="ppo", preset="sb3", seed=2).save(tmp_path / "start.zip")
+    one = TrainSettings(env_id="Pendulum-v1", steps=2048, eval_every=2048, eval_episodes=1, preset="sb3", seed=2)
+    result = train(one, tmp_path / "run", init=tmp_path / "start.zip")
+    assert [int(r["timesteps"]) for r in result.progress] == [0, 2048]
+    start, final = _weights(tmp_path / "start.zip"), _weights(result.model_path)
+    changed = [k for k in start if not torch.equal(start[k], final[k])]
+    assert "action_net.weight" in changed and "value_net.weight" in changed
+    # The row at 2,048 scores the updated policy, not the start again.
+    assert result.progress[1]["eval_mean_return"] != result.progress[0]["eval_mean_return"]
+
+
+def test_a_budget_is_rounded_up_to_whole_rollouts(tmp_path: Path) -> None:
+    odd = TrainSettings(env_id="Pendulum-v1", steps=3000, eval_every=1024, eval_episodes=1, preset="sb3", seed=2)
+    assert [int(r["timesteps"]) for r in train(odd, tmp_path / "run").progress] == [0, 2048, 4096]
+
+
+def _crash_at_step(step: int, monkeypatch: pytest.MonkeyPatch, settings: TrainSettings, out: Path, **kwargs) -> None:
+    """Run ``train`` until it is killed at env step ``step`` (mid-rollout), as ``kill -9`` would leave it."""
+
+    def step_then_crash(self) -> bool:
+        if self.num_timesteps == step:
             raise KeyboardInterrupt
+        return True
 
-    monkeypatch.setattr(training._Run, "record", record_then_crash)
-    with pytest.raises(KeyboardInterrupt):
-        train(SETTINGS, tmp_path / "run")
-    assert [int(r["timesteps"]) for r in read_progress(tmp_path / "run" / "progress.csv")] == [0, 1024]
-    assert not (tmp_path / "run" / "model.zip").exists()
-    monkeypatch.setattr(training._Run, "record", real)
-    result = train(SETTINGS, tmp_path / "run")
-    # The 3,072 remaining steps are one and a half 2,048-step rollouts: the run
-    # still stops at its budget.
-    assert [int(r["timesteps"]) for r in result.progress] == [0, 1024, 2048, 3072, 4096]
-    walls = [r["wall_time_s"] for r in result.progress]
-    assert walls == sorted(walls)
+    with monkeypatch.context() as patch:
+        patch.setattr(training.EvaluationCallback, "_on_step", step_then_crash)
+        with pytest.raises(KeyboardInterrupt):
+            train(settings, out, **kwargs)
 
 
-def test_a_resumed_run_keeps_the_class_its_preset_builds(tmp_path: Path) -> None:
+def _episodes(monitor: Path) -> list[tuple[str, str]]:
+    """(return, length) of each episode in a monitor file (its wall times differ from run to run)."""
+    return [tuple(line.split(",")[:2]) for line in monitor.read_text().splitlines()[2:]]
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        SETTINGS,
+        TrainSettings(env_id="Pendulum-v1", steps=1200, eval_every=400, eval_episodes=1, seed=2,
+                      preset="paper:n_steps=400,batch_size=400,value_epochs=3"),
+        TrainSettings(env_id="Pendulum-v1", algo="sac", steps=500, eval_every=250, eval_episodes=1, seed=2,
+                      preset="sb3:learning_starts=100"),
+    ],
+    ids=["ppo-sb3", "ppo-paper", "sac"],
+)
+def test_a_killed_and_resumed_run_ends_as_an_uninterrupted_one(
+    settings: TrainSettings, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    whole = train(settings, tmp_path / "whole")
+    second = int(whole.progress[1]["timesteps"])
+    # Killed 50 steps past its first checkpoint after 0, mid-episode (Pendulum's last 200).
+    _crash_at_step(second + 50, monkeypatch, settings, tmp_path / "run")
+    cut = read_progress(tmp_path / "run" / "progress.csv")
+    assert [int(r["timesteps"]) for r in cut] == [0, second]
+    resumed = train(settings, tmp_path / "run")
+    assert [(r["timesteps"], r["eval_mean_return"]) for r in resumed.progress] == [
+        (r["timesteps"], r["eval_mean_return"]) for r in whole.progress
+    ]
+    algorithm = type(training._load_checkpoint(whole.model_path, settings))
+    expected = algorithm.load(whole.model_path, device="cpu").policy.state_dict()
+    got = algorithm.load(resumed.model_path, device="cpu").policy.state_dict()
+    assert expected.keys() == got.keys()
+    for key in expected:
+        assert torch.equal(expected[key], got[key]), key
+    # The episodes that ended after the checkpoint were trained again: the monitor
+    # file holds each episode of the final trajectory once.
+    assert _episodes(tmp_path / "run" / "train.monitor.csv") == _episodes(tmp_path / "whole" / "train.monitor.csv")
+
+
+def test_a_run_killed_between_its_checkpoint_and_its_row_evaluates_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    whole = train(SETTINGS, tmp_path / "whole")
+    real = training.write_progress
+
+    def crash_before_the_second_row(path, rows):
+        if len(rows) == 2:
+            raise KeyboardInterrupt
+        real(path, rows)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(training, "write_progress", crash_before_the_second_row)
+        with pytest.raises(KeyboardInterrupt):
+            train(SETTINGS, tmp_path / "run")
+    assert [int(r["timesteps"]) for r in read_progress(tmp_path / "run" / "progress.csv")] == [0]
+    resumed = train(SETTINGS, tmp_path / "run")
+    assert [r["eval_mean_return"] for r in resumed.progress] == [r["eval_mean_return"] for r in whole.progress]
+
+
+def test_a_run_refused_on_its_settings_leaves_no_directory(tmp_path: Path) -> None:
+    from stable_baselines3 import SAC
+
+    SAC("MlpPolicy", "Pendulum-v1", seed=0).save(tmp_path / "sac.zip")
+    with pytest.raises(DgacError, match=r"^the --init model is a SAC model"):
+        train(SETTINGS, tmp_path / "run", init=tmp_path / "sac.zip")
+    assert not (tmp_path / "run").exists()
+    # An existing directory is kept, without a run.json.
+    (tmp_path / "mine").mkdir()
+    with pytest.raises(DgacError, match=r"^the --init model is a SAC model"):
+        train(SETTINGS, tmp_path / "mine", init=tmp_path / "sac.zip")
+    assert not (tmp_path / "mine" / "run.json").exists()
+
+
+def test_a_resumed_run_keeps_the_class_its_preset_builds(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # ``paper`` builds PPOWithValueFit; its checkpoint must not come back as plain PPO
     # (which would drop the value passes for the rest of the run).
-    settings = TrainSettings(env_id="Pendulum-v1", steps=400, eval_every=400, eval_episodes=1,
+    settings = TrainSettings(env_id="Pendulum-v1", steps=800, eval_every=400, eval_episodes=1,
                              preset="paper:n_steps=400,batch_size=400,value_epochs=3", seed=2)
-    train(settings, tmp_path / "run")
-    resumed = training._load_checkpoint(tmp_path / "run" / "checkpoint.zip", settings)
+    _crash_at_step(450, monkeypatch, settings, tmp_path / "run")
+    resumed = training._load_checkpoint(training.latest_checkpoint(tmp_path / "run"), settings)
     assert type(resumed) is PPOWithValueFit and resumed.value_epochs == 3
-    train(SETTINGS, tmp_path / "sb3")
-    assert type(training._load_checkpoint(tmp_path / "sb3" / "checkpoint.zip", SETTINGS)) is PPO
+    _crash_at_step(2100, monkeypatch, SETTINGS, tmp_path / "sb3")
+    assert type(training._load_checkpoint(training.latest_checkpoint(tmp_path / "sb3"), SETTINGS)) is PPO
 
 
 def test_other_settings_in_the_same_directory_are_refused(tmp_path: Path) -> None:
@@ -120,25 +213,20 @@ def _train_until_a_crash_at(steps: int, settings: TrainSettings, out: Path, monk
             train(settings, out, **kwargs)
 
 
-def test_an_off_policy_run_resumes_with_its_replay_buffer(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_an_off_policy_checkpoint_keeps_its_replay_buffer_as_arrays(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import numpy as np
+
     settings = TrainSettings(env_id="Pendulum-v1", algo="sac", steps=300, eval_every=150, eval_episodes=1)
-    sizes = []
     _train_until_a_crash_at(150, settings, tmp_path / "run", monkeypatch)
-    assert (tmp_path / "run" / "replay_buffer.pkl").exists()
-    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-
-    real_load = OffPolicyAlgorithm.load_replay_buffer
-
-    def load_and_note(self, path, **kwargs):
-        real_load(self, path, **kwargs)
-        sizes.append(self.replay_buffer.pos)
-
-    monkeypatch.setattr(OffPolicyAlgorithm, "load_replay_buffer", load_and_note)
+    saved = tmp_path / "run" / training.CHECKPOINTS / "150" / training.REPLAY_BUFFER
+    with np.load(saved, allow_pickle=False) as arrays:
+        # Checkpointed between rollouts: all 150 transitions are in, and only the filled part is kept.
+        assert int(arrays["pos"]) == 150 and arrays["observations"].shape == (150, 1, 3)
     result = train(settings, tmp_path / "run")
-    # The resumed model starts with the transitions it had (SB3 calls back before storing the 150th).
-    assert sizes == [149]
     assert int(result.progress[-1]["timesteps"]) == 300
-    assert not (tmp_path / "run" / "replay_buffer.pkl").exists()
+    assert not (tmp_path / "run" / training.CHECKPOINTS).exists()
 
 
 ANCHORED = TrainSettings(env_id="Pendulum-v1", algo="td3", preset="sb3:actor_anchor_alpha=0.5,learning_starts=50",

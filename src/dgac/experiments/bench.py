@@ -16,11 +16,9 @@ Files:
   the same config; finished runs are skipped, and a file with another config is an
   error rather than silently replaced (nothing recorded is ever lost).
 
-A killed run starts again from its last checkpoint (``train``'s resume). The
-training episodes are SB3 Monitor files; those that ended after the checkpoint a
-resume starts from are dropped (they are trained again), so no episode is counted
-twice: before each resume the live monitor file is set aside as a segment, with
-the step it started at and the step the resume cut it at (``segments.json``).
+A killed run goes on from its last checkpoint (``train``'s resume, which continues
+exactly as the uninterrupted run and cuts its monitor file back to the
+checkpoint), so a result does not depend on how often its run was interrupted.
 
 Methods (identical preset and seeds): ``scratch`` (the algorithm from scratch; the
 issue calls it ``ppo``, accepted as an alias), ``bc`` (actor behaviour-cloned, value
@@ -342,7 +340,6 @@ def run_one(spec: RunSpec, *, threads: int = 1) -> dict[str, Any]:
             return read_result(spec.result_path)  # type: ignore[return-value]
         try:
             init = _initial_model(spec, run_dir)
-            _set_aside_monitor(run_dir)
             train(spec.train, run_dir, init=init)
             result = {**collect(spec, run_dir), "threads": max(1, threads)}
         except BaseException:
@@ -397,40 +394,6 @@ def _initial_model(spec: RunSpec, run_dir: Path) -> str | None:
 
 
 MONITOR = "train.monitor.csv"
-SEGMENTS = "segments.json"
-
-
-def _set_aside_monitor(run_dir: Path) -> None:
-    """Before ``train`` resumes, move the live monitor file into a closed segment.
-
-    The segment remembers the step its episodes started counting from and the
-    checkpoint step the resume cuts it at; its episodes ending after the cut are
-    trained again, so :func:`training_episodes` drops them. Safe to interrupt
-    anywhere: the entry is recorded before the file moves, and a rerun completes
-    the move.
-    """
-    live = run_dir / MONITOR
-    if (run_dir / "model.zip").exists() or not live.exists():
-        return
-    segments = _read_segments(run_dir)
-    if segments and not (run_dir / segments[-1]["file"]).exists():
-        os.replace(live, run_dir / segments[-1]["file"])  # an interrupted set-aside
-        return
-    rows = read_progress(run_dir / "progress.csv")
-    if not rows or not (run_dir / "checkpoint.zip").exists():
-        return  # train() starts over and overwrites the monitor file
-    cut = int(rows[-1]["timesteps"])
-    start = segments[-1]["cut"] if segments else 0
-    segments.append({"file": f"segment{len(segments)}.monitor.csv", "start": start, "cut": cut})
-    _io.write_json(run_dir / SEGMENTS, segments)
-    os.replace(live, run_dir / segments[-1]["file"])
-
-
-def _read_segments(run_dir: Path) -> list[dict[str, Any]]:
-    path = run_dir / SEGMENTS
-    return json.loads(path.read_text()) if path.exists() else []
-
-
 def _monitor_rows(path: Path) -> list[tuple[float, int]]:
     """``(return, length)`` of each episode in an SB3 monitor file.
 
@@ -443,25 +406,17 @@ def _monitor_rows(path: Path) -> list[tuple[float, int]]:
 
 
 def training_episodes(run_dir: str | os.PathLike[str]) -> dict[str, list[Any]]:
-    """Every training episode of the final trajectory: the env step it ended at, its return and length."""
-    run = Path(run_dir)
-    segments = _read_segments(run)
-    last_start = segments[-1]["cut"] if segments else 0
-    parts = [(run / s["file"], s["start"], s["cut"]) for s in segments] + [(run / MONITOR, last_start, None)]
+    """Every training episode of the run: the env step it ended at, its return and length."""
+    path = Path(run_dir) / MONITOR
     end_steps: list[int] = []
     returns: list[float] = []
     lengths: list[int] = []
-    for path, start, cut in parts:
-        if not path.exists():
-            continue
-        step = start
-        for ret, length in _monitor_rows(path):
-            step += length
-            if cut is not None and step > cut:
-                break
-            end_steps.append(step)
-            returns.append(ret)
-            lengths.append(length)
+    step = 0
+    for ret, length in _monitor_rows(path) if path.exists() else []:
+        step += length
+        end_steps.append(step)
+        returns.append(ret)
+        lengths.append(length)
     return {"end_step": end_steps, "return": returns, "length": lengths}
 
 

@@ -18,7 +18,7 @@ from dgac.data.minari_io import dataset_digest, resolve_dataset_path
 from dgac.data.recording import load_sb3_model
 from dgac.errors import DgacError
 from dgac.experiments.evaluation import EvaluationResult, evaluate, make_env
-from dgac.experiments.training import EVAL_SEED_OFFSET, TrainResult, TrainSettings, train
+from dgac.experiments.training import EVAL_SEED_OFFSET, TrainResult, TrainSettings, latest_checkpoint, train
 from dgac.pretraining import PretrainedNets, PretrainSettings, default_preset, get_preset, pretrain
 
 
@@ -235,7 +235,7 @@ def _teach(demos_source: str | os.PathLike[str], settings: TeachSettings, out: P
     if pretrained_path.exists():
         check_pretrained(out, record)
     else:
-        if (out / "progress.csv").exists() or (out / "checkpoint.zip").exists():
+        if (out / "progress.csv").exists() or latest_checkpoint(out) is not None:
             raise DgacError(
                 f"{out} holds a training run but not the {PRETRAINED} it started from; "
                 "use another --out directory, or delete it to start over"

@@ -8,12 +8,19 @@ A run directory holds:
   policy's return before any interaction with the target environment;
 - ``train.monitor.csv``: SB3's record of every training episode;
 - ``tb/``: TensorBoard logs;
-- ``checkpoint.zip`` and ``run.json``: the state to resume from, written at each evaluation
-  (off-policy models also write ``replay_buffer.pkl`` beside the checkpoint);
+- ``run.json``: the settings, which a rerun must match;
+- ``checkpoint.json`` and ``checkpoints/<steps>/``: the state to resume from
+  (the model zip, an off-policy model's replay buffer as arrays, and in the JSON
+  the random generators and the training episode in progress), written at each
+  evaluation;
 - ``model.zip``: the final model, once the run is complete.
 
-Running the same command again resumes from the last checkpoint; rows recorded
-after it (none, since both are written together) are dropped, never duplicated.
+Evaluations and checkpoints fall between rollouts, after the update on the rollout
+just collected, so every collected step is trained on. Running the same command
+again resumes from the last checkpoint and continues exactly as the uninterrupted
+run would have: the same evaluations, the same final weights (on one machine).
+Rows and monitor episodes recorded after the checkpoint are cut back, never
+duplicated.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ import csv
 import io
 import json
 import os
+import shutil
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -37,6 +45,7 @@ from dgac.algorithms import ADAPTERS, get_adapter
 from dgac.data import load_demonstrations
 from dgac.data.recording import load_sb3_model, sb3_algorithm_of
 from dgac.errors import DgacError
+from dgac.experiments import resume
 from dgac.experiments.evaluation import evaluate, make_env
 from dgac.pretraining import default_preset, get_preset
 
@@ -54,18 +63,17 @@ class TrainSettings:
     env_id: str
     """Gymnasium id of the target environment."""
     steps: int = 100_000
-    """Target-environment steps to train for."""
+    """Target-environment steps to train for (rounded up to whole rollouts: every collected step is trained on)."""
     seed: int = 0
     """Seed of the model, the training env and the evaluation episodes."""
     algo: str = "ppo"
     """Target algorithm: ppo, a2c (A3C's synchronous form), trpo (sb3-contrib), sac or td3."""
     preset: str | None = None
-    """Hyperparameter preset: ``paper`` (Table A.1; ppo, a2c, trpo) or ``sb3`` (SB3's defaults).
+    """Hyperparameter preset, ``paper`` (Table A.1) or ``sb3``, fields changed after a colon (``sb3:learning_starts=1000``).
 
-    None means the algorithm's default: ``paper`` for ppo, a2c and trpo, ``sb3`` for
-    sac and td3. Fields change after a colon, e.g. ``sb3:ent_coef=auto_0.1,learning_starts=1000``."""
+    None: the algorithm's default, ``paper`` for ppo, a2c and trpo, ``sb3`` for sac and td3."""
     eval_every: int = 10_000
-    """Evaluate (deterministically, on a separate env) every this many steps."""
+    """Evaluate (deterministically, on a separate env) and checkpoint after the first update past each multiple."""
     eval_episodes: int = 5
     """Episodes per evaluation."""
 
@@ -115,24 +123,30 @@ def write_progress(path: Path, rows: list[dict[str, float]]) -> None:
 
 
 class EvaluationCallback(BaseCallback):
-    """Evaluates every ``eval_every`` steps (and at 0 and at the end), checkpointing each time."""
+    """Evaluates and checkpoints at 0 steps and after the first update past each multiple of ``eval_every``.
+
+    SB3 calls ``on_rollout_start`` after the update on the previous rollout (both
+    loops, on- and off-policy), so an evaluation there scores a policy that has
+    trained on every step counted, and a checkpoint there needs no half-collected
+    rollout. The budget is left to SB3's loop, which stops between rollouts.
+    """
 
     def __init__(self, run: _Run) -> None:
         super().__init__()
         self._run = run
-        self._next = (run.done // run.settings.eval_every + 1) * run.settings.eval_every
+        self._next = run.next_evaluation(run.done)
 
     def _on_training_start(self) -> None:
-        if not self._run.rows:
-            self._run.record(self.model)
+        # At 0 steps, and on a resume whose checkpoint was written but not its row.
+        self._run.record(self.model)
 
-    def _on_step(self) -> bool:
+    def _on_rollout_start(self) -> None:
         if self.num_timesteps >= self._next:
             self._run.record(self.model)
-            self._next += self._run.settings.eval_every
-        # Stop at the budget exactly: a resumed run's remaining steps need not be a
-        # whole number of rollouts, and SB3 only checks the budget between rollouts.
-        return self.num_timesteps < self._run.settings.steps
+            self._next = self._run.next_evaluation(self.num_timesteps)
+
+    def _on_step(self) -> bool:
+        return True
 
 
 class _Run:
@@ -145,11 +159,23 @@ class _Run:
         self.eval_env = make_env(settings.env_id)
         self.rows = read_progress(out_dir / "progress.csv")
         self.done = int(self.rows[-1]["timesteps"]) if self.rows else 0
+        self.monitor_episodes_before = 0
+        self.monitor: Monitor | None = None
         self._started = time.perf_counter()
         self._elapsed_before = self.rows[-1]["wall_time_s"] if self.rows else 0.0
 
+    def next_evaluation(self, timesteps: int) -> int:
+        """The first multiple of ``eval_every`` past ``timesteps``."""
+        return (timesteps // self.settings.eval_every + 1) * self.settings.eval_every
+
+    def cut_back_to(self, timesteps: int) -> None:
+        """Drop the rows after ``timesteps``: the steps they scored are about to be trained again."""
+        self.rows = [row for row in self.rows if int(row["timesteps"]) <= timesteps]
+        self.done = timesteps
+        self._elapsed_before = self.rows[-1]["wall_time_s"] if self.rows else 0.0
+
     def record(self, model: BaseAlgorithm) -> None:
-        """Evaluate ``model`` now, append a row and checkpoint (once per step count)."""
+        """Evaluate ``model`` now, checkpoint and append a row (once per step count)."""
         if self.rows and int(self.rows[-1]["timesteps"]) == model.num_timesteps:
             return
         result = evaluate(
@@ -166,8 +192,11 @@ class _Run:
             row[SUCCESS_FIELD] = result.success_rate
         self.rows.append(row)
         # Checkpoint first, then the rows that it covers: a crash in between leaves a
-        # checkpoint a little ahead of progress.csv, which resuming tolerates.
-        _save_checkpoint(self.out_dir, model)
+        # checkpoint without its row, which resuming evaluates again (evaluations draw
+        # from no generator the training uses, so the row comes out the same).
+        if self.monitor is not None:
+            episodes = self.monitor_episodes_before + len(self.monitor.get_episode_rewards())
+            save_checkpoint(self.out_dir, model, monitor_episodes=episodes)
         write_progress(self.out_dir / "progress.csv", self.rows)
 
 
@@ -179,15 +208,56 @@ def _state(settings: TrainSettings, init: str | None, replay_demos: str | None =
     return state
 
 
-REPLAY_BUFFER = "replay_buffer.pkl"
-"""An off-policy run's replay buffer, saved with each checkpoint (a resumed run needs it)."""
+CHECKPOINT = "checkpoint.json"
+"""The latest checkpoint: its step count, the folder holding its files, and the state of :mod:`resume`."""
+CHECKPOINTS = "checkpoints"
+"""Folder of the checkpoints' files, one subfolder per step count (only the latest is kept)."""
+REPLAY_BUFFER = "replay_buffer.npz"
+"""An off-policy checkpoint's replay buffer, beside its model zip."""
 
 
-def _save_checkpoint(out_dir: Path, model: BaseAlgorithm) -> None:
-    _io.save_zip(out_dir / "checkpoint.zip", model.save)
+def latest_checkpoint(run_dir: str | os.PathLike[str]) -> Path | None:
+    """The model zip of ``run_dir``'s latest checkpoint, or None if it has none."""
+    pointer = Path(run_dir) / CHECKPOINT
+    if not pointer.exists():
+        return None
+    state = _read_checkpoint_state(pointer)
+    return Path(run_dir) / CHECKPOINTS / str(state["timesteps"]) / "model.zip"
+
+
+def _read_checkpoint_state(pointer: Path) -> dict[str, Any]:
+    try:
+        state = json.loads(pointer.read_text())
+        int(state["timesteps"])
+    except (ValueError, KeyError, TypeError) as exc:
+        raise DgacError(f"{pointer} is not a dgac checkpoint ({exc}); delete the run directory to start over") from None
+    return state
+
+
+def save_checkpoint(out_dir: Path, model: BaseAlgorithm, *, monitor_episodes: int) -> None:
+    """Write a checkpoint of ``model`` at its step count, then point ``checkpoint.json`` at it.
+
+    The files go into a new folder and the pointer is replaced last (atomically),
+    so a crash or a full disk at any moment leaves the previous checkpoint whole
+    and in use; older folders are removed only after.
+    """
+    pointer = out_dir / CHECKPOINT
+    if pointer.exists() and _read_checkpoint_state(pointer)["timesteps"] == model.num_timesteps:
+        return  # the checkpoint a resume started from
+    folder = out_dir / CHECKPOINTS / str(model.num_timesteps)
+    if folder.exists():
+        shutil.rmtree(folder)  # a leftover of a write that was interrupted
+    _io.save_zip(folder / "model.zip", model.save)
     if isinstance(model, OffPolicyAlgorithm):
-        with _io.atomic_path(out_dir / REPLAY_BUFFER) as tmp:
-            model.save_replay_buffer(tmp)
+        resume.save_replay_buffer(model, folder / REPLAY_BUFFER)
+    _io.write_json(out_dir / CHECKPOINT, resume.capture(model, monitor_episodes=monitor_episodes))
+    _remove_checkpoints_other_than(out_dir, model.num_timesteps)
+
+
+def _remove_checkpoints_other_than(out_dir: Path, timesteps: int) -> None:
+    for folder in (out_dir / CHECKPOINTS).iterdir():
+        if folder.name != str(timesteps):
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 def _load_checkpoint(path: Path, settings: TrainSettings) -> BaseAlgorithm:
@@ -197,6 +267,15 @@ def _load_checkpoint(path: Path, settings: TrainSettings) -> BaseAlgorithm:
     if not issubclass(built, saved_by):
         raise DgacError(f"{path} holds a {saved_by.__name__} model, the run is {settings.algo}; delete it to start over")
     return built.load(path, device="cpu")
+
+
+def _cut_monitor(path: Path, episodes: int) -> None:
+    """Keep the first ``episodes`` episodes of a monitor file (and its two header lines), atomically."""
+    if not path.exists():
+        return
+    lines = path.read_text().splitlines(keepends=True)
+    header = sum(1 for line in lines[:2] if line.startswith("#") or line.startswith("r,"))
+    _io.write_text(path, "".join(lines[: header + episodes]))
 
 
 def build_model(settings: TrainSettings, env: Any, *, init: str | None, tensorboard_log: str | None) -> BaseAlgorithm:
@@ -264,7 +343,6 @@ def train(
     """
     started = time.perf_counter()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     init_str = os.fspath(init) if init is not None else None
     replay_str = os.fspath(replay_demos) if replay_demos is not None else None
     if replay_str is not None and get_adapter(settings.algo).family != "off_policy":
@@ -272,9 +350,26 @@ def train(
             f"{settings.algo} has no replay buffer to seed with demonstrations; "
             f"use one of {', '.join(a for a in sorted(ADAPTERS) if get_adapter(a).family == 'off_policy')}"
         )
+    created = not out.exists()
+    try:
+        with _io.run_lock(out):
+            return _train_locked(settings, out, init_str, replay_str, progress_bar=progress_bar, started=started)
+    except BaseException:
+        # A run that fails before its first checkpoint (bad settings, a model that
+        # does not fit) leaves nothing behind, not an empty run directory.
+        if created and out.is_dir() and not (out / CHECKPOINT).exists() and not (out / "model.zip").exists():
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+
+
+def _train_locked(
+    settings: TrainSettings, out: Path, init_str: str | None, replay_str: str | None, *, progress_bar: bool,
+    started: float,
+) -> TrainResult:
     state_file = out / "run.json"
     state = _state(settings, init_str, replay_str)
-    started_before = (out / "progress.csv").exists() or (out / "checkpoint.zip").exists()
+    pointer = out / CHECKPOINT
+    started_before = (out / "progress.csv").exists() or pointer.exists()
     if state_file.exists() and started_before:
         previous = json.loads(state_file.read_text())
         current = json.loads(json.dumps(state))
@@ -286,41 +381,49 @@ def train(
                 f"{out} holds a run with other settings: {changed}; "
                 "use another --out directory, or delete it to start over"
             )
-    else:
-        _io.write_json(state_file, state)
     run = _Run(settings, out, init_str)
     if (out / "model.zip").exists():
         return TrainResult(model_path=out / "model.zip", progress=run.rows, seconds=time.perf_counter() - started)
-    resuming = (out / "checkpoint.zip").exists() and bool(run.rows)
-    env = Monitor(make_env(settings.env_id), filename=str(out / "train"), override_existing=not resuming)
-    if resuming:
+    checkpoint = _read_checkpoint_state(pointer) if pointer.exists() else None
+    monitor_file = out / "train.monitor.csv"
+    if checkpoint is not None:
+        run.cut_back_to(int(checkpoint["timesteps"]))
+        _cut_monitor(monitor_file, int(checkpoint["monitor_episodes"]))
+        run.monitor_episodes_before = int(checkpoint["monitor_episodes"])
+    run.monitor = Monitor(make_env(settings.env_id), filename=str(out / "train"), override_existing=checkpoint is None)
+    env = resume.EpisodeLog(run.monitor)
+    if checkpoint is not None:
+        folder = out / CHECKPOINTS / str(checkpoint["timesteps"])
         # Loaded by the class the preset builds (a stock class's load would drop,
         # e.g., PPOWithValueFit's value passes for the rest of the run).
-        model = _load_checkpoint(out / "checkpoint.zip", settings)
-        if isinstance(model, OffPolicyAlgorithm) and (out / REPLAY_BUFFER).exists():
-            model.load_replay_buffer(out / REPLAY_BUFFER)
+        model = _load_checkpoint(folder / "model.zip", settings)
+        if isinstance(model, OffPolicyAlgorithm):
+            resume.load_replay_buffer(model, folder / REPLAY_BUFFER)
         model.set_env(env)
         model.tensorboard_log = str(out / "tb")
-        # Steps the checkpoint has beyond the last row are simply trained again.
-        model.num_timesteps = run.done
+        resume.restore(model, checkpoint)
     else:
-        if run.rows:
-            run.rows.clear()
+        run.rows.clear()
+        run.done = 0
         model = build_model(settings, env, init=init_str, tensorboard_log=str(out / "tb"))
         if replay_str is not None:
             demos = load_demonstrations(replay_str, env=env)
             get_adapter(settings.algo).seed_replay_buffer(model, demos)
+        # Written once the model is built: a run refused on its settings leaves no run.json.
+        _io.write_json(state_file, state)
     remaining = settings.steps - run.done
     if remaining > 0:
         model.learn(
             total_timesteps=remaining,
             callback=EvaluationCallback(run),
-            reset_num_timesteps=not resuming,
+            reset_num_timesteps=checkpoint is None,
             progress_bar=progress_bar,
             tb_log_name=settings.algo,
         )
     run.record(model)
     _io.save_zip(out / "model.zip", model.save)
-    (out / REPLAY_BUFFER).unlink(missing_ok=True)  # only resuming needs it, and it can be large
+    # Only resuming needs the checkpoints, and an off-policy one can be large.
+    shutil.rmtree(out / CHECKPOINTS, ignore_errors=True)
+    pointer.unlink(missing_ok=True)
     env.close()
     return TrainResult(model_path=out / "model.zip", progress=run.rows, seconds=time.perf_counter() - started)
