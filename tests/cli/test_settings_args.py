@@ -15,7 +15,7 @@ from dgac.pretraining.bc import BCSettings
 
 def test_field_docs_are_the_attribute_docstrings() -> None:
     docs = field_docs(ActorPretrainSettings)
-    assert docs["epochs"].startswith("K_pi: iterations on E_pi (the paper finds 20-50 robust, Table 4); on-policy")
+    assert docs["epochs"].startswith("K_pi: iterations on E_pi, or the clone learner's passes over the demonstrations")
     assert set(docs) == {
         "epochs", "steps_per_epoch", "n_envs", "initial_std", "similarity", "sigma", "reward_transform", "gamma", "learner", "target_kl", "value_loop",
         "off_policy_steps", "off_policy_gradient_steps", "off_policy_sigma", "off_policy_ent_coef",

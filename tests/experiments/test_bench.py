@@ -21,6 +21,7 @@ from dgac.pretraining.bc import BCSettings
 from tests.conftest import release
 
 TINY_PRETRAIN = PretrainSettings(
+    method="paper",
     actor=ActorPretrainSettings(epochs=1, steps_per_epoch=256, n_envs=2),
     critic=CriticPretrainSettings(epochs=1, steps_per_epoch=256, iterations=2),
 )
@@ -189,6 +190,23 @@ def test_a_result_recorded_before_an_unset_setting_existed_is_the_same_run(tmp_p
     (ppo_learner,) = plan(settings, results_dir=tmp_path, runs_dir=tmp_path)
     with pytest.raises(DgacError, match=r"pretrain.actor.learner=None \(now 'ppo'\)"):
         bench.is_finished(ppo_learner)
+
+
+def test_a_result_recorded_before_pretraining_had_methods_is_the_papers(tmp_path: Path, demos_root: Path) -> None:
+    (spec,) = plan(_settings(methods=("dgac",), demos_root=str(demos_root)), results_dir=tmp_path, runs_dir=tmp_path)
+    assert spec.config["pretrain"]["method"] == "paper"
+    older = json.loads(json.dumps(spec.config))
+    del older["pretrain"]["method"]
+    bench.write_result(spec.result_path, {"schema": bench.RESULT_SCHEMA, "config": older})
+    assert bench.is_finished(spec)
+    # The teach method (the default) is another run, named without K_pi: its clone learner chooses its epochs.
+    teach = PretrainSettings(critic=TINY_PRETRAIN.critic)
+    (taught,) = plan(_settings(methods=("dgac",), demos_root=str(demos_root), pretrain=teach), results_dir=tmp_path,
+                     runs_dir=tmp_path)
+    assert taught.name == "ppo-dgac-seed0" and taught.pretrain.actor.epochs is None  # type: ignore[union-attr]
+    assert taught.config["pretrain"]["actor"]["learner"] == "clone"
+    with pytest.raises(DgacError, match=r"pretrain.method='paper' \(now 'teach'\)"):
+        bench.is_finished(replace(taught, result_path=spec.result_path))
 
 
 def test_dgac_with_a_cloned_actor_is_named_by_its_learner_and_records_its_cloning(tmp_path: Path, demos_root: Path) -> None:

@@ -82,15 +82,15 @@ def test_on_policy_family_learns_its_actor_with_ppo_by_default(pendulum_demos: D
         critic=CriticPretrainSettings(epochs=1, steps_per_epoch=400, iterations=2),
         seed=5,
     )
-    reference = pretrain(pendulum_demos, PretrainSettings(**small, algo="ppo")).actor.state_dict()
+    reference = pretrain(pendulum_demos, PretrainSettings(**small, algo="ppo", method="paper")).actor.state_dict()
     for algo in ("a2c", "trpo"):
-        nets = pretrain(pendulum_demos, PretrainSettings(**small, algo=algo))
+        nets = pretrain(pendulum_demos, PretrainSettings(**small, algo=algo, method="paper"))
         assert nets.settings.actor.learner == "ppo"
         actor = nets.actor.state_dict()
         assert sorted(actor) == sorted(reference)
         assert all(torch.equal(actor[k], reference[k]) for k in reference)
         own_settings = {**small, "actor": replace(small["actor"], learner="target")}
-        own = pretrain(pendulum_demos, PretrainSettings(**own_settings, algo=algo))
+        own = pretrain(pendulum_demos, PretrainSettings(**own_settings, algo=algo, method="paper"))
         assert own.settings.actor.learner == "target"
         assert not torch.equal(own.actor.state_dict()["action_net.weight"], reference["action_net.weight"])
 

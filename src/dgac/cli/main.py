@@ -149,6 +149,16 @@ def _pretrain(args: argparse.Namespace) -> int:
             else ""
         )
         + (
+            f"{nets.clone_report.epochs} epochs ({nets.clone_report.steps} Adam steps), "
+            + (
+                f"chosen on {len(nets.clone_report.holdout_episodes)} held-out episodes; "
+                if nets.clone_report.chosen
+                else "as given; "
+            )
+            if nets.clone_report is not None
+            else ""
+        )
+        + (
             f"critic MSE {nets.critic_losses[0][0]:.4g} -> {nets.critic_losses[-1][1]:.4g}"
             if nets.critic_losses
             else "critic not pre-trained (--critic-epochs 0)"

@@ -225,7 +225,8 @@ def _spec(
         eval_episodes=settings.eval_episodes,
     )
     clones = method == "dgac" and settings.pretrain.actor.learner == "bc"
-    # K_pi does not apply to a behaviour-cloned actor, so such runs are named by their learner.
+    # K_pi does not apply to a behaviour-cloned actor, so such runs are named by their learner;
+    # the clone learner's unset epochs are chosen in the run, so those runs name none.
     variant = "-bc" if clones else (f"-ep{k_pi}" if k_pi is not None else "")
     name = f"{algo}-{method}{variant}-seed{seed}"
     config: dict[str, Any] = {"env_id": env_id, "method": method, "algo": algo, "seed": seed, "train": asdict(ts)}
@@ -238,7 +239,6 @@ def _spec(
         config["demos"] = _demos_info(path, env_id, cache)
         demos = os.fspath(path.absolute())
     if method == "dgac":
-        assert k_pi is not None
         pretrain = replace(
             settings.pretrain,
             algo=algo,
@@ -304,6 +304,9 @@ def _identity(config: dict[str, Any]) -> dict[str, Any]:
     """
     if "demos" in config:
         config = {**config, "demos": {k: v for k, v in config["demos"].items() if k != "path"}}
+    if "pretrain" in config and "method" not in config["pretrain"]:
+        # Recorded before pre-training had methods: every such run is the paper's.
+        config = {**config, "pretrain": {**config["pretrain"], "method": "paper"}}
     return _without_unset(config)
 
 

@@ -49,13 +49,14 @@ from dgac.errors import DgacError
 from dgac.experiments import paper_results as paper
 from dgac.experiments.bench import METHODS, RESULT_SCHEMA
 from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings
+from dgac.pretraining.settings import PAPER_EPOCHS
 
 TASKS: tuple[str, ...] = tuple(paper.PAPER_ENVS)
 """The paper's six tasks, always listed (as "not run yet" until they are)."""
 METHOD_LABELS = {"scratch": "from scratch", "bc": "bc", "dgac": "dgac"}
 BOOTSTRAP_REPS = 2000
 BOOTSTRAP_SEED = 0
-DEFAULT_K_PI = ActorPretrainSettings().epochs
+DEFAULT_K_PI = PAPER_EPOCHS
 NOT_RUN = "not run yet"
 
 
@@ -134,6 +135,12 @@ def _pretrain_changes(pretrain: dict[str, Any]) -> tuple[str, ...]:
     return tuple(changes)
 
 
+def _k_pi(config: dict[str, Any]) -> int | None:
+    """A dgac run's recorded actor epochs; None for other methods and for epochs the run chose."""
+    epochs = config["pretrain"]["actor"].get("epochs") if config["method"] == "dgac" else None
+    return None if epochs is None else int(epochs)
+
+
 def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
     """Every bench result file under ``results_dir``, sorted by (env, algo, method, K_pi, seed)."""
     root = Path(results_dir)
@@ -170,7 +177,8 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
                 algo=config["algo"],
                 method=config["method"],
                 seed=int(config["seed"]),
-                k_pi=int(config["pretrain"]["actor"]["epochs"]) if config["method"] == "dgac" else None,
+                # None: epochs chosen by the run (the clone learner's), not a K_pi.
+                k_pi=_k_pi(config),
                 steps=int(timesteps[-1]),
                 timesteps=timesteps,
                 returns=returns,

@@ -22,7 +22,7 @@ from dgac.data import Demonstrations
 from dgac.errors import DgacError, DgacWarning
 from dgac.envs import SIMILARITIES, DemoActorEnv
 from dgac.pretraining.presets import OnPolicyHyperparams, PPOHyperparams
-from dgac.pretraining.settings import ActorPretrainSettings
+from dgac.pretraining.settings import PAPER_EPOCHS, ActorPretrainSettings
 
 
 def make_actor_env(demos: Demonstrations, settings: ActorPretrainSettings) -> DemoActorEnv:
@@ -136,9 +136,9 @@ def pretrain_actor(
     *,
     progress_bar: bool = False,
 ) -> OnPolicyAlgorithm:
-    """Run K_pi iterations (``epochs x steps_per_epoch`` E_pi steps) of ``model`` and return it."""
+    """Run K_pi iterations (``epochs x steps_per_epoch`` E_pi steps; unset epochs: ``PAPER_EPOCHS``) and return ``model``."""
     model.learn(
-        total_timesteps=settings.epochs * settings.steps_per_epoch,
+        total_timesteps=(settings.epochs or PAPER_EPOCHS) * settings.steps_per_epoch,
         progress_bar=progress_bar,
         tb_log_name="actor_pretraining",
         reset_num_timesteps=True,

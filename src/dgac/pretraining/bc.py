@@ -29,6 +29,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
@@ -94,8 +95,13 @@ def _off_policy_actor(policy: BasePolicy) -> torch.nn.Module:
 
 def action_scale(policy: BasePolicy) -> np.ndarray:
     """Per-dimension factor mapping an action difference onto the ``[-1, 1]`` scale."""
-    low = policy.action_space.low.astype(np.float64)
-    high = policy.action_space.high.astype(np.float64)
+    return space_action_scale(policy.action_space)
+
+
+def space_action_scale(space: gym.spaces.Box) -> np.ndarray:
+    """:func:`action_scale` of a ``Box`` action space: ``2 / (high - low)``, 1 where unbounded."""
+    low = space.low.astype(np.float64)
+    high = space.high.astype(np.float64)
     bounded = np.isfinite(low) & np.isfinite(high) & (high > low)
     # Unbounded dimensions are compared unscaled, as in E_pi's kernel.
     return np.where(bounded, 2.0 / np.where(bounded, high - low, 1.0), 1.0)

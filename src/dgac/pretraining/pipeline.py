@@ -25,6 +25,7 @@ from dgac.envs import DemoCriticEnv
 from dgac.errors import DgacError
 from dgac.pretraining.actor import build_actor_model, pretrain_actor
 from dgac.pretraining.bc import BCSettings, clone_actor
+from dgac.pretraining.clone import CloneReport, CloneSettings, clone_policy
 from dgac.pretraining.critic import pretrain_critic
 from dgac.pretraining.off_policy import build_off_policy_actor_model, pretrain_off_policy_actor, pretrain_q_critic
 from dgac.pretraining.policies import FixedObservationNormalizer
@@ -58,8 +59,10 @@ class PretrainedNets:
         policy_kwargs: SB3 ``policy_kwargs`` both were built with; the target model
             must use the same so that every tensor has a home.
         critic_losses: Per critic round, the MSE of v' on its batch before and after the round.
-        actor_losses: With the ``bc`` actor learner, the normalised-action MSE of each
-            behaviour-cloning epoch; empty otherwise.
+        actor_losses: With the ``bc`` or ``clone`` actor learner, the scaled-action MSE of
+            each epoch (of the final fit); empty otherwise.
+        clone_report: With the ``clone`` actor learner, what it did (epochs chosen,
+            held-out errors, steps); None otherwise.
         settings: The settings used (``settings.algo`` names the target algorithm).
     """
 
@@ -70,6 +73,7 @@ class PretrainedNets:
     settings: PretrainSettings
     critic_losses: list[tuple[float, float]] = field(default_factory=list)
     actor_losses: list[float] = field(default_factory=list)
+    clone_report: CloneReport | None = None
 
 
 def policy_kwargs_for(
@@ -121,16 +125,25 @@ class Pretrainer:
         *,
         progress_bar: bool,
         tensorboard_log: str | None,
-    ) -> tuple[BasePolicy, list[float]]:
-        """The actor phase: pi', and the per-epoch losses of a supervised learner (empty for E_pi's)."""
+    ) -> tuple[BasePolicy, list[float], CloneReport | None]:
+        """The actor phase: pi', the per-epoch losses of a supervised learner (empty for E_pi's), the clone report."""
+        if settings.actor.learner == "clone":
+            policy, report = clone_policy(
+                lambda: build_policy(demos, hyperparams, policy_kwargs, seed=settings.seed),
+                demos,
+                settings.clone or CloneSettings(),
+                epochs=settings.actor.epochs,
+                seed=settings.seed,
+            )
+            return policy, report.train_losses, report
         cloned = self._clone_actor(demos, settings, hyperparams, policy_kwargs)
         if cloned is not None:
-            return cloned
+            return (*cloned, None)
         model = self.build_actor_model(
             demos, settings.actor, hyperparams, policy_kwargs, seed=settings.seed, tensorboard_log=tensorboard_log
         )
         self.train_actor(model, settings.actor, progress_bar=progress_bar)
-        return model.policy, []
+        return model.policy, [], None
 
     def _clone_actor(
         self, demos: Demonstrations, settings: PretrainSettings, hyperparams: Hyperparams, policy_kwargs: dict[str, Any]
@@ -209,7 +222,7 @@ class OnPolicyPretrainer(Pretrainer):
         and the policy loads into the target model as it is. Only the optimiser
         (and its value learning-rate split) differs, and it is not transferred.
         """
-        if learner in ("target", "bc") or hyperparams.algo == "ppo":
+        if learner in ("target", "bc", "clone") or hyperparams.algo == "ppo":
             return hyperparams, policy_kwargs
         ppo = replace(
             get_preset("paper", "ppo"),
@@ -313,7 +326,7 @@ def pretrain(
     tensorboard_log: str | None = None,
     on_critic_epoch: Callable[[int, float], None] | None = None,
 ) -> PretrainedNets:
-    """Pre-train pi' in E_pi (or by behaviour cloning: the ``bc`` learner) and v' (or Q') in E_v for ``settings.algo``.
+    """Pre-train pi' (in E_pi, or by regression: the ``bc`` and ``clone`` learners) and v' (or Q') in E_v for ``settings.algo``.
 
     Args:
         demos: Validated demonstrations.
@@ -330,7 +343,7 @@ def pretrain(
         # Resolved here, so the returned settings name the learner that ran.
         settings = replace(settings, actor=replace(settings.actor, learner=pretrainer.default_learner))
     policy_kwargs = policy_kwargs_for(demos, hyperparams, normalize_observations=settings.normalize_observations)
-    actor, actor_losses = pretrainer.learn_actor(
+    actor, actor_losses, clone_report = pretrainer.learn_actor(
         demos, settings, hyperparams, policy_kwargs, progress_bar=progress_bar, tensorboard_log=tensorboard_log
     )
     critic = build_policy(demos, hyperparams, policy_kwargs, seed=settings.seed + 1)
@@ -347,4 +360,5 @@ def pretrain(
         settings=settings,
         critic_losses=losses,
         actor_losses=actor_losses,
+        clone_report=clone_report,
     )

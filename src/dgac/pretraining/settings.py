@@ -2,15 +2,49 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from dgac.errors import DgacError
 from dgac.pretraining.bc import BCSettings
+from dgac.pretraining.clone import CloneSettings
 from dgac.pretraining.presets import OFF_POLICY, check_ent_coef, default_preset, get_preset
 
 
-LEARNERS = ("ppo", "target", "bc")
+LEARNERS = ("ppo", "target", "bc", "clone")
 """Values of :attr:`ActorPretrainSettings.learner`."""
+
+PAPER_EPOCHS = 50
+"""K_pi of the learners that learn pi' in E_pi when :attr:`ActorPretrainSettings.epochs` is unset."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class PretrainMethod:
+    """A named pre-training method: what it sets where the settings leave a choice open (None)."""
+
+    learner: str | None
+    """The actor learner (None: the algorithm family's, ``ppo`` or ``target``)."""
+    normalize_observations: bool
+    """Whether the networks standardise observations by the demonstrations' mean and std."""
+    description: str
+    """One line for ``--help`` and reports."""
+
+
+METHODS: dict[str, PretrainMethod] = {
+    "teach": PretrainMethod(
+        learner="clone",
+        normalize_observations=True,
+        description=(
+            "close imitation: pi' regressed on the demonstrations (observations standardised, each action "
+            "dimension scaled by the demonstrations' spread, epochs chosen on held-out episodes), then v' in E_v"
+        ),
+    ),
+    "paper": PretrainMethod(
+        learner=None,
+        normalize_observations=False,
+        description="Algorithm 1 of the paper: pi' learned by the target algorithm's family in E_pi, then v' in E_v",
+    ),
+}
+"""Pre-training methods by name (:attr:`PretrainSettings.method`); the first is the default."""
 
 OFF_POLICY_SIGMA = 0.5
 """The kernel width SAC and TD3 learn pi' with when :attr:`ActorPretrainSettings.off_policy_sigma` is unset."""
@@ -33,11 +67,14 @@ class ActorPretrainSettings:
     from a replay buffer of E_pi steps. Both auxiliary critics are discarded.
     """
 
-    epochs: int = 50
-    """K_pi: iterations on E_pi (the paper finds 20-50 robust, Table 4); on-policy algorithms only.
+    epochs: int | None = None
+    """K_pi: iterations on E_pi, or the ``clone`` learner's passes over the demonstrations; None: the learner's choice.
 
-    50 by default: on Hopper-v5 the pre-trained policy only holds the expert's gait
-    once it imitates it closely, which took 50 epochs (benchmarks/results)."""
+    Unset, the ``clone`` learner chooses its passes on held-out demonstration
+    episodes (``dgac.pretraining.clone``) and the E_pi learners run 50
+    (``PAPER_EPOCHS``; the paper finds 20-50 robust, Table 4): on Hopper-v5 the
+    pre-trained policy only holds the expert's gait once it imitates it closely,
+    which took 50 epochs (benchmarks/results). On-policy E_pi learners only."""
     steps_per_epoch: int = 4000
     """E_pi steps per iteration (the paper's epoch is 4,000 steps); on-policy algorithms only.
 
@@ -96,9 +133,10 @@ class ActorPretrainSettings:
     the value loop 3 of 5 (266 and 660 on the others; README, "Choices"). Only
     the PPO learner has the loop; other learners ignore this."""
     learner: str | None = None
-    """Algorithm that learns pi': ``ppo`` (the paper's, Algorithm 1 line 4), ``target`` (the target itself) or ``bc``.
+    """Algorithm that learns pi': ``ppo`` (the paper's, Algorithm 1 line 4), ``target`` (the target itself), ``bc`` or ``clone``.
 
-    None: ``ppo`` for the on-policy family and ``target`` for SAC and TD3. PPO,
+    None: the method's (``PretrainSettings.method``): ``clone`` for ``teach``; for
+    ``paper``, ``ppo`` for the on-policy family and ``target`` for SAC and TD3. PPO,
     A2C and TRPO share SB3's ActorCriticPolicy, so PPO's pi' (trained with the
     ``paper`` preset on the target preset's network) loads into A2C and TRPO as
     it is; their own actor phases imitated the Hopper-v5 expert far less closely
@@ -112,7 +150,13 @@ class ActorPretrainSettings:
     the benchmark together: supervised regression imitates the expert more closely than E_pi (HalfCheetah-v5), and
     the pre-trained v' is what keeps a demonstrated gait through PPO's
     fine-tuning (Hopper-v5; README, "Benchmarks"). The actor epochs and the other
-    E_pi settings do not apply."""
+    E_pi settings do not apply.
+
+    ``clone`` is the ``teach`` method's close imitation
+    (:mod:`dgac.pretraining.clone`, tuned by ``PretrainSettings.clone``): the same
+    regression with the action dimensions scaled by the demonstrations' spread and
+    the passes (``epochs``) chosen on held-out episodes. The E_pi settings do not
+    apply to it either."""
     off_policy_steps: int = 40_000
     """E_pi steps of the actor phase of SAC and TD3 (all copies together).
 
@@ -156,8 +200,10 @@ class ActorPretrainSettings:
         return OFF_POLICY_SIGMA if self.off_policy_sigma is None else self.off_policy_sigma
 
     def __post_init__(self) -> None:
-        for name in ("epochs", "steps_per_epoch", "sigma", "n_envs", "off_policy_steps", "off_policy_gradient_steps"):
+        for name in ("steps_per_epoch", "sigma", "n_envs", "off_policy_steps", "off_policy_gradient_steps"):
             _positive("actor", name, getattr(self, name))
+        if self.epochs is not None and not self.epochs > 0:
+            raise DgacError(f"actor.epochs must be positive (or none for the learner's choice), got {self.epochs}")
         if self.initial_std is not None and not self.initial_std > 0:
             raise DgacError(f"actor.initial_std must be positive (or none for the preset's), got {self.initial_std}")
         if self.off_policy_sigma is not None and not self.off_policy_sigma > 0:
@@ -226,16 +272,23 @@ class PretrainSettings:
     """The actor phase."""
     critic: CriticPretrainSettings = field(default_factory=CriticPretrainSettings)
     """The critic phase."""
+    method: str = "teach"
+    """Pre-training method: ``teach`` (close imitation, then v') or ``paper`` (Algorithm 1); see ``METHODS``.
+
+    It chooses what ``actor.learner``, ``actor.epochs`` and
+    ``normalize_observations`` leave unset; set, they win."""
     algo: str = "ppo"
-    """Target algorithm the networks are pre-trained for (its actor phase runs it on E_pi)."""
+    """Target algorithm the networks are pre-trained for (the E_pi learners run its family on E_pi)."""
     preset: str | None = None
     """Hyperparameters: ``paper`` (Table A.1, on-policy algorithms) or ``sb3`` (SB3's defaults).
 
     None means the algorithm's default: ``paper`` for ppo, a2c and trpo, ``sb3`` for
     sac and td3 (the paper has no preset for them). Fields change after a colon, e.g.
     ``sb3:ent_coef=auto_0.1`` (see :func:`dgac.pretraining.get_preset`)."""
-    normalize_observations: bool = False
-    """Normalise observations with the demonstrations' mean and std (kept fixed in fine-tuning)."""
+    normalize_observations: bool | None = None
+    """Normalise observations with the demonstrations' mean and std (kept fixed in fine-tuning); None: the method's.
+
+    On for ``teach``, off for ``paper``."""
     seed: int = 0
     """Seed of the networks' initialisation and of both demonstration environments."""
     bc: BCSettings | None = None
@@ -243,11 +296,28 @@ class PretrainSettings:
 
     None rather than the defaults' values, so that the settings recorded by runs
     that do not clone (every bench result made before this option) stay the same."""
+    clone: CloneSettings | None = None
+    """Close imitation of pi' with ``actor.learner`` ``clone`` (None: :class:`CloneSettings`' defaults, recorded
+    as such once the learner is resolved); unused otherwise."""
 
     def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise DgacError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        method = METHODS[self.method]
         if self.preset is None:
             # Resolved here, so the settings always name the preset they ran with.
             object.__setattr__(self, "preset", default_preset(self.algo))
+        # The method's choices are resolved here too, so that recorded settings say what ran.
+        if self.normalize_observations is None:
+            object.__setattr__(self, "normalize_observations", method.normalize_observations)
+        actor = self.actor
+        if actor.learner is None and method.learner is not None:
+            actor = replace(actor, learner=method.learner)
+        if actor.epochs is None and actor.learner != "clone":
+            actor = replace(actor, epochs=PAPER_EPOCHS)
+        object.__setattr__(self, "actor", actor)
+        if actor.learner == "clone" and self.clone is None:
+            object.__setattr__(self, "clone", CloneSettings())
         hyperparams = get_preset(self.preset, self.algo)
         if self.actor.learner == "ppo" and hyperparams.family == OFF_POLICY:
             raise DgacError(

@@ -1,0 +1,265 @@
+"""Close imitation of the actor: the ``clone`` learner of the ``teach`` pre-training method.
+
+Supervised regression of the policy's deterministic action onto the expert's,
+done as carefully as plain behaviour cloning can be, with its two choices that
+depend on the data made from the data:
+
+- **action scale** (:data:`ACTION_SCALES`, by name): each action dimension's
+  error is divided by a scale before squaring. ``bounds`` is half the action
+  range (the ``bc`` learner's and E_pi's kernel's scale); ``spread`` is the
+  demonstrations' own standard deviation of that dimension, so that a joint
+  the expert moves little counts as much as one it swings across its range.
+- **epochs** (passes over the demonstration frames): chosen against overfitting
+  on held-out episodes (:func:`choose_epochs`): some whole episodes (their
+  number derived from the dataset's size, :func:`holdout_count`) are set
+  aside, the policy is fitted on the rest while its error on them is measured
+  after every pass, and the pass with the lowest held-out error is chosen once
+  it has not improved for ``patience_steps`` Adam steps. The policy is then
+  fitted afresh on every episode for that many passes. An explicit number of
+  epochs skips the choice.
+
+Observations are standardised by the demonstrations' mean and std through the
+network's fixed normaliser (``PretrainSettings.normalize_observations``, which
+the ``teach`` method turns on), so the normaliser travels into fine-tuning.
+Only the actor's parameters move (:func:`dgac.pretraining.bc.actor_parameters`):
+the log-std keeps the preset's initial value, for the reasons
+:mod:`dgac.pretraining.bc` gives.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from stable_baselines3.common.policies import BasePolicy
+
+from dgac.data import Demonstrations
+from dgac.errors import DgacError
+from dgac.pretraining.bc import actor_parameters, deterministic_action, space_action_scale
+
+HOLDOUT_FRACTION = 0.1
+"""Share of the episodes held out to choose the epochs (at least one, and at least one left to fit)."""
+
+SPREAD_FLOOR = 0.01
+"""Smallest ``spread`` scale, as a share of half a bounded dimension's range.
+
+A joint the expert never moves has no spread; without a floor its error would
+be divided by zero."""
+
+
+def _bounds(demos: Demonstrations) -> np.ndarray:
+    """Half of each dimension's action range (1 where unbounded): the ``bc`` learner's scale."""
+    return 1.0 / space_action_scale(demos.action_space)
+
+
+def _spread(demos: Demonstrations) -> np.ndarray:
+    """The demonstrations' per-dimension action std, floored at ``SPREAD_FLOOR`` of half the range."""
+    actions = demos.all_actions().reshape(demos.num_transitions, -1)
+    std = actions.std(axis=0)
+    floor = SPREAD_FLOOR * _bounds(demos).reshape(-1)
+    return np.maximum(std, floor).reshape(demos.action_space.shape)
+
+
+ACTION_SCALES: dict[str, Callable[[Demonstrations], np.ndarray]] = {"bounds": _bounds, "spread": _spread}
+"""Per-dimension action scales by name: each maps the demonstrations to the divisor of every dimension's error."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class CloneSettings:
+    """Close imitation of the actor (the ``clone`` learner); the number of epochs is ``actor.epochs``."""
+
+    action_scale: str = "spread"
+    """Divisor of each action dimension's error: ``spread`` (the demonstrations' std) or ``bounds`` (half the range)."""
+    batch_size: int = 256
+    """Frames per Adam step."""
+    learning_rate: float = 1e-3
+    """Adam learning rate."""
+    max_steps: int = 20_000
+    """Most Adam steps on the fitted episodes while the epochs are chosen (then the choice is the best pass so far)."""
+    patience_steps: int = 2_000
+    """Adam steps without a lower held-out error after which the choice stops."""
+
+    def __post_init__(self) -> None:
+        if self.action_scale not in ACTION_SCALES:
+            raise DgacError(
+                f"clone.action_scale must be one of {', '.join(ACTION_SCALES)}, got {self.action_scale!r}"
+            )
+        for name in ("batch_size", "learning_rate", "max_steps", "patience_steps"):
+            if not getattr(self, name) > 0:
+                raise DgacError(f"clone.{name} must be positive, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class CloneReport:
+    """What the ``clone`` learner did.
+
+    Attributes:
+        epochs: Passes over every demonstration frame of the final fit.
+        chosen: Whether ``epochs`` was chosen on held-out episodes (False: given).
+        steps: Adam steps of the final fit.
+        choice_steps: Adam steps spent choosing the epochs (0 when given).
+        train_losses: Per pass of the final fit, its mean minibatch loss.
+        final_loss: The scaled-action MSE over every demonstration frame after the final fit.
+        holdout_episodes: Indices of the held-out episodes (empty when given).
+        holdout_losses: Per pass while choosing, the held-out scaled-action MSE.
+    """
+
+    epochs: int
+    chosen: bool
+    steps: int
+    choice_steps: int
+    train_losses: list[float]
+    final_loss: float
+    holdout_episodes: list[int] = field(default_factory=list)
+    holdout_losses: list[float] = field(default_factory=list)
+
+
+def holdout_count(num_episodes: int) -> int:
+    """Episodes held out to choose the epochs: ``HOLDOUT_FRACTION`` of them, rounded, at least 1, leaving at least 1."""
+    if num_episodes < 2:
+        raise DgacError(
+            f"choosing the actor's epochs needs at least 2 demonstration episodes to hold one out, got {num_episodes}; "
+            "give --actor-epochs"
+        )
+    return min(num_episodes - 1, max(1, round(HOLDOUT_FRACTION * num_episodes)))
+
+
+def best_epoch(losses: Sequence[float]) -> int:
+    """The pass (1-based) with the lowest held-out loss; the earliest among equals."""
+    if not losses:
+        raise ValueError("no held-out losses")
+    return int(np.argmin(np.asarray(losses))) + 1
+
+
+def should_stop(losses: Sequence[float], *, patience: int) -> bool:
+    """Whether the last ``patience`` passes all failed to lower the best held-out loss."""
+    return len(losses) - best_epoch(losses) >= patience
+
+
+class _Regression:
+    """Minibatch regression of a policy's deterministic action onto scaled expert actions."""
+
+    def __init__(self, policy: BasePolicy, scale: np.ndarray, settings: CloneSettings) -> None:
+        self.policy = policy
+        self.settings = settings
+        self.params = list(actor_parameters(policy))
+        self.factor = torch.as_tensor(1.0 / scale, dtype=torch.float32)
+        self.optimizer = torch.optim.Adam(self.params, lr=settings.learning_rate)
+
+    def loss(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        error = (deterministic_action(self.policy, observations) - actions) * self.factor
+        return torch.mean(error**2)
+
+    def epoch(self, observations: torch.Tensor, actions: torch.Tensor, rng: np.random.Generator) -> tuple[float, int]:
+        """One pass in a seeded shuffled order: its mean minibatch loss and its number of steps."""
+        n = len(observations)
+        order = torch.as_tensor(rng.permutation(n))
+        total, steps = 0.0, 0
+        self.policy.set_training_mode(True)
+        for start in range(0, n, self.settings.batch_size):
+            index = order[start : start + self.settings.batch_size]
+            loss = self.loss(observations[index], actions[index])
+            self.optimizer.zero_grad()
+            loss.backward()
+            self.optimizer.step()
+            total += float(loss.detach())
+            steps += 1
+        self.policy.set_training_mode(False)
+        return total / steps, steps
+
+    def evaluate(self, observations: torch.Tensor, actions: torch.Tensor) -> float:
+        with torch.no_grad():
+            return float(self.loss(observations, actions))
+
+
+def _frames(demos: Demonstrations, episodes: Sequence[int]) -> tuple[torch.Tensor, torch.Tensor]:
+    chosen = [demos.episodes[i] for i in episodes]
+    obs = np.concatenate([e.observations[:-1] for e in chosen])
+    act = np.concatenate([e.actions for e in chosen])
+    return torch.as_tensor(obs, dtype=torch.float32), torch.as_tensor(act, dtype=torch.float32)
+
+
+def passes_for(steps: int, frames: int, batch_size: int) -> int:
+    """Passes over ``frames`` frames that make at least ``steps`` Adam steps of ``batch_size``."""
+    return max(1, math.ceil(steps / math.ceil(frames / batch_size)))
+
+
+def choose_epochs(
+    make_policy: Callable[[], BasePolicy], demos: Demonstrations, settings: CloneSettings, *, seed: int
+) -> tuple[int, list[int], list[float], int]:
+    """Fit a fresh policy on all but the held-out episodes; return the pass with the lowest held-out error.
+
+    Returns:
+        The chosen passes, the held-out episode indices, the held-out loss of each
+        pass, and the Adam steps taken.
+    """
+    rng = np.random.default_rng(seed)
+    held = sorted(int(i) for i in rng.choice(demos.num_episodes, holdout_count(demos.num_episodes), replace=False))
+    fitted = [i for i in range(demos.num_episodes) if i not in held]
+    train_obs, train_act = _frames(demos, fitted)
+    held_obs, held_act = _frames(demos, held)
+    policy = make_policy()
+    regression = _Regression(policy, ACTION_SCALES[settings.action_scale](demos), settings)
+    per_pass = math.ceil(len(train_obs) / settings.batch_size)
+    patience = passes_for(settings.patience_steps, len(train_obs), settings.batch_size)
+    most = passes_for(settings.max_steps, len(train_obs), settings.batch_size)
+    losses: list[float] = []
+    while len(losses) < most:
+        regression.epoch(train_obs, train_act, rng)
+        losses.append(regression.evaluate(held_obs, held_act))
+        if should_stop(losses, patience=patience):
+            break
+    return best_epoch(losses), held, losses, len(losses) * per_pass
+
+
+def clone_policy(
+    make_policy: Callable[[], BasePolicy],
+    demos: Demonstrations,
+    settings: CloneSettings,
+    *,
+    epochs: int | None,
+    seed: int,
+) -> tuple[BasePolicy, CloneReport]:
+    """A policy from ``make_policy`` fitted to every demonstration frame for ``epochs`` passes (None: chosen).
+
+    Args:
+        make_policy: Builds the same freshly initialised policy each call (seeded).
+        demos: The demonstrations.
+        settings: Action scale, batch size, learning rate, and the limits of the choice.
+        epochs: Passes over every frame; None chooses them on held-out episodes (:func:`choose_epochs`).
+        seed: Seed of the held-out choice and of the minibatch order.
+    """
+    holdout: list[int] = []
+    holdout_losses: list[float] = []
+    choice_steps = 0
+    chosen = epochs is None
+    if epochs is None:
+        epochs, holdout, holdout_losses, choice_steps = choose_epochs(make_policy, demos, settings, seed=seed)
+    elif epochs <= 0:
+        raise DgacError(f"actor.epochs must be positive, got {epochs}")
+    policy = make_policy()
+    regression = _Regression(policy, ACTION_SCALES[settings.action_scale](demos), settings)
+    obs, act = _frames(demos, range(demos.num_episodes))
+    rng = np.random.default_rng(seed + 1)
+    train_losses: list[float] = []
+    steps = 0
+    for _ in range(epochs):
+        loss, n = regression.epoch(obs, act, rng)
+        train_losses.append(loss)
+        steps += n
+    actor_target = getattr(policy, "actor_target", None)
+    if actor_target is not None:
+        actor_target.load_state_dict(policy.actor.state_dict())  # type: ignore[union-attr]
+    return policy, CloneReport(
+        epochs=epochs,
+        chosen=chosen,
+        steps=steps,
+        choice_steps=choice_steps,
+        train_losses=train_losses,
+        final_loss=regression.evaluate(obs, act),
+        holdout_episodes=holdout,
+        holdout_losses=holdout_losses,
+    )

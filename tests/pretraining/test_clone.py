@@ -1,0 +1,178 @@
+"""The clone learner: its action scales, held-out stopping rule and end-to-end fit, and the methods that pick it."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from dgac.data import Demonstrations
+from dgac.errors import DgacError
+from dgac.pretraining import CriticPretrainSettings, PretrainSettings, build_policy, get_preset, pretrain
+from dgac.pretraining.bc import actor_parameters, mean_action
+from dgac.pretraining.clone import (
+    ACTION_SCALES,
+    CloneSettings,
+    best_epoch,
+    clone_policy,
+    holdout_count,
+    passes_for,
+    should_stop,
+)
+from dgac.pretraining.settings import PAPER_EPOCHS, ActorPretrainSettings
+
+
+def _demos(actions: list[list[float]], low: list[float], high: list[float], episodes: int = 1) -> Demonstrations:
+    n = len(actions)
+    episode = {
+        "observations": np.arange(2 * (n + 1), dtype=np.float64).reshape(n + 1, 2),
+        "actions": np.asarray(actions, dtype=np.float64),
+        "rewards": np.zeros(n),
+        "terminations": np.array([False] * (n - 1) + [True]),
+        "truncations": np.zeros(n, dtype=bool),
+    }
+    return Demonstrations.from_arrays(
+        episodes=[episode] * episodes,
+        observation_space=gym.spaces.Box(-np.inf, np.inf, (2,), np.float64),
+        action_space=gym.spaces.Box(np.asarray(low, np.float32), np.asarray(high, np.float32)),
+    )
+
+
+def test_bounds_scale_is_half_the_range() -> None:
+    demos = _demos([[0.0, -0.5], [1.0, -1.5]], low=[-1.0, -4.0], high=[1.0, 0.0])
+    np.testing.assert_allclose(ACTION_SCALES["bounds"](demos), [1.0, 2.0])
+
+
+def test_spread_scale_is_the_actions_std_floored_at_a_hundredth_of_half_the_range() -> None:
+    # Dimension 0 moves (std 0.5); dimension 1 never moves: its floor is 1 % of half of [-4, 0].
+    demos = _demos([[0.0, -0.3], [1.0, -0.3]], low=[-1.0, -4.0], high=[1.0, 0.0])
+    np.testing.assert_allclose(ACTION_SCALES["spread"](demos), [0.5, 0.02])
+
+
+@pytest.mark.parametrize(("episodes", "held"), [(2, 1), (5, 1), (14, 1), (15, 2), (20, 2), (200, 20)])
+def test_holdout_is_a_tenth_of_the_episodes_rounded_at_least_one(episodes: int, held: int) -> None:
+    assert holdout_count(episodes) == held
+
+
+def test_holdout_needs_two_episodes() -> None:
+    with pytest.raises(DgacError, match="at least 2 demonstration episodes.*give --actor-epochs"):
+        holdout_count(1)
+
+
+def test_best_epoch_is_the_earliest_lowest_and_stopping_waits_for_patience() -> None:
+    losses = [5.0, 3.0, 3.0, 4.0]
+    assert best_epoch(losses) == 2
+    assert should_stop(losses, patience=2)  # passes 3 and 4 did not beat pass 2
+    assert not should_stop(losses, patience=3)
+    assert not should_stop([5.0, 4.0, 3.0], patience=1)
+
+
+def test_passes_for_rounds_up_to_whole_passes() -> None:
+    assert passes_for(10_000, 20_000, 256) == 127  # 79 steps a pass: 127 passes = 10,033 steps
+    assert passes_for(5, 6, 256) == 5  # one step a pass
+    assert passes_for(1, 20_000, 256) == 1
+
+
+def _make(demos: Demonstrations, normalize: bool = True):  # noqa: ANN202
+    settings = PretrainSettings(method="teach", normalize_observations=normalize)
+    hp = get_preset(settings.preset)
+    from dgac.pretraining import policy_kwargs_for
+
+    kwargs = policy_kwargs_for(demos, hp, normalize_observations=normalize)
+    return lambda: build_policy(demos, hp, kwargs, seed=3)
+
+
+def test_clone_chooses_epochs_on_held_out_episodes_then_refits_on_all(pendulum_demos: Demonstrations) -> None:
+    settings = CloneSettings(max_steps=60, patience_steps=20)
+    policy, report = clone_policy(_make(pendulum_demos), pendulum_demos, settings, epochs=None, seed=0)
+    # 3 episodes: 1 held out, 400 frames fitted, 2 steps a pass: at most 30 passes, patience 10.
+    assert len(report.holdout_episodes) == 1 and report.chosen
+    assert 1 <= len(report.holdout_losses) <= 30
+    assert report.epochs == int(np.argmin(report.holdout_losses)) + 1
+    stopped_early = len(report.holdout_losses) < 30
+    assert not stopped_early or len(report.holdout_losses) - report.epochs == 10
+    assert report.choice_steps == 2 * len(report.holdout_losses)
+    # The final fit is on every frame (600 frames: 3 steps a pass).
+    assert len(report.train_losses) == report.epochs and report.steps == 3 * report.epochs
+    obs = torch.as_tensor(pendulum_demos.all_observations(), dtype=torch.float32)
+    act = torch.as_tensor(pendulum_demos.all_actions(), dtype=torch.float32)
+    spread = torch.as_tensor(ACTION_SCALES["spread"](pendulum_demos), dtype=torch.float32)
+    with torch.no_grad():
+        direct = float(torch.mean(((mean_action(policy, obs) - act) / spread) ** 2))
+    assert report.final_loss == pytest.approx(direct, rel=1e-5)
+
+
+def test_given_epochs_win_and_only_the_actor_moves(pendulum_demos: Demonstrations) -> None:
+    make = _make(pendulum_demos)
+    before = make().state_dict()
+    policy, report = clone_policy(make, pendulum_demos, CloneSettings(learning_rate=3e-3), epochs=40, seed=0)
+    assert report.epochs == 40 and not report.chosen and report.choice_steps == 0 and report.holdout_losses == []
+    assert report.train_losses[-1] < 0.2 * report.train_losses[0]
+    actor = {id(p) for p in actor_parameters(policy)}
+    after = policy.state_dict()
+    for name, param in policy.named_parameters():
+        assert (not torch.equal(before[name], after[name])) == (id(param) in actor), name
+    # The normaliser's statistics are the demonstrations'.
+    mean = pendulum_demos.all_observations().mean(axis=0)
+    np.testing.assert_allclose(after["pi_features_extractor.mean"].numpy(), mean, rtol=1e-5)
+
+
+def test_clone_is_deterministic(pendulum_demos: Demonstrations) -> None:
+    settings = CloneSettings(max_steps=20, patience_steps=4)
+    runs = [clone_policy(_make(pendulum_demos), pendulum_demos, settings, epochs=None, seed=1) for _ in range(2)]
+    assert runs[0][1] == runs[1][1]
+    state = [policy.state_dict() for policy, _ in runs]
+    assert all(torch.equal(state[0][k], state[1][k]) for k in state[0])
+
+
+@pytest.mark.parametrize("field", ["batch_size", "learning_rate", "max_steps", "patience_steps"])
+def test_clone_settings_are_validated(field: str) -> None:
+    with pytest.raises(DgacError, match=f"clone.{field} must be positive, got 0"):
+        CloneSettings(**{field: 0})
+    with pytest.raises(DgacError, match="clone.action_scale must be one of bounds, spread, got 'x'"):
+        CloneSettings(action_scale="x")
+
+
+def test_teach_is_the_default_method_and_picks_the_clone_learner() -> None:
+    settings = PretrainSettings()
+    assert settings.method == "teach"
+    assert settings.actor.learner == "clone" and settings.actor.epochs is None
+    assert settings.normalize_observations is True and settings.clone == CloneSettings()
+
+
+def test_paper_method_resolves_to_algorithm_1_as_recorded_before_methods() -> None:
+    settings = PretrainSettings(method="paper")
+    assert settings.actor.learner is None and settings.actor.epochs == PAPER_EPOCHS == 50
+    assert settings.normalize_observations is False and settings.clone is None
+
+
+def test_explicit_settings_win_over_the_method() -> None:
+    settings = PretrainSettings(
+        method="teach", actor=ActorPretrainSettings(learner="ppo"), normalize_observations=False
+    )
+    assert settings.actor.learner == "ppo" and settings.actor.epochs == PAPER_EPOCHS
+    assert settings.normalize_observations is False and settings.clone is None
+    assert PretrainSettings(actor=ActorPretrainSettings(epochs=7)).actor.epochs == 7
+
+
+def test_unknown_method_is_refused() -> None:
+    with pytest.raises(DgacError, match="method must be one of teach, paper, got 'x'"):
+        PretrainSettings(method="x")
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_teach_pretrains_end_to_end(pendulum_demos: Demonstrations, algo: str) -> None:
+    settings = PretrainSettings(
+        algo=algo,
+        clone=CloneSettings(max_steps=30, patience_steps=6),
+        critic=CriticPretrainSettings(epochs=1, steps_per_epoch=64, iterations=2),
+    )
+    nets = pretrain(pendulum_demos, settings)
+    report = nets.clone_report
+    assert report is not None and report.chosen and nets.actor_losses == report.train_losses
+    assert nets.settings.actor.learner == "clone"
+    assert nets.policy_kwargs["features_extractor_kwargs"]["mean"] == pytest.approx(
+        pendulum_demos.all_observations().mean(axis=0).tolist()
+    )
+    assert len(nets.critic_losses) == 1
