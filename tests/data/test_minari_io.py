@@ -173,3 +173,34 @@ def test_termination_before_the_end() -> None:
             observation_space=OBS_SPACE,
             action_space=ACT_SPACE,
         )
+
+
+def test_an_open_minari_dataset_loads_as_its_directory_does(tmp_path: Path, pendulum_demos: Demonstrations) -> None:
+    out = save_demonstrations(pendulum_demos, tmp_path / "pendulum")
+    from_dir = load_demonstrations(out)
+    from_object = load_demonstrations(minari.MinariDataset(out / "data"), env=gym.make("Pendulum-v1"))
+    assert (from_object.env_id, from_object.metadata) == (from_dir.env_id, from_dir.metadata)
+    assert from_object.num_episodes == from_dir.num_episodes
+    for a, b in zip(from_object.episodes, from_dir.episodes, strict=True):
+        np.testing.assert_array_equal(a.observations, b.observations)
+        np.testing.assert_array_equal(a.actions, b.actions)
+
+
+def test_a_filtered_minari_dataset_loads_only_its_episodes(tmp_path: Path, pendulum_demos: Demonstrations) -> None:
+    out = save_demonstrations(pendulum_demos, tmp_path / "pendulum")
+    dataset = minari.MinariDataset(out / "data")
+    last = dataset.filter_episodes(lambda ep: ep.id == dataset.total_episodes - 1)
+    loaded = load_demonstrations(last)
+    assert loaded.num_episodes == 1
+    np.testing.assert_array_equal(loaded.episodes[0].actions, pendulum_demos.episodes[-1].actions)
+
+
+def test_loaded_demonstrations_pass_through_and_are_checked(tiny_demos: Demonstrations) -> None:
+    assert load_demonstrations(tiny_demos) is tiny_demos
+    with pytest.raises(DgacError, match="shape"):
+        load_demonstrations(tiny_demos, env=gym.make("Pendulum-v1"))
+
+
+def test_an_object_that_is_no_dataset_is_a_one_line_error() -> None:
+    with pytest.raises(DgacError, match="a dataset is a directory, a local Minari id, a minari.MinariDataset or Demonstrations; got a int"):
+        load_demonstrations(42)  # type: ignore[arg-type]

@@ -19,7 +19,7 @@ import shutil
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -27,6 +27,9 @@ import numpy as np
 from dgac import _io
 from dgac.data.demonstrations import Demonstrations, Episode
 from dgac.errors import DgacError
+
+if TYPE_CHECKING:
+    import minari
 
 _METADATA_KEY = "dgac"
 # Minari's own id grammar (minari.dataset.minari_dataset.DATASET_ID_RE): no dots.
@@ -166,14 +169,16 @@ def dataset_digest(path: str | os.PathLike[str]) -> str:
 
 
 def load_demonstrations(
-    source: str | os.PathLike[str],
+    source: str | os.PathLike[str] | minari.MinariDataset | Demonstrations,
     *,
     env: gym.Env | None = None,
 ) -> Demonstrations:
     """Load and validate a Minari dataset.
 
     Args:
-        source: Dataset directory or local Minari id (see :func:`resolve_dataset_path`).
+        source: Dataset directory or local Minari id (see :func:`resolve_dataset_path`),
+            an open ``minari.MinariDataset`` (its episodes, filtered ones included),
+            or demonstrations already loaded (returned as they are, checked against ``env``).
         env: If given, the dataset must match this environment's spaces and bounds.
 
     Returns:
@@ -184,9 +189,19 @@ def load_demonstrations(
     """
     import minari
 
-    data_path = resolve_dataset_path(source)
+    if isinstance(source, Demonstrations):
+        if env is not None:
+            source.check_compatible(env)
+        return source
+    given = source if isinstance(source, minari.MinariDataset) else None
+    if given is None and not isinstance(source, (str, os.PathLike)):
+        raise DgacError(
+            f"a dataset is a directory, a local Minari id, a minari.MinariDataset or Demonstrations; "
+            f"got a {type(source).__name__}"
+        )
+    data_path = Path(given.storage.data_path) if given is not None else resolve_dataset_path(source)
     try:
-        dataset = minari.MinariDataset(data_path)
+        dataset = given if given is not None else minari.MinariDataset(data_path)
         raw_episodes = list(dataset.iterate_episodes())
         observation_space = dataset.observation_space
         action_space = dataset.action_space
