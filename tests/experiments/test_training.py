@@ -50,6 +50,16 @@ def test_a_one_rollout_run_trains_on_its_rollout(tmp_path: Path) -> None:
     assert "action_net.weight" in changed and "value_net.weight" in changed
     # The row at 2,048 scores the updated policy, not the start again.
     assert result.progress[1]["eval_mean_return"] != result.progress[0]["eval_mean_return"]
+    # TensorBoard has both evaluations under EvalCallback's name, and the update's losses.
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    (events,) = (tmp_path / "run" / "tb").glob("*/events.out.tfevents.*")
+    scalars = EventAccumulator(str(events)).Reload()
+    assert [e.step for e in scalars.Scalars("eval/mean_reward")] == [0, 2048]
+    assert [e.value for e in scalars.Scalars("eval/mean_reward")] == pytest.approx(
+        [r["eval_mean_return"] for r in result.progress]
+    )
+    assert [e.step for e in scalars.Scalars("train/value_loss")] == [2048]
 
 
 def test_a_budget_is_rounded_up_to_whole_rollouts(tmp_path: Path) -> None:
@@ -258,3 +268,13 @@ def test_an_anchored_td3_run_keeps_its_starts_actor_as_the_anchor_across_a_resum
     for key, value in start_actor.items():
         torch.testing.assert_close(final.actor_prior.state_dict()[key], value, rtol=0, atol=0)
     assert any(not torch.equal(final.actor.state_dict()[k], v) for k, v in start_actor.items())
+
+
+def test_a_run_directory_another_process_holds_is_refused(tmp_path: Path, lock_holder) -> None:
+    from tests.conftest import release
+
+    holder = lock_holder(tmp_path / "run")
+    with pytest.raises(DgacError, match=rf"^{tmp_path / 'run'} is in use by pid {holder.pid} \("):
+        train(SETTINGS, tmp_path / "run")
+    assert not (tmp_path / "run" / "run.json").exists() and not (tmp_path / "run" / "progress.csv").exists()
+    assert release(holder) == 0

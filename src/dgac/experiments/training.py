@@ -41,9 +41,8 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from dgac import _io
-from dgac.algorithms import ADAPTERS, get_adapter
+from dgac.algorithms import ADAPTERS, get_adapter, model_files
 from dgac.data import load_demonstrations
-from dgac.data.recording import load_sb3_model, sb3_algorithm_of
 from dgac.errors import DgacError
 from dgac.experiments import resume
 from dgac.experiments.evaluation import evaluate, make_env
@@ -191,6 +190,7 @@ class _Run:
         if result.success_rate is not None:
             row[SUCCESS_FIELD] = result.success_rate
         self.rows.append(row)
+        _log_evaluation(model, result.mean, result.success_rate)
         # Checkpoint first, then the rows that it covers: a crash in between leaves a
         # checkpoint without its row, which resuming evaluates again (evaluations draw
         # from no generator the training uses, so the row comes out the same).
@@ -198,6 +198,18 @@ class _Run:
             episodes = self.monitor_episodes_before + len(self.monitor.get_episode_rewards())
             save_checkpoint(self.out_dir, model, monitor_episodes=episodes)
         write_progress(self.out_dir / "progress.csv", self.rows)
+
+
+def _log_evaluation(model: BaseAlgorithm, mean_return: float, success_rate: float | None) -> None:
+    """Write the evaluation to TensorBoard under SB3 EvalCallback's names, with the latest update's losses."""
+    logger = getattr(model, "_logger", None)  # set by learn(); a finished run resumed has none
+    if logger is None:
+        return
+    logger.record("eval/mean_reward", mean_return)
+    if success_rate is not None:
+        logger.record("eval/success_rate", success_rate)
+    # Dumped now, so a run of one rollout shows its update too.
+    logger.dump(model.num_timesteps)
 
 
 def _state(settings: TrainSettings, init: str | None, replay_demos: str | None = None) -> dict[str, Any]:
@@ -260,13 +272,26 @@ def _remove_checkpoints_other_than(out_dir: Path, timesteps: int) -> None:
             shutil.rmtree(folder, ignore_errors=True)
 
 
-def _load_checkpoint(path: Path, settings: TrainSettings) -> BaseAlgorithm:
-    """A run's checkpoint as an instance of the class its preset builds (one-line error for another algorithm's)."""
-    built = get_preset(settings.preset, settings.algo).algorithm_class()
-    saved_by = sb3_algorithm_of(path)  # also checks that the file is an SB3 model
+def _load_checkpoint(path: Path, settings: TrainSettings, *, trust_model_file: bool = False) -> BaseAlgorithm:
+    """A run's checkpoint as an instance of the class its preset builds (one-line error for another algorithm's).
+
+    Loaded without running code from the file (:func:`~dgac.algorithms.model_files.load_model`):
+    the model the preset builds supplies what the zip keeps as pickled objects
+    (schedules, ``train_freq``, action noise), and the env its spaces.
+    """
+    hyperparams = get_preset(settings.preset, settings.algo)
+    built = hyperparams.algorithm_class()
+    saved_by = model_files.algorithm_of(path)  # also checks that the file is an SB3 model
     if not issubclass(built, saved_by):
         raise DgacError(f"{path} holds a {saved_by.__name__} model, the run is {settings.algo}; delete it to start over")
-    return built.load(path, device="cpu")
+    if trust_model_file:
+        return model_files.load_model(path, algorithm_class=built, trust=True)
+    env = make_env(settings.env_id)
+    try:
+        reference = get_adapter(settings.algo).build(env, hyperparams, hyperparams.policy_kwargs(), seed=settings.seed)
+        return model_files.load_model(path, env=env, algorithm_class=built, reference=reference)
+    finally:
+        env.close()
 
 
 def _cut_monitor(path: Path, episodes: int) -> None:
@@ -278,12 +303,15 @@ def _cut_monitor(path: Path, episodes: int) -> None:
     _io.write_text(path, "".join(lines[: header + episodes]))
 
 
-def build_model(settings: TrainSettings, env: Any, *, init: str | None, tensorboard_log: str | None) -> BaseAlgorithm:
+def build_model(
+    settings: TrainSettings, env: Any, *, init: str | None, tensorboard_log: str | None, trust_model_file: bool = False
+) -> BaseAlgorithm:
     """Create the target model, initialised from a pre-trained model zip if ``init`` is given.
 
     The hyperparameters are always the preset's; the network (shape and any fixed
     observation normaliser) comes from ``init``, whose weights are loaded whole (an
-    anchored TD3 policy takes the loaded actor as its anchor).
+    anchored TD3 policy takes the loaded actor as its anchor). ``init`` is loaded
+    without running code from it, unless ``trust_model_file``.
     """
     adapter = get_adapter(settings.algo)
     hyperparams = get_preset(settings.preset, settings.algo)
@@ -295,7 +323,7 @@ def build_model(settings: TrainSettings, env: Any, *, init: str | None, tensorbo
             "start: give --init MODEL.zip (from dgac pretrain), or drop actor_anchor_alpha"
         )
     if init is not None:
-        source = load_sb3_model(init)
+        source = model_files.load_model(init, trust=trust_model_file)
         if not isinstance(source, adapter.algorithm_class):
             raise DgacError(
                 f"the --init model is a {type(source).__name__} model, --algo is {settings.algo}; "
@@ -328,6 +356,7 @@ def train(
     init: str | os.PathLike[str] | None = None,
     progress_bar: bool = False,
     replay_demos: str | os.PathLike[str] | None = None,
+    trust_model_file: bool = False,
 ) -> TrainResult:
     """Train (or resume) a run in ``out_dir``.
 
@@ -340,6 +369,8 @@ def train(
         replay_demos: Demonstrations (dataset directory or Minari id) whose
             transitions are added to the replay buffer before learning (off-policy
             algorithms only); none if ``None``.
+        trust_model_file: Load ``init`` and the run's checkpoint with SB3's own
+            loader, which runs code the files hold (``--trust-model-file``).
     """
     started = time.perf_counter()
     out = Path(out_dir)
@@ -353,7 +384,10 @@ def train(
     created = not out.exists()
     try:
         with _io.run_lock(out):
-            return _train_locked(settings, out, init_str, replay_str, progress_bar=progress_bar, started=started)
+            return _train_locked(
+                settings, out, init_str, replay_str, progress_bar=progress_bar, started=started,
+                trust_model_file=trust_model_file,
+            )
     except BaseException:
         # A run that fails before its first checkpoint (bad settings, a model that
         # does not fit) leaves nothing behind, not an empty run directory.
@@ -364,7 +398,7 @@ def train(
 
 def _train_locked(
     settings: TrainSettings, out: Path, init_str: str | None, replay_str: str | None, *, progress_bar: bool,
-    started: float,
+    started: float, trust_model_file: bool = False,
 ) -> TrainResult:
     state_file = out / "run.json"
     state = _state(settings, init_str, replay_str)
@@ -396,7 +430,7 @@ def _train_locked(
         folder = out / CHECKPOINTS / str(checkpoint["timesteps"])
         # Loaded by the class the preset builds (a stock class's load would drop,
         # e.g., PPOWithValueFit's value passes for the rest of the run).
-        model = _load_checkpoint(folder / "model.zip", settings)
+        model = _load_checkpoint(folder / "model.zip", settings, trust_model_file=trust_model_file)
         if isinstance(model, OffPolicyAlgorithm):
             resume.load_replay_buffer(model, folder / REPLAY_BUFFER)
         model.set_env(env)
@@ -405,7 +439,9 @@ def _train_locked(
     else:
         run.rows.clear()
         run.done = 0
-        model = build_model(settings, env, init=init_str, tensorboard_log=str(out / "tb"))
+        model = build_model(
+            settings, env, init=init_str, tensorboard_log=str(out / "tb"), trust_model_file=trust_model_file
+        )
         if replay_str is not None:
             demos = load_demonstrations(replay_str, env=env)
             get_adapter(settings.algo).seed_replay_buffer(model, demos)
