@@ -121,6 +121,8 @@ def read_model_file(path: str | os.PathLike[str]) -> ModelFile:
             infos = archive.infolist()
             _check_members(path, infos)
             members = {info.filename: archive.read(info) for info in infos}
+    except DgacError:
+        raise
     except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, NotImplementedError, ValueError, OSError) as exc:
         raise DgacError(f"{path} is not a readable model zip ({_one_line(exc)}); it may be truncated: copy it again") from None
     try:
@@ -140,7 +142,11 @@ def _check_members(path: str, infos: list[zipfile.ZipInfo]) -> None:
         raise DgacError(f"{path} names an archive member twice; it is not an SB3 model zip")
     strange = [n for n in names if n not in _TEXT_MEMBERS and not _PTH_MEMBER.fullmatch(n)]
     if strange:
-        raise DgacError(f"{path} holds {strange[0]!r}, which SB3 model zips do not; it is not an SB3 model zip")
+        # A truncated SB3 zip lands here too: zipfile then finds the directory of a
+        # state dict (itself a zip, stored uncompressed) and lists its members.
+        raise DgacError(
+            f"{path} holds {strange[0]!r}, which SB3 model zips do not: it is not one, or it is truncated (copy it again)"
+        )
     missing = [n for n in ("data", "policy.pth") if n not in names]
     if missing:
         raise DgacError(
@@ -507,6 +513,8 @@ def _space(path: str, key: str, wrapper: dict[str, Any], env_space: gym.Space | 
             if env_space is not None and env_space != space:
                 raise DgacError(f"{path} was saved for the {key} {space}, the environment has {env_space}")
             return space
+    except DgacError:
+        raise
     except (KeyError, TypeError, ValueError) as exc:
         raise DgacError(f"{path} has an unreadable {key} ({_one_line(exc)}); it is not an SB3 model zip dgac can rebuild") from None
     raise DgacError(

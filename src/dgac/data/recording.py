@@ -94,7 +94,7 @@ def record_episodes(
     )
 
 
-def sb3_policy(model_path: str | os.PathLike[str], env: gym.Env) -> Policy:
+def sb3_policy(model_path: str | os.PathLike[str], env: gym.Env, *, trust_model_file: bool = False) -> Policy:
     """Load an SB3 or sb3-contrib model zip as a deterministic policy.
 
     The algorithm is read from the archive, so any SB3 algorithm works.
@@ -102,16 +102,15 @@ def sb3_policy(model_path: str | os.PathLike[str], env: gym.Env) -> Policy:
     Args:
         model_path: Path of the ``.zip`` saved by ``model.save``.
         env: The environment it will act in (spaces must match).
+        trust_model_file: Load with SB3's own loader, which runs code the file holds
+            (see :func:`dgac.algorithms.model_files.load_model`).
     """
-    from stable_baselines3.common.base_class import BaseAlgorithm
-
-    model = load_sb3_model(model_path)
+    model = load_sb3_model(model_path, env=env, trust=trust_model_file)
     if model.observation_space.shape != env.observation_space.shape:
         raise DgacError(
             f"the model at {model_path} takes observations of shape {model.observation_space.shape}, "
             f"the environment gives {env.observation_space.shape}; use the model trained on this environment"
         )
-    assert isinstance(model, BaseAlgorithm)
 
     def act(obs: np.ndarray) -> np.ndarray:
         action, _ = model.predict(obs, deterministic=True)
@@ -120,53 +119,17 @@ def sb3_policy(model_path: str | os.PathLike[str], env: gym.Env) -> Policy:
     return act
 
 
-def load_sb3_model(model_path: str | os.PathLike[str]) -> Any:
-    """Load an SB3 / sb3-contrib model, whichever algorithm it was saved by."""
-    return sb3_algorithm_of(model_path).load(os.fspath(model_path), device="cpu")
+# The loader lives in dgac.algorithms (it needs dgac's policy classes, which live
+# above this package); these names stay for the callers that import them from here.
+def load_sb3_model(model_path: str | os.PathLike[str], *, env: gym.Env | None = None, trust: bool = False) -> Any:
+    """:func:`dgac.algorithms.model_files.load_model`: an SB3 / sb3-contrib model, without running code from it."""
+    from dgac.algorithms.model_files import load_model
+
+    return load_model(model_path, env=env, trust=trust)
 
 
 def sb3_algorithm_of(model_path: str | os.PathLike[str]) -> type:
-    """The stock SB3 / sb3-contrib class that saved a model zip (read from the archive, no model built)."""
-    import zipfile
+    """:func:`dgac.algorithms.model_files.algorithm_of`: the stock class that saved a model zip (nothing unpickled)."""
+    from dgac.algorithms.model_files import algorithm_of
 
-    from stable_baselines3.common.save_util import load_from_zip_file
-
-    path = os.fspath(model_path)
-    if not os.path.isfile(path):
-        raise DgacError(f"no model file at {path}; pass the .zip written by SB3's model.save or 'dgac pretrain'")
-    try:
-        data, _, _ = load_from_zip_file(path, load_data=True, device="cpu")
-    except (zipfile.BadZipFile, ValueError, KeyError, OSError) as exc:
-        raise DgacError(f"cannot read the SB3 model at {path}: {exc}") from exc
-    return _algorithm_of(data, path)
-
-
-def _algorithm_of(data: dict[str, Any], path: str) -> type:
-    import sb3_contrib
-    import stable_baselines3
-
-    # SB3 archives do not name their algorithm. Off-policy policies live in the
-    # algorithm's own module (stable_baselines3.sac.policies); on-policy ones share
-    # ActorCriticPolicy, so we tell them apart by the hyperparameters each stores.
-    # A policy subclass (dgac's AnchoredTD3Policy) counts as the SB3 policy it extends.
-    module = next(
-        (c.__module__ for c in getattr(data.get("policy_class"), "__mro__", ())
-         if c.__module__.split(".")[0] in ("stable_baselines3", "sb3_contrib")),
-        "",
-    )
-    parts = module.split(".")
-    name = parts[1] if len(parts) > 2 and parts[0] in ("stable_baselines3", "sb3_contrib") and parts[1] != "common" else None
-    if name is None:
-        if "cg_max_steps" in data:
-            name = "trpo"
-        elif "clip_range" in data:
-            name = "ppo"
-        elif "n_steps" in data and "n_epochs" not in data:
-            # A2C keeps no setting of its own (not even rms_prop_eps); it is the
-            # on-policy algorithm with rollouts but neither PPO's epochs nor TRPO's CG.
-            name = "a2c"
-    for package in (stable_baselines3, sb3_contrib):
-        for attr in dir(package):
-            if name and attr.lower() == name.lower():
-                return getattr(package, attr)
-    raise DgacError(f"cannot tell which SB3 algorithm saved {path}; load it with that algorithm's .load")
+    return algorithm_of(model_path)

@@ -45,6 +45,7 @@ def package_demos(
     commands: list[str] | None = None,
     note: str | None = None,
     model: str = "final",
+    trust_model_file: bool = False,
 ) -> dict[str, Any]:
     """Record ``episodes`` from ``expert_dir/expert.zip`` and package them in ``out_dir``.
 
@@ -58,6 +59,8 @@ def package_demos(
         note: A remark for the manifest (e.g. why this algorithm); none if ``None``.
         model: ``final`` (``expert.zip``, the model at the end of training) or ``best``
             (``best.zip``, the best-scoring of ``dgac expert --eval-every``'s evaluations).
+        trust_model_file: Load the model with SB3's own loader, which runs code the
+            file holds (``--trust-model-file``).
 
     Returns:
         The manifest.
@@ -87,7 +90,12 @@ def package_demos(
             raise DgacError(f"no {EXPERT} in {expert_dir}; train one with 'dgac expert --out {expert_dir}'")
     env = gym.make(env_id)
     demos = record_episodes(
-        sb3_policy(expert, env), env, episodes=episodes, seed=seed, env_id=env_id, metadata={"expert": EXPERT}
+        sb3_policy(expert, env, trust_model_file=trust_model_file),
+        env,
+        episodes=episodes,
+        seed=seed,
+        env_id=env_id,
+        metadata={"expert": EXPERT},
     )
     out.mkdir(parents=True, exist_ok=True)
     with _io.atomic_path(out / EXPERT, suffix=".zip") as tmp:

@@ -75,6 +75,7 @@ def record_demonstrations(
     teleop: TeleopSettings | None = None,
     teacher_options: dict[str, Any] | None = None,
     progress: Callable[[int], None] | None = None,
+    trust_model_file: bool = False,
 ) -> Demonstrations:
     """Record ``episodes`` episodes of ``env_id`` by an expert model or a named teacher into a Minari dataset.
 
@@ -90,6 +91,8 @@ def record_demonstrations(
         teacher_options: More keyword arguments of the teacher's class (e.g. the
             keyboard teacher's ``keys`` source or ``display``).
         progress: Called with the number of episodes done after each one.
+        trust_model_file: Load ``expert`` with SB3's own loader, which runs code the
+            file holds (``--trust-model-file``).
 
     Returns:
         The demonstrations written; ``metadata["teacher"]`` says who played
@@ -105,7 +108,7 @@ def record_demonstrations(
         if expert is not None:
             metadata = {"teacher": EXPERT_TEACHER, "expert": os.path.basename(expert)}
             demos = record_episodes(
-                sb3_policy(expert, env),
+                sb3_policy(expert, env, trust_model_file=trust_model_file),
                 env,
                 episodes=episodes,
                 seed=seed,
@@ -146,6 +149,7 @@ def render_robot(
     seed: int = 0,
     width: int = 320,
     height: int = 240,
+    trust_model_file: bool = False,
 ) -> Path:
     """Run one episode of a robot env and write its camera images: a ``.png`` still (the last frame) or a ``.gif``.
 
@@ -160,6 +164,8 @@ def render_robot(
         seed: Seed of the reset.
         width: Image width (pixels).
         height: Image height (pixels).
+        trust_model_file: Load ``model`` with SB3's own loader, which runs code the
+            file holds (``--trust-model-file``).
 
     Returns:
         ``out`` as a path.
@@ -182,7 +188,7 @@ def render_robot(
             with make_teacher(teacher, env) as policy:
                 frames = episode_frames(policy.wrap(env), policy, steps=steps, every=every, seed=seed)
         else:
-            policy_fn = sb3_policy(model, env) if model is not None else None
+            policy_fn = sb3_policy(model, env, trust_model_file=trust_model_file) if model is not None else None
             frames = episode_frames(env, policy_fn, steps=steps, every=every, seed=seed)
         # Real time: each frame stands for `every` steps of dt seconds.
         frame_seconds = every * float(getattr(env.unwrapped, "dt", 1 / 60))

@@ -1,0 +1,293 @@
+"""The safe model loader: every model dgac saves round-trips exactly; no code from a zip runs; bad zips get one line."""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import pathlib
+import zipfile
+from pathlib import Path
+
+import cloudpickle
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
+
+from dgac.algorithms import get_adapter
+from dgac.algorithms.model_files import MAX_DATA_BYTES, algorithm_of, load_model
+from dgac.data import Demonstrations
+from dgac.errors import DgacError
+from dgac.pretraining import ALGORITHM_PRESETS, get_preset
+from dgac.pretraining.pipeline import policy_kwargs_for
+from dgac.pretraining.policies import AnchoredTD3Policy, FixedObservationNormalizer
+
+ENV = "Pendulum-v1"
+# Every preset of every algorithm, and TD3's anchored variant (its own policy class).
+PRESETS = [(algo, name) for algo, presets in ALGORITHM_PRESETS.items() for name in presets] + [
+    ("td3", "sb3:actor_anchor_alpha=0.5")
+]
+
+
+class Touch:
+    """A pickle payload that creates ``marker`` when unpickled (benign: it only makes an empty file)."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self) -> tuple[object, tuple[pathlib.Path]]:
+        return pathlib.Path.touch, (pathlib.Path(self.marker),)
+
+
+def payload_record(marker: Path, **readable: object) -> dict[str, object]:
+    """A ``data`` field as SB3 writes a pickled one, whose unpickling creates ``marker``."""
+    serialized = base64.b64encode(cloudpickle.dumps(Touch(marker))).decode()
+    return {":type:": "<class 'pathlib.PosixPath'>", ":serialized:": serialized, **readable}
+
+
+def rewrite(src: Path, dst: Path, *, data: dict[str, object] | None = None, members: dict[str, bytes] | None = None,
+            drop: tuple[str, ...] = ()) -> Path:
+    """A copy of the zip ``src`` with its ``data`` fields updated and members added, replaced or dropped."""
+    with zipfile.ZipFile(src) as archive:
+        contents = {name: archive.read(name) for name in archive.namelist()}
+    record = json.loads(contents["data"])
+    record.update(data or {})
+    contents["data"] = json.dumps(record).encode()
+    contents.update(members or {})
+    with zipfile.ZipFile(dst, "w") as archive:
+        for name, raw in contents.items():
+            if name not in drop:
+                archive.writestr(name, raw)
+    return dst
+
+
+def plant_payload(src: Path, dst: Path, marker: Path, key: str = "note") -> Path:
+    """``src`` with a cloudpickle payload under ``key`` of its ``data`` JSON (as a crafted SB3 zip carries one)."""
+    return rewrite(src, dst, data={key: payload_record(marker)})
+
+
+def _build(algo: str, preset: str, policy_kwargs: dict[str, object] | None = None) -> BaseAlgorithm:
+    hyperparams = get_preset(preset, algo)
+    kwargs = hyperparams.policy_kwargs() if policy_kwargs is None else policy_kwargs
+    return get_adapter(algo).build(gym.make(ENV), hyperparams, kwargs, seed=5)
+
+
+def _observations() -> np.ndarray:
+    return np.random.default_rng(0).uniform(-1, 1, size=(32, 3)).astype(np.float32)
+
+
+def assert_same_model(got: BaseAlgorithm, want: BaseAlgorithm, *, same_class: bool = True) -> None:
+    """Same class, policy class, kwargs, spaces, every weight and every prediction, to the last bit.
+
+    ``same_class=False`` for a model built as a preset's subclass (PPOWithValueFit), which saves as its stock class.
+    """
+    assert isinstance(got, type(want)) or not same_class
+    assert type(got) is type(want) or not same_class
+    assert type(got.policy) is type(want.policy)
+    assert got.policy_kwargs == want.policy_kwargs
+    assert got.observation_space == want.observation_space and got.action_space == want.action_space
+    np.testing.assert_array_equal(got.action_space.low, want.action_space.low)
+    np.testing.assert_array_equal(got.action_space.high, want.action_space.high)
+    mine, theirs = got.policy.state_dict(), want.policy.state_dict()
+    assert list(mine) == list(theirs)
+    for key in theirs:
+        assert torch.equal(mine[key], theirs[key]), key
+    obs = _observations()
+    np.testing.assert_array_equal(got.predict(obs, deterministic=True)[0], want.predict(obs, deterministic=True)[0])
+
+
+@pytest.mark.parametrize(("algo", "preset"), PRESETS)
+def test_every_model_dgac_saves_loads_with_its_weights_and_predictions(algo: str, preset: str, tmp_path: Path) -> None:
+    model = _build(algo, preset)
+    model.save(tmp_path / "m.zip")
+    for env in (None, gym.make(ENV)):
+        loaded = load_model(tmp_path / "m.zip", env=env)
+        assert type(loaded) is get_adapter(algo).algorithm_class
+        assert_same_model(loaded, type(loaded).load(tmp_path / "m.zip", device="cpu"))
+        assert_same_model(loaded, model, same_class=False)
+    if "actor_anchor_alpha" in preset:
+        assert type(loaded.policy) is AnchoredTD3Policy
+
+
+@pytest.mark.parametrize("algo", sorted(ALGORITHM_PRESETS))
+def test_a_pretrained_model_with_the_observation_normaliser_round_trips(
+    algo: str, pendulum_demos: Demonstrations, tmp_path: Path
+) -> None:
+    preset = next(iter(ALGORITHM_PRESETS[algo]))  # the default: paper for the on-policy family
+    kwargs = policy_kwargs_for(pendulum_demos, get_preset(preset, algo), normalize_observations=True)
+    model = _build(algo, preset, kwargs)
+    model.save(tmp_path / "m.zip")
+    loaded = load_model(tmp_path / "m.zip", env=gym.make(ENV))
+    assert loaded.policy_kwargs["features_extractor_class"] is FixedObservationNormalizer
+    assert loaded.policy_kwargs["features_extractor_kwargs"] == kwargs["features_extractor_kwargs"]
+    assert_same_model(loaded, type(loaded).load(tmp_path / "m.zip", device="cpu"))
+    assert_same_model(loaded, model, same_class=False)
+
+
+@pytest.mark.parametrize(("algo", "preset"), [("ppo", "sb3:n_steps=64,batch_size=32"), ("sac", "sb3:learning_starts=16")])
+def test_a_trained_model_keeps_its_counters_hyperparameters_and_optimizer_states(
+    algo: str, preset: str, tmp_path: Path
+) -> None:
+    model = _build(algo, preset)
+    model.learn(64)
+    model.save(tmp_path / "m.zip")
+    loaded, plain = load_model(tmp_path / "m.zip"), type(model).load(tmp_path / "m.zip", device="cpu")
+    assert_same_model(loaded, plain)
+    data = json.loads(zipfile.ZipFile(tmp_path / "m.zip").read("data"))
+    for key, value in data.items():
+        if not (isinstance(value, dict) and ":serialized:" in value):
+            assert getattr(loaded, key) == getattr(plain, key), key
+    assert loaded.num_timesteps == 64 and loaded._n_updates == plain._n_updates > 0
+    for name in ("clip_range", "lr_schedule"):
+        if hasattr(plain, name):
+            assert getattr(loaded, name)(0.3) == getattr(plain, name)(0.3), name
+    optimizers = ["policy.optimizer"] if algo == "ppo" else ["actor.optimizer", "critic.optimizer", "ent_coef_optimizer"]
+    for name in optimizers:
+        mine, theirs = (eval(f"m.{name}").state_dict() for m in (loaded, plain))  # noqa: S307 (attribute paths)
+        assert repr(mine) == repr(theirs), name
+    if algo == "sac":
+        assert torch.equal(loaded.log_ent_coef, plain.log_ent_coef)
+
+
+def test_the_algorithm_is_read_from_the_policy_reference_without_unpickling(tmp_path: Path) -> None:
+    for algo, preset in PRESETS:
+        _build(algo, preset).save(tmp_path / f"{algo}.zip")
+        assert algorithm_of(tmp_path / f"{algo}.zip") is get_adapter(algo).algorithm_class
+
+
+# ------------------------------------------------------------------ attacks
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("saved") / "ppo.zip"
+    _build("ppo", "sb3:n_steps=64,batch_size=64").save(path)  # its policy_kwargs are pickled (they hold a class)
+    return path
+
+
+@pytest.mark.parametrize("key", ["note", "policy_class", "lr_schedule", "_last_obs", "train_freq"])
+def test_a_pickled_payload_never_runs_and_the_refusal_names_the_opt_in(key: str, saved: Path, tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+    zip_path = plant_payload(saved, tmp_path / "evil.zip", marker, key=key)
+    if key in ("note", "policy_class"):
+        with pytest.raises(DgacError, match=r"which could run code, so dgac does not load it; if you trust the file, "
+                                            r"pass --trust-model-file") as info:
+            load_model(zip_path)
+        assert "\n" not in str(info.value)
+        with pytest.raises(DgacError, match="--trust-model-file"):
+            algorithm_of(zip_path) if key == "policy_class" else load_model(zip_path, env=gym.make(ENV))
+    else:
+        # Fields dgac rebuilds or SB3 recomputes: the payload is dropped, unread.
+        assert_same_model(load_model(zip_path), PPO.load(saved, device="cpu"))
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("key", ["observation_space", "action_space", "policy_kwargs"])
+def test_a_payload_in_a_field_with_a_readable_form_is_ignored_for_that_form(key: str, saved: Path, tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+    original = json.loads(zipfile.ZipFile(saved).read("data"))[key]
+    readable = {k: v for k, v in original.items() if not k.startswith(":")}
+    zip_path = rewrite(saved, tmp_path / "evil.zip", data={key: {**payload_record(marker, **readable), ":type:": original[":type:"]}})
+    assert_same_model(load_model(zip_path), PPO.load(saved, device="cpu"))
+    assert not marker.exists()
+
+
+def test_a_policy_class_outside_the_allow_list_is_refused(saved: Path, tmp_path: Path) -> None:
+    reference = {":type:": "<class 'type'>", ":serialized:": base64.b64encode(cloudpickle.dumps(zipfile.ZipFile)).decode()}
+    zip_path = rewrite(saved, tmp_path / "other.zip", data={"policy_class": reference})
+    with pytest.raises(DgacError, match=r"uses the policy class zipfile.ZipFile, which is not an SB3, sb3-contrib or dgac "
+                                        r"policy; dgac does not import it; if you trust the file, pass --trust-model-file"):
+        load_model(zip_path)
+
+
+@pytest.mark.parametrize(("field", "value"), [
+    ("activation_fn", "<class 'os.system'>"),
+    ("optimizer_class", "<class 'builtins.eval'>"),
+    ("features_extractor_kwargs", "{'mean': array([0., 1.])}"),
+])
+def test_policy_kwargs_outside_the_allow_lists_are_refused(field: str, value: str, saved: Path, tmp_path: Path) -> None:
+    kwargs = {":type:": "<class 'dict'>", ":serialized:": "AAAA", "net_arch": [8], field: value}
+    zip_path = rewrite(saved, tmp_path / "kwargs.zip", data={"policy_kwargs": kwargs})
+    with pytest.raises(DgacError, match=rf"policy_kwargs {field} .*if you trust the file, pass --trust-model-file$"):
+        load_model(zip_path)
+
+
+def test_a_state_dict_that_unpickles_code_is_refused(saved: Path, tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+    buffer = io.BytesIO()
+    torch.save({"weights": Touch(marker)}, buffer)
+    zip_path = rewrite(saved, tmp_path / "evil.zip", members={"policy.pth": buffer.getvalue()})
+    with pytest.raises(DgacError, match=r"policy.pth is not a plain PyTorch state dict .*--trust-model-file"):
+        load_model(zip_path)
+    assert not marker.exists()
+
+
+def test_trust_model_file_is_sb3s_own_load_which_runs_the_payload(saved: Path, tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+    zip_path = plant_payload(saved, tmp_path / "benign.zip", marker)
+    model = load_model(zip_path, trust=True)
+    assert marker.exists()  # what the default refuses: the file's code ran
+    assert_same_model(model, PPO.load(saved, device="cpu"))
+
+
+# --------------------------------------------------------------- bad files
+def test_a_space_that_is_not_the_envs_is_refused(saved: Path) -> None:
+    with pytest.raises(DgacError, match=r"was saved for the observation_space Box\(.*\(3,\), float32\), the environment "
+                                        r"has Box\(.*\(4,\), float32\); use the model trained on this environment$"):
+        load_model(saved, env=gym.make("CartPole-v1"))
+
+
+def _zip_of(path: Path, members: dict[str, bytes]) -> Path:
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name, raw in members.items():
+            archive.writestr(name, raw)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda d, s: (d / "r.zip").write_bytes(np.random.default_rng(0).bytes(4096)) and d / "r.zip",
+         r"r.zip is not a readable model zip \(File is not a zip file\); it may be truncated: copy it again"),
+        (lambda d, s: (d / "t.zip").write_bytes(s.read_bytes()[: s.stat().st_size // 2]) and d / "t.zip",
+         r"t.zip (is not a readable model zip \(.*\); it may be|holds '.*', which SB3 model zips do not: it is not one, "
+         r"or it is) truncated"),
+        (lambda d, s: _zip_of(d / "n.zip", {"notes.txt": b"hello"}),
+         r"n.zip holds 'notes.txt', which SB3 model zips do not: it is not one, or it is truncated \(copy it again\)$"),
+        (lambda d, s: _zip_of(d / "e.zip", {}),
+         r"e.zip is a zip without 'data' or 'policy.pth'; it is not an SB3 model zip"),
+        (lambda d, s: rewrite(s, d / "p.zip", drop=("policy.pth",)),
+         r"p.zip is a zip without 'policy.pth'; it is not an SB3 model zip"),
+        (lambda d, s: rewrite(s, d / "x.zip", members={"../../evil.pth": b""}),
+         r"x.zip holds '../../evil.pth', which SB3 model zips do not"),
+        (lambda d, s: rewrite(s, d / "j.zip", members={"data": b"{not json"}),
+         r"j.zip has a broken 'data' record \(.*\); it is not an SB3 model zip"),
+        (lambda d, s: rewrite(s, d / "b.zip", members={"data": b" " * (MAX_DATA_BYTES + 1)}),
+         rf"b.zip has a 'data' record of {MAX_DATA_BYTES + 1} bytes, more than an SB3 model's; it is not one"),
+        (lambda d, s: rewrite(s, d / "c.zip", members={"data": b'{"observation_space": 1}'}),
+         r"c.zip stores no policy_class; it is not an SB3 model zip"),
+    ],
+    ids=["random-bytes", "truncated", "other-zip", "empty-zip", "no-weights", "path-traversal", "bad-json",
+         "zip-bomb", "no-policy"],
+)
+def test_a_file_that_is_not_a_model_zip_gets_one_line(make, message: str, saved: Path, tmp_path: Path) -> None:
+    path = make(tmp_path, saved)
+    for load in (load_model, algorithm_of):
+        with pytest.raises(DgacError, match=message) as info:
+            load(path)
+        assert "\n" not in str(info.value)
+
+
+def test_a_checkpoint_takes_the_training_objects_of_the_runs_own_model(tmp_path: Path) -> None:
+    model = _build("td3", "sb3")
+    model.save(tmp_path / "m.zip")
+    reference = _build("td3", "sb3:train_freq=4")
+    loaded = load_model(tmp_path / "m.zip", env=gym.make(ENV), reference=reference)
+    assert loaded.train_freq == reference.train_freq and loaded.train_freq.frequency == 4
+    assert loaded.action_noise is reference.action_noise
+    assert_same_model(loaded, model)
+    with pytest.raises(DgacError, match=r"holds a TD3Policy policy, the run builds AnchoredTD3Policy; delete the run"):
+        load_model(tmp_path / "m.zip", reference=_build("td3", "sb3:actor_anchor_alpha=0.5"))
+    with pytest.raises(DgacError, match=r"holds a TD3 model, not a SAC one"):
+        load_model(tmp_path / "m.zip", algorithm_class=SAC)
