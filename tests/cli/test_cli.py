@@ -240,3 +240,37 @@ def test_an_out_on_a_read_only_filesystem_is_one_line(argv: list[str], message: 
     done = on_readonly_fs([sys.executable, "-m", "dgac.cli.main", *argv], tmp_path, name="m_tb")
     assert done.returncode == 2, done.stderr
     assert done.stderr == f"dgac: error: {message.format(ro=tmp_path / 'm_tb')}\n"
+
+
+WALKER = Path(__file__).resolve().parents[2] / "data" / "demos" / "Walker2d-v5" / "dataset"
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["pretrain", "--out", "{t}/m.zip"],
+        ["teach", "--out", "{t}/run"],
+        ["train", "--algo", "sac", "--replay-demos", str(WALKER), "--out", "{t}/run"],
+    ],
+)
+def test_demos_recorded_in_another_env_are_refused_unless_allowed(
+    argv: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Walker2d-v5 and HalfCheetah-v5 have the same spaces (17 observations, 6 actions in [-1, 1]): only the id differs.
+    def reached(*args: object, **kwargs: object) -> None:
+        from dgac.errors import DgacError
+
+        raise DgacError("reached pre-training")
+
+    monkeypatch.setattr("dgac.experiments.teach.pretrain_model", reached)
+    demos = [] if argv[0] == "train" else ["--demos", str(WALKER)]
+    args = [a.replace("{t}", str(tmp_path)) for a in [*argv, *demos, "--env", "HalfCheetah-v5"]]
+    assert main(args) == 2
+    assert capsys.readouterr().err == (
+        "dgac: error: the demonstrations were recorded in Walker2d-v5, not HalfCheetah-v5; use demonstrations "
+        "recorded in HalfCheetah-v5, or pass --allow-env-mismatch to use them anyway\n"
+    )
+    assert not (tmp_path / "run").exists() and not (tmp_path / "m.zip").exists()
+    if argv[0] != "train":
+        assert main([*args, "--allow-env-mismatch"]) == 2
+        assert capsys.readouterr().err == "dgac: error: reached pre-training\n"

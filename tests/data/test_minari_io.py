@@ -204,3 +204,29 @@ def test_loaded_demonstrations_pass_through_and_are_checked(tiny_demos: Demonstr
 def test_an_object_that_is_no_dataset_is_a_one_line_error() -> None:
     with pytest.raises(DgacError, match="a dataset is a directory, a local Minari id, a minari.MinariDataset or Demonstrations; got a int"):
         load_demonstrations(42)  # type: ignore[arg-type]
+
+
+def _relabelled(demos: Demonstrations, env_id: str | None) -> Demonstrations:
+    return Demonstrations(
+        episodes=demos.episodes,
+        observation_space=demos.observation_space,
+        action_space=demos.action_space,
+        env_id=env_id,
+        metadata=demos.metadata,
+    )
+
+
+def test_demos_recorded_in_another_env_are_refused_unless_allowed(tmp_path: Path, pendulum_demos: Demonstrations) -> None:
+    # Pendulum-v1's very spaces and bounds, recorded (says the dataset) in another env.
+    path = save_demonstrations(_relabelled(pendulum_demos, "PendulumTwin-v0"), tmp_path / "twin")
+    env = gym.make("Pendulum-v1")
+    with pytest.raises(DgacError, match=r"^the demonstrations were recorded in PendulumTwin-v0, not Pendulum-v1; use "
+                       r"demonstrations recorded in Pendulum-v1, or pass --allow-env-mismatch to use them anyway$"):
+        load_demonstrations(path, env=env)
+    assert load_demonstrations(path, env=env, allow_env_mismatch=True).env_id == "PendulumTwin-v0"
+    # Their own env, and a dataset that records no env id (nothing to compare), pass.
+    assert load_demonstrations(save_demonstrations(pendulum_demos, tmp_path / "own"), env=env).env_id == "Pendulum-v1"
+    assert load_demonstrations(save_demonstrations(_relabelled(pendulum_demos, None), tmp_path / "none"), env=env)
+    # Spaces are checked even when the env id may differ.
+    with pytest.raises(DgacError, match=r"observation shape \(3,\) does not match Hopper-v5's \(11,\)"):
+        load_demonstrations(path, env=gym.make("Hopper-v5"), allow_env_mismatch=True)

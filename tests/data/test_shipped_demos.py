@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from dgac.data import load_demonstrations
+from dgac.experiments.evaluation import make_env
 
 DEMOS = Path(__file__).resolve().parents[2] / "data" / "demos"
 # Issue 3's bar on the expert's mean return over its 20 recorded episodes.
@@ -30,7 +31,9 @@ def test_shipped_demonstrations_match_their_manifest(manifest: Path) -> None:
     info = json.loads(manifest.read_text())
     for name, digest in info["sha256"].items():
         assert hashlib.sha256((manifest.parent / name).read_bytes()).hexdigest() == digest, name
-    demos = load_demonstrations(manifest.parent / "dataset")
+    # Checked against the env the manifest names: its spaces, bounds and the id the dataset records.
+    demos = load_demonstrations(manifest.parent / "dataset", env=make_env(info["env_id"]))
+    assert demos.env_id == info["env_id"]
     returns = np.asarray(info["episode_returns"])
     assert demos.num_episodes == info["recorded_episodes"] == len(returns) == 20
     assert demos.num_transitions == info["recorded_steps"]

@@ -267,3 +267,21 @@ def test_a_run_another_process_holds_is_refused_untouched(tmp_path: Path, lock_h
     # Nothing written into the holder's directory: no error.log, no training files.
     assert sorted(p.name for p in Path(spec.run_dir).iterdir()) == [".lock", ".lock.holder"]
     assert release(holder) == 0
+
+
+def test_demos_recorded_in_another_env_are_refused_before_anything_runs(
+    tmp_path: Path, pendulum_demos: Demonstrations
+) -> None:
+    twin = Demonstrations(
+        episodes=pendulum_demos.episodes,
+        observation_space=pendulum_demos.observation_space,
+        action_space=pendulum_demos.action_space,
+        env_id="PendulumTwin-v0",
+    )
+    save_demonstrations(twin, tmp_path / "demos" / "Pendulum-v1" / "dataset")
+    settings = _settings(methods=("bc",), demos_root=str(tmp_path / "demos"))
+    with pytest.raises(DgacError, match=r"recorded in PendulumTwin-v0, not Pendulum-v1; .* --allow-env-mismatch"):
+        run_bench(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")
+    assert not (tmp_path / "runs").exists()
+    (spec,) = plan(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs", allow_env_mismatch=True)
+    assert spec.allow_env_mismatch and "allow_env_mismatch" not in json.dumps(spec.config)

@@ -107,6 +107,14 @@ def _pretrain_arguments(exclude: Sequence[str] = ()) -> DataclassArguments:
     return DataclassArguments(PretrainSettings, exclude=exclude, choices=_algo_choices())
 
 
+def _add_env_mismatch_option(p: argparse.ArgumentParser, what: str = "--demos") -> None:
+    p.add_argument(
+        "--allow-env-mismatch",
+        action="store_true",
+        help=f"use {what} recorded in another environment whose spaces match (default: refuse)",
+    )
+
+
 def _add_pretrain(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("pretrain", help="pre-train actor and critic from demonstrations (Algorithm 1)")
     p.add_argument("--demos", required=True, help="Minari dataset directory or local Minari id")
@@ -115,6 +123,7 @@ def _add_pretrain(sub: argparse._SubParsersAction) -> None:
         "--out", required=True, help="model zip to write (loads with the algorithm's plain .load); logs go to OUT_tb/"
     )
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists (default: refuse)")
+    _add_env_mismatch_option(p)
     spec = _pretrain_arguments()
     spec.add_to(p)
     p.set_defaults(run=_pretrain, pretrain_spec=spec)
@@ -132,7 +141,7 @@ def _pretrain(args: argparse.Namespace) -> int:
     # Before any work: a bad --out found after pre-training would lose all of it.
     _io.check_out_file(out, overwrite=args.overwrite)
     _io.check_out_dir(tb, what="the TensorBoard directory of --out")
-    demos = load_for_env(args.demos, args.env)
+    demos = load_for_env(args.demos, args.env, allow_env_mismatch=args.allow_env_mismatch)
     # One pre-training per --out at a time: the lock is in its TensorBoard directory,
     # and the check is repeated under it, for a run that finished meanwhile.
     with _io.run_lock(tb):
@@ -228,6 +237,7 @@ def _add_teach(sub: argparse._SubParsersAction) -> None:
         default=False,
         help="add the demonstrations' transitions to the replay buffer before training (sac, td3; default: %(default)s)",
     )
+    _add_env_mismatch_option(p)
     p.set_defaults(run=_teach, train_spec=train_spec, pretrain_spec=pretrain_spec, resumable=True)
 
 
@@ -241,7 +251,7 @@ def _teach(args: argparse.Namespace) -> int:
         pretrain=args.pretrain_spec.build(args),
         seed_replay_buffer=args.seed_replay_buffer,
     )
-    result = teach(args.demos, settings, args.out, progress_bar=True)
+    result = teach(args.demos, settings, args.out, progress_bar=True, allow_env_mismatch=args.allow_env_mismatch)
     ts = settings.train
     _print_progress(result.train.progress, f"dgac ({ts.algo}) on {ts.env_id} (seed {ts.seed})")
     table = Table(title=f"return before any {ts.env_id} step ({ts.eval_episodes} evaluation episodes)")
@@ -351,6 +361,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
     p.add_argument("--cpus-per-run", type=int, default=1, help="CPUs (and torch threads) per run (default: %(default)s)")
     p.add_argument("--address", default=None, help="an existing Ray cluster to submit to (default: start Ray here)")
+    _add_env_mismatch_option(p, "datasets")
     spec = DataclassArguments(BenchSettings, exclude=("pretrain.algo", "pretrain.preset", "pretrain.seed"))
     spec.add_to(p)
     p.set_defaults(run=_bench, bench_spec=spec, resumable=True)
@@ -369,6 +380,7 @@ def _bench(args: argparse.Namespace) -> int:
         cpus_per_run=args.cpus_per_run,
         address=args.address,
         on_event=console.print,
+        allow_env_mismatch=args.allow_env_mismatch,
     )
     if outcome.failed:
         raise DgacError(

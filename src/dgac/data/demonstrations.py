@@ -159,14 +159,18 @@ class Demonstrations:
                 f"{float(self.action_space.high[tuple(dim)]):.4g}]; clip the actions when recording"
             )
 
-    def check_compatible(self, env: gym.Env, env_id: str | None = None) -> None:
-        """Raise if these demonstrations cannot drive ``env`` (spaces differ).
+    def check_compatible(self, env: gym.Env, env_id: str | None = None, *, allow_env_mismatch: bool = False) -> None:
+        """Raise if these demonstrations cannot drive ``env`` (spaces differ) or were recorded in another env.
 
         Args:
             env: The target environment.
-            env_id: Its id, for the message.
+            env_id: Its id (default: ``env.spec.id``).
+            allow_env_mismatch: Accept demonstrations recorded in an environment of
+                another id, as long as the spaces match. Demonstrations that record
+                no id are accepted either way.
         """
-        name = env_id or (env.spec.id if env.spec is not None else type(env).__name__)
+        target = env_id or (env.spec.id if env.spec is not None else None)
+        name = target or type(env).__name__
         for what, ours, theirs in (
             ("observation", self.observation_space, env.observation_space),
             ("action", self.action_space, env.action_space),
@@ -183,6 +187,13 @@ class Demonstrations:
         ):
             raise DgacError(
                 f"the demonstrations' action bounds differ from {name}'s; use demonstrations recorded in {name}"
+            )
+        # Spaces can match across tasks (Walker2d-v5 and HalfCheetah-v5 both take 17
+        # numbers and give 6), so the id the dataset records is checked too.
+        if not allow_env_mismatch and self.env_id is not None and target is not None and self.env_id != target:
+            raise DgacError(
+                f"the demonstrations were recorded in {self.env_id}, not {target}; use demonstrations recorded in "
+                f"{target}, or pass --allow-env-mismatch to use them anyway"
             )
 
     @property

@@ -172,6 +172,7 @@ def load_demonstrations(
     source: str | os.PathLike[str] | minari.MinariDataset | Demonstrations,
     *,
     env: gym.Env | None = None,
+    allow_env_mismatch: bool = False,
 ) -> Demonstrations:
     """Load and validate a Minari dataset.
 
@@ -179,7 +180,9 @@ def load_demonstrations(
         source: Dataset directory or local Minari id (see :func:`resolve_dataset_path`),
             an open ``minari.MinariDataset`` (its episodes, filtered ones included),
             or demonstrations already loaded (returned as they are, checked against ``env``).
-        env: If given, the dataset must match this environment's spaces and bounds.
+        env: If given, the dataset must match this environment's spaces and bounds,
+            and have been recorded in it (where it records its env id).
+        allow_env_mismatch: Accept a dataset recorded in another env whose spaces match.
 
     Returns:
         The validated demonstrations.
@@ -191,7 +194,7 @@ def load_demonstrations(
 
     if isinstance(source, Demonstrations):
         if env is not None:
-            source.check_compatible(env)
+            source.check_compatible(env, allow_env_mismatch=allow_env_mismatch)
         return source
     given = source if isinstance(source, minari.MinariDataset) else None
     if given is None and not isinstance(source, (str, os.PathLike)):
@@ -242,5 +245,5 @@ def load_demonstrations(
         metadata=ours if isinstance(ours, dict) else {},
     )
     if env is not None:
-        demos.check_compatible(env)
+        demos.check_compatible(env, allow_env_mismatch=allow_env_mismatch)
     return demos

@@ -131,6 +131,8 @@ class RunSpec:
         run_dir: Where the run's working files go.
         result_path: The committed result file.
         config: What defines the run, as stored in the result file.
+        allow_env_mismatch: Pre-train on demonstrations recorded in another env
+            whose spaces match (not part of the config: the dataset's digest is).
     """
 
     name: str
@@ -142,6 +144,7 @@ class RunSpec:
     run_dir: str
     result_path: str
     config: dict[str, Any]
+    allow_env_mismatch: bool = False
 
 
 def demos_path(demos_root: str | os.PathLike[str], env_id: str) -> Path:
@@ -158,15 +161,20 @@ def _missing_demos(path: Path, env_id: str) -> DgacError:
     )
 
 
-def _demos_info(path: Path, env_id: str, cache: dict[str, dict[str, Any]]) -> dict[str, Any]:
-    """Config entry of a dataset: its path, digest, size and the expert's mean return."""
+def _demos_info(
+    path: Path, env_id: str, cache: dict[str, dict[str, Any]], *, allow_env_mismatch: bool
+) -> dict[str, Any]:
+    """Config entry of a dataset: its path, digest, size and the expert's mean return.
+
+    Checked against ``env_id`` (its id, spaces and bounds) here, before anything runs.
+    """
     key = os.fspath(path)
     if key not in cache:
         if not (path / "data").is_dir():
             raise _missing_demos(path, env_id)
-        from dgac.data import load_demonstrations
+        from dgac.experiments.teach import load_for_env
 
-        demos = load_demonstrations(path)
+        demos = load_for_env(path, env_id, allow_env_mismatch=allow_env_mismatch)
         cache[key] = {
             "path": key,
             "sha256": dataset_digest(path),
@@ -183,10 +191,12 @@ def plan(
     *,
     results_dir: str | os.PathLike[str],
     runs_dir: str | os.PathLike[str],
+    allow_env_mismatch: bool = False,
 ) -> list[RunSpec]:
     """Every run of the grid, in a fixed order (env, algo, method, K_pi, seed), duplicates removed.
 
-    Raises a one-line error for a missing dataset before anything runs.
+    Raises a one-line error for a missing dataset, or one recorded in another env
+    (unless ``allow_env_mismatch``), before anything runs.
     """
     results = Path(results_dir).absolute()
     runs = Path(runs_dir).absolute()
@@ -199,7 +209,8 @@ def plan(
             for method in methods:
                 for k_pi in dict.fromkeys(epochs) if method == "dgac" else (None,):
                     for seed in dict.fromkeys(settings.seeds):
-                        spec = _spec(settings, env_id, algo, method, k_pi, seed, results, runs, cache)
+                        spec = _spec(settings, env_id, algo, method, k_pi, seed, results, runs, cache,
+                                     allow_env_mismatch=allow_env_mismatch)
                         specs.setdefault(spec.result_path, spec)
     return list(specs.values())
 
@@ -214,6 +225,8 @@ def _spec(
     results: Path,
     runs: Path,
     cache: dict[str, dict[str, Any]],
+    *,
+    allow_env_mismatch: bool,
 ) -> RunSpec:
     ts = TrainSettings(
         env_id=env_id,
@@ -236,7 +249,7 @@ def _spec(
     pretrain = bc = demos = None
     if method in PRETRAINED:
         path = demos_path(settings.demos_root, env_id)
-        config["demos"] = _demos_info(path, env_id, cache)
+        config["demos"] = _demos_info(path, env_id, cache, allow_env_mismatch=allow_env_mismatch)
         demos = os.fspath(path.absolute())
     if method == "dgac":
         pretrain = replace(
@@ -264,6 +277,7 @@ def _spec(
         result_path=os.fspath(results / env_id / f"{name}.json"),
         # A JSON round trip, so that it compares equal to what a result file holds.
         config=json.loads(json.dumps(config)),
+        allow_env_mismatch=allow_env_mismatch,
     )
 
 
@@ -374,7 +388,7 @@ def _initial_model(spec: RunSpec, run_dir: Path) -> str | None:
     assert spec.demos is not None
     ts = spec.train
     started = time.perf_counter()
-    demos = load_for_env(spec.demos, ts.env_id)
+    demos = load_for_env(spec.demos, ts.env_id, allow_env_mismatch=spec.allow_env_mismatch)
     info: dict[str, Any] = {}
     if spec.method == "dgac":
         assert spec.pretrain is not None
@@ -492,6 +506,7 @@ def run_bench(
     cpus_per_run: int = 1,
     address: str | None = None,
     on_event: Callable[[str], None] | None = None,
+    allow_env_mismatch: bool = False,
 ) -> BenchOutcome:
     """Run every unfinished run of the grid as a Ray task and wait for all of them.
 
@@ -503,6 +518,8 @@ def run_bench(
         cpus_per_run: ``num_cpus`` of each run's task (and its PyTorch threads).
         address: An existing Ray cluster to submit to instead of a local instance.
         on_event: Called with a line for each run skipped, finished or failed.
+        allow_env_mismatch: Accept demonstrations recorded in another env whose
+            spaces match.
     """
     if cpus_per_run <= 0:
         raise DgacError(f"cpus_per_run must be positive, got {cpus_per_run}")
@@ -511,7 +528,7 @@ def run_bench(
     if cpus is not None and address is not None:
         raise DgacError("--cpus sizes a local Ray instance; an existing cluster (--address) has its own")
     say = on_event or (lambda _line: None)
-    specs = plan(settings, results_dir=results_dir, runs_dir=runs_dir)
+    specs = plan(settings, results_dir=results_dir, runs_dir=runs_dir, allow_env_mismatch=allow_env_mismatch)
     todo: list[RunSpec] = []
     skipped: list[str] = []
     for spec in specs:

@@ -22,11 +22,20 @@ from dgac.experiments.training import EVAL_SEED_OFFSET, TrainResult, TrainSettin
 from dgac.pretraining import PretrainedNets, PretrainSettings, default_preset, get_preset, pretrain
 
 
-def load_for_env(demos_source: str | os.PathLike[str], env_id: str) -> Demonstrations:
-    """Load demonstrations and check them against ``env_id``'s spaces and action bounds."""
+def load_for_env(
+    demos_source: str | os.PathLike[str], env_id: str, *, allow_env_mismatch: bool = False
+) -> Demonstrations:
+    """Load demonstrations and check them against ``env_id``: its id, spaces and action bounds.
+
+    Args:
+        demos_source: Dataset directory or local Minari id.
+        env_id: The target environment.
+        allow_env_mismatch: Accept demonstrations recorded in another environment
+            whose spaces and bounds match.
+    """
     env = make_env(env_id)
     try:
-        return load_demonstrations(demos_source, env=env)
+        return load_demonstrations(demos_source, env=env, allow_env_mismatch=allow_env_mismatch)
     finally:
         env.close()
 
@@ -113,15 +122,15 @@ PRETRAINED_RECORD = "pretrained.json"
 """What :data:`PRETRAINED` was pre-trained with: the settings and the dataset's digest."""
 
 
-def pretrain_record(settings: PretrainSettings, demos_source: str | os.PathLike[str]) -> dict[str, Any]:
-    """What identifies a pre-trained model: the settings as used and the dataset's SHA-256.
+def pretrain_record(settings: PretrainSettings, env_id: str, demos_source: str | os.PathLike[str]) -> dict[str, Any]:
+    """What identifies a pre-trained model: the settings as used, the target env and the dataset's SHA-256.
 
     The digest is over the dataset directory (the one holding ``data/``), as the
     bench records it, so the same files read from elsewhere are the same dataset.
     """
     data_dir = resolve_dataset_path(demos_source)
     return {
-        "settings": json.loads(json.dumps(asdict(settings))),
+        "settings": {"env_id": env_id, **json.loads(json.dumps(asdict(settings)))},
         "demos_sha256": dataset_digest(data_dir.parent),
         "demos": os.fspath(data_dir.parent.absolute()),
     }
@@ -196,6 +205,7 @@ def teach(
     out_dir: str | os.PathLike[str],
     *,
     progress_bar: bool = False,
+    allow_env_mismatch: bool = False,
 ) -> TeachResult:
     """Pre-train from ``demos_source``, then train in the target env; resumable.
 
@@ -205,7 +215,8 @@ def teach(
     directory of the training phase, and
     ``out_dir/teach_summary.json`` records the returns that ``teach`` reports.
     With ``settings.seed_replay_buffer`` the training phase starts with the
-    demonstrations in its replay buffer. One process at a time: a second one on
+    demonstrations in its replay buffer. Demonstrations recorded in another
+    environment are refused unless ``allow_env_mismatch``. One process at a time: a second one on
     ``out_dir`` gets a one-line error naming the first.
 
     Raises:
@@ -217,7 +228,7 @@ def teach(
     # Held across train(), which takes the same (re-entrant) lock.
     with _io.run_lock(out):
         try:
-            return _teach(demos_source, settings, out, progress_bar=progress_bar)
+            return _teach(demos_source, settings, out, progress_bar=progress_bar, allow_env_mismatch=allow_env_mismatch)
         except BaseException:
             # A teach that fails before it has a pre-trained model (bad demonstrations,
             # an interrupted pre-training) leaves no directory behind. Removed under
@@ -227,11 +238,20 @@ def teach(
             raise
 
 
-def _teach(demos_source: str | os.PathLike[str], settings: TeachSettings, out: Path, *, progress_bar: bool) -> TeachResult:
+def _teach(
+    demos_source: str | os.PathLike[str],
+    settings: TeachSettings,
+    out: Path,
+    *,
+    progress_bar: bool,
+    allow_env_mismatch: bool,
+) -> TeachResult:
     ts = settings.train
     pretrained_path = out / PRETRAINED
     pretrain_settings = replace(settings.pretrain, algo=ts.algo, preset=ts.preset, seed=ts.seed)
-    record = pretrain_record(pretrain_settings, demos_source)
+    record = pretrain_record(pretrain_settings, ts.env_id, demos_source)
+    # Checked on every run, resumed ones too: a dataset for another env is refused before any work.
+    demos = load_for_env(demos_source, ts.env_id, allow_env_mismatch=allow_env_mismatch)
     if pretrained_path.exists():
         check_pretrained(out, record)
     else:
@@ -240,7 +260,6 @@ def _teach(demos_source: str | os.PathLike[str], settings: TeachSettings, out: P
                 f"{out} holds a training run but not the {PRETRAINED} it started from; "
                 "use another --out directory, or delete it to start over"
             )
-        demos = load_for_env(demos_source, ts.env_id)
         model, _ = pretrain_model(
             demos, ts.env_id, pretrain_settings, progress_bar=progress_bar, tensorboard_log=str(out / "tb")
         )
