@@ -38,6 +38,16 @@ def _add_episode_options(p: argparse.ArgumentParser, *, episodes: int, verb: str
     p.add_argument("--seed", type=int, default=0, help="episode i resets with seed SEED + i (default: %(default)s)")
 
 
+def _add_trust_option(p: argparse.ArgumentParser, what: str) -> None:
+    """``--trust-model-file``: the opt-in to SB3's own loader for the model zips a command loads."""
+    p.add_argument(
+        "--trust-model-file",
+        action="store_true",
+        help=f"load {what} with SB3's own loader, which runs any code the zip holds: only for files you trust "
+        "(default: dgac's loader, which refuses such code; docs/security.md)",
+    )
+
+
 # --------------------------------------------------------------------- record
 def _teleop_arguments() -> DataclassArguments:
     from dgac.robot.teleop import TeleopSettings
@@ -57,6 +67,7 @@ def _add_record(sub: argparse._SubParsersAction) -> None:
     _add_episode_options(p, episodes=20, verb="record")
     p.add_argument("--out", required=True, help="dataset directory to write")
     p.add_argument("--dataset-id", default=None, help="Minari dataset id (default: from the directory name)")
+    _add_trust_option(p, "the --expert zip")
     teleop = p.add_argument_group("keyboard teacher")
     spec = _teleop_arguments()
     spec.add_to(teleop)  # type: ignore[arg-type]
@@ -76,6 +87,7 @@ def _record(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "dataset_id": args.dataset_id,
         "teleop": teleop,
+        "trust_model_file": args.trust_model_file,
     }
     if args.teacher == "keyboard":
         # The person watches the teleoperation status line; a progress bar would overwrite it.
@@ -192,6 +204,7 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="Minari dataset directory or id whose transitions seed the replay buffer (sac, td3; default: none)",
     )
+    _add_trust_option(p, "the --init zip and the run's checkpoint")
     spec = _train_arguments()
     spec.add_to(p)
     p.set_defaults(run=_train, train_spec=spec, resumable=True)
@@ -216,7 +229,14 @@ def _train(args: argparse.Namespace) -> int:
     from dgac.experiments.training import train
 
     settings = args.train_spec.build(args)
-    result = train(settings, args.out, init=args.init, progress_bar=True, replay_demos=args.replay_demos)
+    result = train(
+        settings,
+        args.out,
+        init=args.init,
+        progress_bar=True,
+        replay_demos=args.replay_demos,
+        trust_model_file=args.trust_model_file,
+    )
     _print_progress(result.progress, f"{settings.algo} on {settings.env_id} (seed {settings.seed})")
     _console().print(f"model: {result.model_path}; evaluations: {Path(args.out) / 'progress.csv'}")
     return 0
@@ -273,6 +293,7 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("evaluate", help="mean and std of a model's return (deterministic actions)")
     p.add_argument("model", help="SB3 / sb3-contrib model zip")
     _add_episode_options(p, episodes=10, verb="evaluate")
+    _add_trust_option(p, "the model zip")
     p.set_defaults(run=_evaluate)
 
 
@@ -281,7 +302,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from dgac.experiments.evaluation import evaluate, make_env
 
     env = make_env(args.env)
-    model = load_sb3_model(args.model)
+    model = load_sb3_model(args.model, env=env, trust=args.trust_model_file)
     if model.observation_space.shape != env.observation_space.shape:
         raise DgacError(
             f"{args.model} takes observations of shape {model.observation_space.shape}, {args.env} gives "
@@ -328,6 +349,7 @@ def _add_package(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", choices=("final", "best"), default="final",
                    help="with --expert-dir: the model at the end of training (expert.zip), or the best-scoring "
                    "of 'dgac expert --eval-every' evaluations (best.zip)")
+    _add_trust_option(p, "the expert's zip")
     p.set_defaults(run=_package)
 
 
@@ -341,7 +363,12 @@ def _package(args: argparse.Namespace) -> int:
         manifest = package_teacher_demos(teacher=args.teacher, commands=args.command, note=args.note, **common)
     else:
         manifest = package_demos(
-            expert_dir=args.expert_dir, commands=args.command, note=args.note, model=args.model, **common
+            expert_dir=args.expert_dir,
+            commands=args.command,
+            note=args.note,
+            model=args.model,
+            trust_model_file=args.trust_model_file,
+            **common,
         )
     _console().print(
         f"packaged {args.episodes} episodes of {args.env} in {args.out}; {args.teacher or 'expert'} return "
@@ -448,6 +475,7 @@ def _add_robot(sub: argparse._SubParsersAction) -> None:
     render.add_argument("--seed", type=int, default=0, help="seed of the reset (default: %(default)s)")
     render.add_argument("--width", type=int, default=320, help="image width in pixels (default: %(default)s)")
     render.add_argument("--height", type=int, default=240, help="image height in pixels (default: %(default)s)")
+    _add_trust_option(render, "the --model zip")
     render.set_defaults(run=_robot_render)
 
 
@@ -472,6 +500,7 @@ def _robot_render(args: argparse.Namespace) -> int:
         seed=args.seed,
         width=args.width,
         height=args.height,
+        trust_model_file=args.trust_model_file,
     )
     _console().print(f"wrote {path} ({args.env}, {args.model or args.teacher or 'rest pose'}, {args.steps} steps)")
     return 0
