@@ -9,7 +9,7 @@ interaction with the real (slow, costly) environment. They are ordinary
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -25,8 +25,11 @@ from dgac.envs.rewards import (
 )
 from dgac.errors import DgacError
 
+if TYPE_CHECKING:
+    import minari
 
-def _as_demos(demos: Demonstrations | str | os.PathLike[str]) -> Demonstrations:
+
+def _as_demos(demos: Demonstrations | str | os.PathLike[str] | minari.MinariDataset) -> Demonstrations:
     return demos if isinstance(demos, Demonstrations) else load_demonstrations(demos)
 
 
@@ -35,7 +38,7 @@ class _DemoReplayEnv(gym.Env[np.ndarray, np.ndarray]):
 
     metadata: dict[str, Any] = {"render_modes": []}
 
-    def __init__(self, demos: Demonstrations | str | os.PathLike[str]) -> None:
+    def __init__(self, demos: Demonstrations | str | os.PathLike[str] | minari.MinariDataset) -> None:
         self.demos = _as_demos(demos)
         self.observation_space = self.demos.observation_space
         self._episode = self.demos.episodes[0]
@@ -80,7 +83,7 @@ class DemoActorEnv(_DemoReplayEnv):
     the demonstrations).
 
     Args:
-        demos: The demonstrations, or a dataset path / Minari id to load.
+        demos: The demonstrations, or a dataset to load (a path, a Minari id, a ``minari.MinariDataset``).
         similarity: ``"gaussian"`` (default) or ``"likelihood"``, or an
             :class:`~dgac.envs.rewards.ActionSimilarity` instance.
         similarity_kwargs: Keyword arguments for a similarity given by name
@@ -91,7 +94,7 @@ class DemoActorEnv(_DemoReplayEnv):
 
     def __init__(
         self,
-        demos: Demonstrations | str | os.PathLike[str],
+        demos: Demonstrations | str | os.PathLike[str] | minari.MinariDataset,
         *,
         similarity: str | ActionSimilarity = "gaussian",
         similarity_kwargs: dict[str, Any] | None = None,
@@ -152,7 +155,7 @@ class DemoCriticEnv(_DemoReplayEnv):
     where there is no target), which a Q(s, a) critic is regressed at.
 
     Args:
-        demos: The demonstrations, or a dataset path / Minari id to load.
+        demos: The demonstrations, or a dataset to load (a path, a Minari id, a ``minari.MinariDataset``).
         gamma: Discount factor of the returns-to-go.
         order: ``"sequential"`` or ``"shuffled"``.
     """
@@ -161,7 +164,7 @@ class DemoCriticEnv(_DemoReplayEnv):
 
     def __init__(
         self,
-        demos: Demonstrations | str | os.PathLike[str],
+        demos: Demonstrations | str | os.PathLike[str] | minari.MinariDataset,
         *,
         gamma: float = 0.99,
         order: str = "sequential",
