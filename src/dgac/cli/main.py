@@ -9,6 +9,7 @@ write their output only once complete).
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import warnings
 from collections.abc import Callable, Sequence
@@ -204,6 +205,11 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="Minari dataset directory or id whose transitions seed the replay buffer (sac, td3; default: none)",
     )
+    p.add_argument(
+        "--demos",
+        default=None,
+        help="Minari dataset directory or id the --init policy was taught from, for anchors that use it (demo-bc)",
+    )
     _add_trust_option(p, "the --init zip and the run's checkpoint")
     spec = _train_arguments()
     spec.add_to(p)
@@ -235,6 +241,7 @@ def _train(args: argparse.Namespace) -> int:
         init=args.init,
         progress_bar=True,
         replay_demos=args.replay_demos,
+        demos=args.demos,
         trust_model_file=args.trust_model_file,
     )
     _print_progress(result.progress, f"{settings.algo} on {settings.env_id} (seed {settings.seed})")
@@ -506,6 +513,25 @@ def _robot_render(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------- studio
+def _add_studio(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("studio", help="the teaching studio in the browser: demonstrate, teach, watch, correct the robot")
+    p.add_argument("--host", default="127.0.0.1", help="interface to listen on (default: %(default)s, this machine only)")
+    p.add_argument("--port", type=int, default=0, help="port to listen on (default: 0, a free one; the URL says which)")
+    p.add_argument("--workspace", default="studio", help="folder for episodes, datasets and runs (default: %(default)s)")
+    p.set_defaults(run=_studio)
+
+
+def _studio(args: argparse.Namespace) -> int:
+    try:
+        from dgac.studio.server import serve
+    except ImportError as exc:
+        raise DgacError(f"the studio needs FastAPI and uvicorn ({exc}); pip install fastapi uvicorn websockets") from None
+
+    serve(host=args.host, port=args.port, workspace=args.workspace)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``dgac`` argument parser."""
     from dgac import __version__
@@ -519,7 +545,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     commands = (_add_record, _add_pretrain, _add_train, _add_teach, _add_evaluate, _add_expert, _add_package)
-    for add in (*commands, _add_bench, _add_report, _add_robot):
+    for add in (*commands, _add_bench, _add_report, _add_robot, _add_studio):
         add(sub)
     return parser
 
@@ -548,10 +574,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     warnings.filterwarnings("ignore", message=r".*mini-batch size.*")
     warnings.filterwarnings("ignore", message=r"rich is experimental")
     warnings.showwarning = _show_warning
+    # A file-size limit (ulimit -f) kills the process with SIGXFSZ by default; ignored,
+    # the write fails with EFBIG instead, which ends in the one-line error below.
+    if hasattr(signal, "SIGXFSZ"):
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     try:
         return int(args.run(args))
     except DgacError as exc:
         print(f"dgac: error: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:
+        # Writes that go through dgac._io say so themselves; this catches the others
+        # (SB3's monitor file, TensorBoard, HDF5).
+        from dgac._io import no_space_error
+
+        full = no_space_error(exc)
+        if full is None:
+            raise
+        where = f" writing {full.filename}" if full.filename else ""
+        print(
+            f"dgac: error: disk full or file too large{where}: {full.strerror or full}; "
+            "free some space (or raise the file-size limit) and run the same command again",
+            file=sys.stderr,
+        )
         return 2
     except KeyboardInterrupt:
         if getattr(args, "resumable", False):

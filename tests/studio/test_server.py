@@ -1,0 +1,187 @@
+"""The HTTP and WebSocket API through Starlette's TestClient: the token guard, names, errors, the live stream."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from starlette.routing import Route
+from starlette.testclient import TestClient
+from starlette.websockets import WebSocketDisconnect
+
+from dgac.errors import DgacError, DgacWarning
+from dgac.studio import server
+from dgac.studio.jobs import Jobs
+from dgac.studio.server import Studio, bind, create_app, is_loopback
+from tests.studio.conftest import FAST_PACE, wait_for
+from tests.studio.test_jobs import FakeSteps
+
+TOKEN = "test-token-0123456789abcdef"
+AUTH = {"X-Studio-Token": TOKEN}
+
+
+@pytest.fixture
+def studio(tmp_path: Path) -> Iterator[Studio]:
+    made = Studio(tmp_path / "studio", token=TOKEN, pace=FAST_PACE)
+    yield made
+    made.close()
+
+
+@pytest.fixture
+def client(studio: Studio) -> Iterator[TestClient]:
+    with TestClient(create_app(studio)) as made:
+        yield made
+
+
+def _routes(client: TestClient) -> list[tuple[str, str]]:
+    app = client.app.app  # type: ignore[attr-defined]  # inside the token guard
+    found = []
+    for route in app.routes:
+        if isinstance(route, Route):
+            path = route.path.replace("{task}", "static").replace("{number}", "1").replace("{name}", "r1")
+            found += [(method, path) for method in sorted(route.methods - {"HEAD"})]
+    return found
+
+
+def test_every_route_refuses_a_request_without_the_token(client: TestClient) -> None:
+    routes = _routes(client)
+    assert ("GET", "/") in routes and ("POST", "/api/runs") in routes and len(routes) >= 18
+    for method, path in routes:
+        for headers in ({}, {"X-Studio-Token": "wrong-token-0123456789abc"}):
+            response = client.request(method, path, headers=headers)
+            assert response.status_code == 401, (method, path)
+            assert "token" in response.json()["error"]
+    assert client.get("/api/state?token=wrong").status_code == 401
+
+
+def test_the_token_opens_the_page_and_the_api(client: TestClient) -> None:
+    page = client.get(f"/?token={TOKEN}")
+    assert page.status_code == 200 and "<title>dgac studio</title>" in page.text
+    assert client.get("/api/state", headers=AUTH).json()["live"]["mode"] == "idle"
+    assert client.get(f"/api/state?token={TOKEN}").status_code == 200
+
+
+def test_the_live_socket_needs_the_token(client: TestClient) -> None:
+    with pytest.raises(WebSocketDisconnect) as refused:
+        with client.websocket_connect("/api/live"):
+            pass
+    assert refused.value.code == 4401
+
+
+def test_the_live_socket_streams_frames_and_status_and_answers_bad_messages(client: TestClient) -> None:
+    with client.websocket_connect(f"/api/live?token={TOKEN}") as socket:
+        first = socket.receive()
+        assert first["bytes"][:2] == b"\xff\xd8"  # a JPEG
+        status = json.loads(socket.receive()["text"])
+        assert status["type"] == "status" and (status["width"], status["height"]) == (320, 240)
+        for bad, expected in (
+            ("not json", "not JSON"),
+            ("[1]", "expected a JSON object"),
+            (json.dumps({"type": "keys", "held": ["jump"]}), "'held' must be a list"),
+            (json.dumps({"type": "pointer", "u": -5, "v": 1}), "pointer u"),
+            (json.dumps({"type": "teleport"}), "expected"),
+        ):
+            socket.send_text(bad)
+            while True:
+                message = socket.receive()
+                if message.get("text") and json.loads(message["text"])["type"] == "error":
+                    break
+            assert expected in json.loads(message["text"])["message"]
+        client.post("/api/teacher", headers=AUTH)
+        frames = 0
+        while frames < 5:
+            if socket.receive().get("bytes"):
+                frames += 1
+        client.post("/api/discard", headers=AUTH)
+
+
+def test_recording_saving_and_names_that_escape(client: TestClient, studio: Studio) -> None:
+    assert client.post("/api/teacher", headers=AUTH).json()["mode"] == "teacher"
+    conflict = client.post("/api/record", headers=AUTH)
+    assert conflict.status_code == 409 and "while teacher" in conflict.json()["error"]
+    wait_for(lambda: studio.session.status()["mode"] == "idle", "the teacher's episode")
+    (episode,) = client.get("/api/episodes/static", headers=AUTH).json()["episodes"]
+    assert (episode["id"], episode["source"], episode["steps"], episode["success"]) == (1, "teacher", 200, True)
+    for name in ("../../outside", "a/b", "..", ""):
+        refused = client.post("/api/datasets", headers=AUTH, json={"name": name, "task": "static", "episodes": [1]})
+        assert refused.status_code == 400 and "not allowed" in refused.json()["error"]
+    saved = client.post("/api/datasets", headers=AUTH, json={"name": "mine", "task": "static", "episodes": [1]})
+    assert saved.status_code == 200 and saved.json()["dataset_id"] == "studio/mine-v0"
+    assert [d["name"] for d in client.get("/api/datasets", headers=AUTH).json()["datasets"]] == ["mine-v0"]
+    outside = studio.workspace.root.parent
+    assert sorted(p.name for p in outside.iterdir()) == ["studio"]
+    for path in ("/api/runs/%2e%2e", "/api/runs/..%2F..%2Fetc", "/api/runs/a%5Cb"):
+        response = client.get(path, headers=AUTH)
+        assert response.status_code in (400, 404) and "error" in response.json()
+    assert client.get("/api/runs/%2e%2e", headers=AUTH).json()["error"].startswith("run name '..' is not allowed")
+    assert client.get("/api/episodes/%2e%2e", headers=AUTH).json()["error"] == "unknown task '..'; choose one of ['moving', 'static']"
+    assert client.delete("/api/episodes/static/1", headers=AUTH).json() == {"task": "static", "deleted": 1}
+    assert client.delete("/api/episodes/static/1", headers=AUTH).status_code == 404
+
+
+def test_bad_requests_get_one_line_errors(client: TestClient) -> None:
+    malformed = client.post("/api/reset", headers=AUTH, json={"task": "static"})
+    assert malformed.status_code == 422 and malformed.json()["error"] == "malformed request: seed: Field required"
+    extra = client.post("/api/reset", headers=AUTH, json={"task": "static", "seed": 1, "path": "/etc"})
+    assert extra.status_code == 422 and "path" in extra.json()["error"]
+    assert client.post("/api/reset", headers=AUTH, json={"task": "flying", "seed": 1}).status_code == 400
+    unknown = client.post("/api/runs", headers=AUTH, json={"run": "r1", "dataset": "nothing-v0"})
+    assert unknown.status_code == 404 and unknown.json()["error"] == "there is no dataset 'nothing-v0' in the workspace; save one first"
+    not_json = client.post("/api/runs", headers={**AUTH, "Content-Type": "application/json"}, content=b"{")
+    assert not_json.status_code == 400 and "JSON object" in not_json.json()["error"]
+    assert client.post("/api/stop", headers=AUTH).status_code == 409
+    no_run = client.post("/api/play", headers=AUTH, json={"run": "ghost"})
+    assert no_run.status_code == 404 and "no run 'ghost'" in no_run.json()["error"]
+
+
+def test_a_second_teach_while_one_runs_is_refused(client: TestClient, studio: Studio, tmp_path: Path) -> None:
+    fake = FakeSteps(tmp_path / "marker.txt")
+    fake.how["teach"] = "wait"
+    studio.jobs = Jobs(studio.workspace, command_factory=fake)
+    client.post("/api/teacher", headers=AUTH)
+    wait_for(lambda: studio.session.status()["mode"] == "idle", "the teacher's episode")
+    client.post("/api/datasets", headers=AUTH, json={"name": "d", "task": "static", "episodes": [1]})
+    started = client.post("/api/runs", headers=AUTH, json={"run": "first", "dataset": "d-v0", "steps": 400})
+    assert started.status_code == 200 and started.json()["active"]
+    second = client.post("/api/runs", headers=AUTH, json={"run": "second", "dataset": "d-v0"})
+    assert second.status_code == 409
+    assert second.json()["error"] == "run 'first' is still going; wait for it or cancel it before starting another"
+    cancelled = client.post("/api/runs/first/cancel", headers=AUTH).json()
+    assert cancelled["state"] == "cancelled" and not cancelled["active"]
+    assert client.get("/api/runs", headers=AUTH).json()["runs"][0]["name"] == "first"
+
+
+def test_loopback_and_binding() -> None:
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.4") and not is_loopback("example.org")
+    sock = bind("127.0.0.1", 0)
+    try:
+        port = sock.getsockname()[1]
+        assert port > 0
+        with pytest.raises(DgacError, match=f"cannot listen on 127.0.0.1:{port}"):
+            bind("127.0.0.1", port)
+    finally:
+        sock.close()
+    with pytest.raises(DgacError, match="port must be"):
+        bind("127.0.0.1", 70000)
+
+
+def test_serve_warns_off_loopback_and_prints_the_url(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import uvicorn
+
+    monkeypatch.setattr(uvicorn.Server, "run", lambda self, sockets=None: None)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        server.serve(host="0.0.0.0", port=0, workspace=tmp_path / "w", pace=FAST_PACE)
+    assert any(issubclass(w.category, DgacWarning) and "other machines can reach it" in str(w.message) for w in caught)
+    printed = capsys.readouterr().out
+    assert printed.startswith("dgac studio: http://0.0.0.0:") and "/?token=" in printed
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        server.serve(host="127.0.0.1", port=0, workspace=tmp_path / "w", pace=FAST_PACE)
+    assert not [w for w in caught if issubclass(w.category, DgacWarning)]

@@ -1,0 +1,131 @@
+"""The live session: what the person and the teacher do is what is stepped, recorded and written."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dgac.errors import DgacError
+from dgac.experiments.evaluation import make_env
+from dgac.studio.session import LiveSession
+from dgac.studio.workspace import Conflict, Workspace
+from tests.studio.conftest import wait_for, wait_idle
+
+
+def _replay(task_id: str, seed: int, actions: np.ndarray) -> np.ndarray:
+    env = make_env(task_id)
+    try:
+        obs, _ = env.reset(seed=seed)
+        observations = [obs]
+        for action in actions:
+            obs, *_ = env.step(action)
+            observations.append(obs)
+        return np.stack(observations)
+    finally:
+        env.close()
+
+
+def test_the_teacher_button_records_the_ik_teacher(session: LiveSession, workspace: Workspace) -> None:
+    status = session.reset("static", 3)
+    assert (status["mode"], status["seed"], status["step"]) == ("idle", 3, 0)
+    assert session.teacher()["mode"] == "teacher"
+    final = wait_idle(session)
+    (info,) = workspace.episodes("static")
+    assert (info.source, info.seed, info.steps) == ("teacher", 3, 200)
+    # The scripted teacher reaches a static fruit (README: within 7 mm on seeds 0-29).
+    assert info.success and info.final_distance < 0.03
+    assert final["last_result"]["kept"] and final["last_result"]["episode"] == 1
+    # The next episode starts at a fresh fruit.
+    assert final["seed"] == 4
+    episode = workspace.load_episode("static", 1)
+    np.testing.assert_allclose(_replay("dgac/InMoovReach-v0", 3, episode.actions), episode.observations, atol=1e-5)
+
+
+def test_held_keys_move_the_hand_and_the_recorded_actions_are_the_stepped_ones(
+    session: LiveSession, workspace: Workspace
+) -> None:
+    session.reset("static", 0)
+    start = np.array(session.status()["target"])
+    session.record()
+    session.set_keys(["up", "far"])
+    wait_for(lambda: session.status()["step"] >= 20, "20 steps")
+    session.set_keys([])
+    moved = np.array(session.status()["target"]) - start
+    status = session.stop()
+    assert status["mode"] == "idle" and status["last_result"]["kept"]
+    (info,) = workspace.episodes("static")
+    assert info.source == "person" and info.seed == 0 and info.steps >= 20
+    episode = workspace.load_episode("static", 1)
+    assert episode.truncated and not episode.terminated
+    replayed = _replay("dgac/InMoovReach-v0", 0, episode.actions)
+    np.testing.assert_allclose(replayed, episode.observations, atol=1e-5)
+    assert np.abs(episode.actions).max() > 0.1
+    # 1 cm up and 1 cm farther (horizontally) per step while both keys were held.
+    held_steps = round(moved[2] / 0.01)
+    assert held_steps >= 10 and moved[2] == pytest.approx(0.01 * held_steps)
+    assert np.linalg.norm(moved[:2]) == pytest.approx(0.01 * held_steps)
+
+
+def test_discard_keeps_nothing_and_commands_out_of_turn_are_refused(session: LiveSession, workspace: Workspace) -> None:
+    with pytest.raises(Conflict, match="nothing is running"):
+        session.stop()
+    with pytest.raises(Conflict, match="nothing is running to discard"):
+        session.discard()
+    session.record()
+    with pytest.raises(Conflict, match="while recording"):
+        session.teacher()
+    with pytest.raises(Conflict, match="cannot reset while recording"):
+        session.reset("moving", 1)
+    status = session.discard()
+    assert status["mode"] == "idle" and status["message"] == "episode discarded"
+    assert workspace.episodes("static") == []
+
+
+def test_bad_input_is_refused(session: LiveSession) -> None:
+    with pytest.raises(DgacError, match="unknown task"):
+        session.reset("flying", 0)
+    with pytest.raises(DgacError, match="seed must be"):
+        session.reset("static", -1)
+    with pytest.raises(DgacError, match="'held' must be a list"):
+        session.set_keys(["jump"])
+    with pytest.raises(DgacError, match="pointer u"):
+        session.set_pointer(1000, 0)
+
+
+def test_a_click_sends_the_target_there(session: LiveSession) -> None:
+    session.reset("static", 0)
+    session.record()
+    session.set_pointer(200.0, 60.0)
+    wait_for(lambda: session.status()["step"] >= 2, "a step")
+    status = session.status()
+    session.discard()
+    # Kept inside the hand's box, the target lies on the clicked pixel's ray.
+    assert status["target_pixel"] == pytest.approx([200.0, 60.0], abs=0.5)
+
+
+def test_moving_the_hand_while_a_policy_plays_takes_over_and_records_a_correction(
+    session: LiveSession, workspace: Workspace
+) -> None:
+    session.reset("moving", 5)
+    assert session.play(lambda obs: np.zeros(53, dtype=np.float32), "zero")["mode"] == "playing"
+    wait_for(lambda: session.status()["step"] >= 10, "10 playing steps")
+    session.set_keys(["left"])
+    wait_for(lambda: session.status()["mode"] != "playing", "the take-over")
+    session.set_keys([])
+    final = wait_idle(session)
+    (info,) = workspace.episodes("moving")
+    assert info.source == "correction" and info.seed == 5
+    # The correction holds only the stretch after the take-over.
+    assert 0 < info.steps < 200 - 10 + 1
+    assert final["last_result"]["kept"] and final["seed"] == 6
+
+
+def test_a_failing_policy_ends_its_episode_with_a_message(session: LiveSession) -> None:
+    def broken(obs: np.ndarray) -> np.ndarray:
+        raise DgacError("the model takes 17 values")
+
+    session.play(broken, "broken")
+    final = wait_idle(session)
+    assert final["message"] == "the episode stopped: the model takes 17 values"
+    assert session.teacher()["mode"] == "teacher"  # the session goes on
+    session.discard()
