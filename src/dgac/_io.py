@@ -9,6 +9,7 @@ directory has one writer at a time: :func:`run_lock`.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import shlex
@@ -35,9 +36,43 @@ def _umask() -> int:
 _FILE_MODE = 0o666 & ~_umask()
 
 
+NO_SPACE_ERRNOS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT})
+"""``errno`` values of a write that found no room: a full disk, a file-size limit, a quota."""
+
+
+def no_space_error(exc: BaseException) -> OSError | None:
+    """The out-of-space ``OSError`` behind ``exc`` (itself, or what it was raised from or during), if any."""
+    seen: set[int] = set()
+    current: BaseException | None = exc
+    while current is not None and id(current) not in seen:
+        if isinstance(current, OSError) and current.errno in NO_SPACE_ERRNOS:
+            return current
+        seen.add(id(current))
+        current = current.__cause__ or current.__context__
+    return None
+
+
+@contextlib.contextmanager
+def _no_space_is_one_line(target: Path) -> Iterator[None]:
+    """Turn a write that ran out of room into a one-line :class:`DgacError` (the target is untouched)."""
+    try:
+        yield
+    except Exception as exc:
+        full = no_space_error(exc)
+        if full is None:
+            raise
+        raise DgacError(
+            f"disk full or file too large writing {target}: {full.strerror or full}; {target.name} was left as it "
+            "was: free some space (or raise the file-size limit) and run again"
+        ) from exc
+
+
 @contextlib.contextmanager
 def atomic_path(target: str | os.PathLike[str], suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path next to ``target``; rename it onto ``target`` on success.
+
+    A write that runs out of room (full disk, file-size limit, quota) leaves
+    ``target`` as it was and raises a one-line :class:`DgacError`.
 
     Args:
         target: The final path.
@@ -45,17 +80,18 @@ def atomic_path(target: str | os.PathLike[str], suffix: str = "") -> Iterator[Pa
             append ``.zip`` unless the name already ends with it).
     """
     target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix or ".tmp", dir=target.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        yield tmp
-        os.chmod(tmp, _FILE_MODE)
-        os.replace(tmp, target)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with _no_space_is_one_line(target):
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix or ".tmp", dir=target.parent)
+        os.close(fd)
+        tmp = Path(tmp_name)
+        try:
+            yield tmp
+            os.chmod(tmp, _FILE_MODE)
+            os.replace(tmp, target)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
 
 
 def write_text(target: str | os.PathLike[str], text: str) -> None:
@@ -87,23 +123,24 @@ def atomic_dir(target: str | os.PathLike[str]) -> Iterator[Path]:
     Used for Minari datasets, which are directories.
     """
     target = Path(target).absolute()
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
-    try:
-        yield tmp
-        os.chmod(tmp, 0o777 & ~_umask())
-        if target.exists():
-            old = target.with_name(f".{target.name}.old")
-            if old.exists():
+    with _no_space_is_one_line(target):
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+        try:
+            yield tmp
+            os.chmod(tmp, 0o777 & ~_umask())
+            if target.exists():
+                old = target.with_name(f".{target.name}.old")
+                if old.exists():
+                    shutil.rmtree(old)
+                os.replace(target, old)
+                os.replace(tmp, target)
                 shutil.rmtree(old)
-            os.replace(target, old)
-            os.replace(tmp, target)
-            shutil.rmtree(old)
-        else:
-            os.replace(tmp, target)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp)
+            else:
+                os.replace(tmp, target)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp)
 
 
 def _check_writable(directory: Path, target: Path, option: str, what: str) -> None:
