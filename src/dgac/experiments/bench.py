@@ -96,6 +96,8 @@ class BenchSettings:
     (not the paper's method; ``ActorPretrainSettings.learner``), tuned by ``--pretrain-bc-*``."""
     bc: BCSettings = field(default_factory=BCSettings)
     """Behaviour cloning of the bc runs."""
+    anchors: tuple[str, ...] | None = None
+    """Anchors of the dgac runs' fine-tuning (``TrainSettings.anchors``); None: none."""
 
     def __post_init__(self) -> None:
         for name in ("envs", "methods", "algos", "seeds"):
@@ -236,6 +238,7 @@ def _spec(
         preset=settings.preset,
         eval_every=settings.eval_every,
         eval_episodes=settings.eval_episodes,
+        anchors=settings.anchors if method == "dgac" else None,
     )
     clones = method == "dgac" and settings.pretrain.actor.learner == "bc"
     # K_pi does not apply to a behaviour-cloned actor, so such runs are named by their learner;
@@ -357,7 +360,7 @@ def run_one(spec: RunSpec, *, threads: int = 1) -> dict[str, Any]:
             return read_result(spec.result_path)  # type: ignore[return-value]
         try:
             init = _initial_model(spec, run_dir)
-            train(spec.train, run_dir, init=init)
+            train(spec.train, run_dir, init=init, demos=spec.demos if spec.train.anchors else None)
             result = {**collect(spec, run_dir), "threads": max(1, threads)}
         except BaseException:
             _io.write_text(run_dir / "error.log", traceback.format_exc())

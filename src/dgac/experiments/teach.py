@@ -268,7 +268,9 @@ def _teach(
         _io.write_json(out / PRETRAINED_RECORD, record)
         _io.save_zip(pretrained_path, model.save)
     replay = os.fspath(demos_source) if settings.seed_replay_buffer else None
-    result = train(ts, out, init=pretrained_path, progress_bar=progress_bar, replay_demos=replay)
+    # Anchors that clone the demonstrations take the ones the policy was taught from.
+    anchor_demos = os.fspath(demos_source) if ts.anchors else None
+    result = train(ts, out, init=pretrained_path, progress_bar=progress_bar, replay_demos=replay, demos=anchor_demos)
     seed = ts.seed + EVAL_SEED_OFFSET
     env = make_env(ts.env_id)
     scratch = evaluate(

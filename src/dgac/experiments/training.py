@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
@@ -46,6 +46,7 @@ from dgac.data import load_demonstrations
 from dgac.errors import DgacError
 from dgac.experiments import resume
 from dgac.experiments.evaluation import evaluate, make_env
+from dgac.finetuning.anchors import AnchorContext, build_anchors, parse_anchor
 from dgac.pretraining import default_preset, get_preset
 
 PROGRESS_FIELDS = ("timesteps", "eval_mean_return", "eval_std_return", "eval_episodes", "wall_time_s")
@@ -75,6 +76,8 @@ class TrainSettings:
     """Evaluate (deterministically, on a separate env) and checkpoint after the first update past each multiple."""
     eval_episodes: int = 5
     """Episodes per evaluation."""
+    anchors: tuple[str, ...] | None = None
+    """Anchors holding the taught policy while it fine-tunes (``demo-bc``, ``critic-first``, ``name:field=value``); None: none."""
 
     def __post_init__(self) -> None:
         for name in ("steps", "eval_every", "eval_episodes"):
@@ -85,6 +88,10 @@ class TrainSettings:
             # Resolved here, so run.json always names the preset the run used.
             object.__setattr__(self, "preset", default_preset(self.algo))
         get_preset(self.preset, self.algo)
+        if self.anchors is not None:
+            object.__setattr__(self, "anchors", tuple(self.anchors))
+            for spec in self.anchors:
+                parse_anchor(spec)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -212,12 +219,21 @@ def _log_evaluation(model: BaseAlgorithm, mean_return: float, success_rate: floa
     logger.dump(model.num_timesteps)
 
 
-def _state(settings: TrainSettings, init: str | None, replay_demos: str | None = None) -> dict[str, Any]:
-    state: dict[str, Any] = {"settings": asdict(settings), "init": init}
+def _state(
+    settings: TrainSettings, init: str | None, replay_demos: str | None = None, demos: str | None = None
+) -> dict[str, Any]:
+    state: dict[str, Any] = {"settings": _without_none(asdict(settings)), "init": init}
+    # Only when used, so the run.json of every other run stays as it was.
     if replay_demos is not None:
-        # Only when used, so the run.json of every other run stays as it was.
         state["replay_demos"] = replay_demos
+    if demos is not None:
+        state["demos"] = demos
     return state
+
+
+def _without_none(settings: dict[str, Any]) -> dict[str, Any]:
+    """Settings less those left unset (None) that newer versions added: older run.json files stay valid."""
+    return {k: v for k, v in settings.items() if v is not None}
 
 
 CHECKPOINT = "checkpoint.json"
@@ -356,6 +372,7 @@ def train(
     init: str | os.PathLike[str] | None = None,
     progress_bar: bool = False,
     replay_demos: str | os.PathLike[str] | None = None,
+    demos: str | os.PathLike[str] | None = None,
     trust_model_file: bool = False,
 ) -> TrainResult:
     """Train (or resume) a run in ``out_dir``.
@@ -369,6 +386,8 @@ def train(
         replay_demos: Demonstrations (dataset directory or Minari id) whose
             transitions are added to the replay buffer before learning (off-policy
             algorithms only); none if ``None``.
+        demos: The demonstrations the policy was taught from, for the anchors
+            that use them (``demo-bc``); none if ``None``.
         trust_model_file: Load ``init`` and the run's checkpoint with SB3's own
             loader, which runs code the files hold (``--trust-model-file``).
     """
@@ -376,6 +395,7 @@ def train(
     out = Path(out_dir)
     init_str = os.fspath(init) if init is not None else None
     replay_str = os.fspath(replay_demos) if replay_demos is not None else None
+    demos_str = os.fspath(demos) if demos is not None else None
     if replay_str is not None and get_adapter(settings.algo).family != "off_policy":
         raise DgacError(
             f"{settings.algo} has no replay buffer to seed with demonstrations; "
@@ -385,7 +405,7 @@ def train(
     try:
         with _io.run_lock(out):
             return _train_locked(
-                settings, out, init_str, replay_str, progress_bar=progress_bar, started=started,
+                settings, out, init_str, replay_str, demos_str, progress_bar=progress_bar, started=started,
                 trust_model_file=trust_model_file,
             )
     except BaseException:
@@ -397,19 +417,20 @@ def train(
 
 
 def _train_locked(
-    settings: TrainSettings, out: Path, init_str: str | None, replay_str: str | None, *, progress_bar: bool,
-    started: float, trust_model_file: bool = False,
+    settings: TrainSettings, out: Path, init_str: str | None, replay_str: str | None, demos_str: str | None, *,
+    progress_bar: bool, started: float, trust_model_file: bool = False,
 ) -> TrainResult:
     state_file = out / "run.json"
-    state = _state(settings, init_str, replay_str)
+    state = _state(settings, init_str, replay_str, demos_str)
     pointer = out / CHECKPOINT
     started_before = (out / "progress.csv").exists() or pointer.exists()
     if state_file.exists() and started_before:
         previous = json.loads(state_file.read_text())
         current = json.loads(json.dumps(state))
         if previous != current:
-            differ = {**previous["settings"], "init": previous["init"], "replay_demos": previous.get("replay_demos")}
-            now = {**current["settings"], "init": current["init"], "replay_demos": current.get("replay_demos")}
+            differ = {**previous["settings"], **{k: previous.get(k) for k in ("init", "replay_demos", "demos")}}
+            now = {**current["settings"], **{k: current.get(k) for k in ("init", "replay_demos", "demos")}}
+            now.update({k: None for k in differ if k not in now})
             changed = ", ".join(f"{k}={differ.get(k)!r} (now {now.get(k)!r})" for k in now if differ.get(k) != now[k])
             raise DgacError(
                 f"{out} holds a run with other settings: {changed}; "
@@ -443,15 +464,17 @@ def _train_locked(
             settings, env, init=init_str, tensorboard_log=str(out / "tb"), trust_model_file=trust_model_file
         )
         if replay_str is not None:
-            demos = load_demonstrations(replay_str, env=env)
-            get_adapter(settings.algo).seed_replay_buffer(model, demos)
+            get_adapter(settings.algo).seed_replay_buffer(model, load_demonstrations(replay_str, env=env))
         # Written once the model is built: a run refused on its settings leaves no run.json.
         _io.write_json(state_file, state)
+    context = AnchorContext(demos=load_demonstrations(demos_str, env=env) if demos_str is not None else None)
+    # Anchors first: their step after an update belongs to it, before it is evaluated and checkpointed.
+    anchors = build_anchors(settings.anchors or (), context, model)
     remaining = settings.steps - run.done
     if remaining > 0:
         model.learn(
             total_timesteps=remaining,
-            callback=EvaluationCallback(run),
+            callback=CallbackList([*anchors, EvaluationCallback(run)]),
             reset_num_timesteps=checkpoint is None,
             progress_bar=progress_bar,
             tb_log_name=settings.algo,

@@ -1,0 +1,22 @@
+"""Fine-tuning that keeps what pre-training taught: named anchors added to SB3's training.
+
+An anchor holds the policy near its start while the target algorithm trains, and
+lets go as training goes on (issue "keep and improve"). Each one is a registered
+component (:data:`ANCHORS`), chosen by name in ``TrainSettings.anchors`` and
+attached to SB3's own ``learn`` as a callback, so the algorithms' training loops
+stay SB3's.
+"""
+
+from __future__ import annotations
+
+from dgac.finetuning.anchors import (
+    ANCHORS,
+    Anchor,
+    AnchorContext,
+    DemoCloning,
+    FrozenActorWarmup,
+    build_anchors,
+    parse_anchor,
+)
+
+__all__ = ["ANCHORS", "Anchor", "AnchorContext", "DemoCloning", "FrozenActorWarmup", "build_anchors", "parse_anchor"]

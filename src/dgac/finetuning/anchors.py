@@ -1,0 +1,276 @@
+"""Anchors: callbacks that hold a pre-trained policy near what it was taught while RL fine-tunes it.
+
+Each anchor is an SB3 ``BaseCallback`` registered by name in :data:`ANCHORS`. Its
+work happens right after each of the algorithm's updates: SB3 calls
+``on_rollout_start`` after ``train()`` on the previous rollout, and
+``on_training_end`` after the last one, so an anchor's step is part of that
+update as far as the next rollout and any evaluation are concerned. Anchors keep
+no state of their own: what they do at an update depends on its index, which is
+derived from ``num_timesteps``, and on the global random generators, so a resumed
+run (see :mod:`dgac.experiments.resume`) anchors exactly as the uninterrupted one.
+
+Written ``name`` or ``name:field=value,...`` (e.g. ``demo-bc:weight=0.5``) in
+``TrainSettings.anchors``.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from dgac.data import Demonstrations
+from dgac.errors import DgacError
+from dgac.pretraining.bc import actor_parameters, deterministic_action, space_action_scale
+
+
+@dataclass(frozen=True, kw_only=True)
+class AnchorContext:
+    """What an anchor may draw on besides the model.
+
+    Attributes:
+        demos: The demonstrations the policy was taught from, or None if the run has none.
+        start_timesteps: The step count the policy was taught at (0: the run's start).
+    """
+
+    demos: Demonstrations | None
+    start_timesteps: int = 0
+
+
+class Anchor(BaseCallback):
+    """A named component of fine-tuning; subclasses implement :meth:`_after_update`.
+
+    Class attributes:
+        name: The registry key.
+        needs_demos: Whether the run must have demonstrations.
+        Parameters: The frozen dataclass of its settings (fields changed after a colon).
+    """
+
+    name: ClassVar[str] = ""
+    needs_demos: ClassVar[bool] = False
+
+    @dataclass(frozen=True, kw_only=True)
+    class Parameters:
+        """No settings."""
+
+    def __init__(self, parameters: Any, context: AnchorContext) -> None:
+        super().__init__()
+        self.parameters = parameters
+        self.context = context
+        self._anchored_at = -1
+
+    def _on_training_start(self) -> None:
+        self._anchored_at = self.num_timesteps  # no update has happened at the step learn() starts from
+        self._on_learn_start()
+
+    def _on_rollout_start(self) -> None:
+        self._after_update_if_new()
+
+    def _on_rollout_end(self) -> None:
+        self._before_update()
+
+    def _on_training_end(self) -> None:
+        self._after_update_if_new()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def update_index(self) -> int:
+        """k for the k-th update since the policy was taught: the one just made, or about to be made on the rollout just collected."""
+        model = self.model
+        assert isinstance(model, OnPolicyAlgorithm)
+        per_update = model.n_steps * model.n_envs
+        return max(0, (self.num_timesteps - self.context.start_timesteps) // per_update)
+
+    def _after_update_if_new(self) -> None:
+        if self.num_timesteps > self._anchored_at:
+            self._anchored_at = self.num_timesteps
+            self._after_update()
+
+    def _on_learn_start(self) -> None:
+        """Called once when ``learn`` starts (also on a resume)."""
+
+    def _before_update(self) -> None:
+        """Called once a rollout is collected, right before the algorithm's update on it."""
+
+    def _after_update(self) -> None:
+        """Called right after each update of the algorithm, with :meth:`update_index` counting it."""
+
+
+class DemoCloning(Anchor):
+    """Behaviour cloning on the demonstrations after each update, with a weight that decays per update.
+
+    DAPG (Rajeswaran et al. 2018) adds the demonstrations' log-likelihood to the
+    policy gradient with the weight ``lambda_0 lambda_1^k``. This anchor keeps that
+    schedule but takes the clone's own loss (squared error of the mean action,
+    each dimension scaled by half its range, as :mod:`dgac.pretraining.bc`) in
+    separate Adam steps after the algorithm's update, through the policy's own
+    optimiser: the log-std is left to RL (a likelihood term would shrink it, and
+    exploration with it), and the algorithm's loss and loop stay SB3's.
+    """
+
+    name = "demo-bc"
+    needs_demos = True
+
+    @dataclass(frozen=True, kw_only=True)
+    class Parameters:
+        """Settings of ``demo-bc``."""
+
+        weight: float = 1.0
+        """Weight of the cloning loss at the first update (DAPG's lambda_0)."""
+        decay: float = 0.95
+        """Factor the weight is multiplied by at each update (DAPG's lambda_1)."""
+        steps: int = 8
+        """Adam steps on the cloning loss after each update."""
+        batch_size: int = 256
+        """Demonstration frames per step."""
+
+        def __post_init__(self) -> None:
+            for name in ("weight", "steps", "batch_size"):
+                if not getattr(self, name) > 0:
+                    raise DgacError(f"demo-bc: {name} must be positive, got {getattr(self, name)}")
+            if not 0 < self.decay <= 1:
+                raise DgacError(f"demo-bc: decay must be in (0, 1], got {self.decay}")
+
+    def _on_learn_start(self) -> None:
+        demos = self.context.demos
+        assert demos is not None
+        policy = self.model.policy
+        if not isinstance(policy, ActorCriticPolicy):
+            raise DgacError("anchor 'demo-bc' needs an actor-critic policy")
+        self._observations = torch.as_tensor(demos.all_observations(), dtype=torch.float32)
+        self._actions = torch.as_tensor(demos.all_actions(), dtype=torch.float32)
+        self._scale = torch.as_tensor(space_action_scale(policy.action_space), dtype=torch.float32)
+        self._parameters = list(actor_parameters(policy))
+
+    def weight(self) -> float:
+        """The weight at the current update: ``weight * decay^(k - 1)`` for the k-th update."""
+        p = self.parameters
+        return p.weight * p.decay ** max(0, self.update_index() - 1)
+
+    def _after_update(self) -> None:
+        weight = self.weight()
+        policy = self.model.policy
+        optimizer = policy.optimizer
+        policy.set_training_mode(True)
+        loss = torch.zeros(())
+        for _ in range(self.parameters.steps):
+            index = torch.as_tensor(np.random.randint(0, len(self._observations), size=self.parameters.batch_size))
+            obs = policy.obs_to_tensor(self._observations[index].numpy())[0]
+            error = (deterministic_action(policy, obs) - self._actions[index]) * self._scale
+            loss = weight * error.pow(2).mean()
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            # Only the actor's parameters have gradients; the optimiser leaves the rest.
+            torch.nn.utils.clip_grad_norm_(self._parameters, self.model.max_grad_norm)
+            optimizer.step()
+        policy.set_training_mode(False)
+        self.logger.record("anchor/demo_bc_weight", weight)
+        self.logger.record("anchor/demo_bc_loss", float(loss.item()) / weight)
+
+
+class FrozenActorWarmup(Anchor):
+    """The critic first: the first updates change the value net only, the actor stays as taught.
+
+    The pre-trained v' was fitted to the demonstrations' returns, not to the
+    stochastic policy's returns in the target env. Its first policy gradients then
+    follow advantages of the wrong baseline, which is where a taught gait is lost
+    in one or two updates. This anchor lets the algorithm's update run as usual and
+    puts the actor's parameters (mean-action path and log-std) and their optimiser
+    state back afterwards, for the first ``updates`` updates.
+    """
+
+    name = "critic-first"
+
+    @dataclass(frozen=True, kw_only=True)
+    class Parameters:
+        """Settings of ``critic-first``."""
+
+        updates: int = 2
+        """Updates during which only the value net moves."""
+
+        def __post_init__(self) -> None:
+            if self.updates <= 0:
+                raise DgacError(f"critic-first: updates must be positive, got {self.updates}")
+
+    def _frozen_parameters(self) -> list[torch.nn.Parameter]:
+        policy = self.model.policy
+        params = list(actor_parameters(policy))
+        log_std = getattr(policy, "log_std", None)
+        if isinstance(log_std, torch.nn.Parameter):
+            params.append(log_std)
+        return params
+
+    def _before_update(self) -> None:
+        if self.update_index() > self.parameters.updates:
+            self._saved: list[tuple[torch.Tensor, dict[str, Any] | None]] | None = None
+            return
+        optimizer = self.model.policy.optimizer
+        self._saved = [
+            (p.detach().clone(), copy.deepcopy(optimizer.state[p]) if p in optimizer.state else None)
+            for p in self._frozen_parameters()
+        ]
+
+    def _after_update(self) -> None:
+        saved = getattr(self, "_saved", None)
+        if not saved:
+            return
+        optimizer = self.model.policy.optimizer
+        with torch.no_grad():
+            for param, (value, state) in zip(self._frozen_parameters(), saved, strict=True):
+                param.copy_(value)
+                if state is None:
+                    optimizer.state.pop(param, None)
+                else:
+                    optimizer.state[param] = state
+        self._saved = None
+        self.logger.record("anchor/actor_frozen", 1.0)
+
+
+ANCHORS: dict[str, type[Anchor]] = {cls.name: cls for cls in (DemoCloning, FrozenActorWarmup)}
+"""The registered anchors by name."""
+
+
+def parse_anchor(spec: str) -> tuple[type[Anchor], Any]:
+    """``name`` or ``name:field=value,...`` as its class and parameters (one-line error otherwise)."""
+    name, _, changes = spec.partition(":")
+    cls = ANCHORS.get(name.strip())
+    if cls is None:
+        raise DgacError(f"unknown anchor {name!r}; choose from {', '.join(sorted(ANCHORS))}")
+    fields = {f.name: f for f in dataclasses.fields(cls.Parameters)}
+    values: dict[str, Any] = {}
+    for item in filter(None, (part.strip() for part in changes.split(","))):
+        key, eq, text = (part.strip() for part in item.partition("="))
+        if not eq or key not in fields:
+            raise DgacError(f"anchor {spec!r}: write field=value with a field of {', '.join(fields)}, got {item!r}")
+        kind = fields[key].type
+        try:
+            value = int(text) if kind in (int, "int") else float(text)
+        except ValueError:
+            raise DgacError(f"anchor {spec!r}: {key} must be a number, got {text!r}") from None
+        if isinstance(value, float) and not math.isfinite(value):
+            raise DgacError(f"anchor {spec!r}: {key} must be finite, got {text!r}")
+        values[key] = value
+    return cls, cls.Parameters(**values)
+
+
+def build_anchors(specs: tuple[str, ...], context: AnchorContext, model: BaseAlgorithm) -> list[Anchor]:
+    """The anchors ``specs`` name, for ``model``; one-line errors for what cannot apply."""
+    anchors = []
+    for spec in specs:
+        cls, parameters = parse_anchor(spec)
+        if cls.needs_demos and context.demos is None:
+            raise DgacError(f"anchor {cls.name!r} needs the demonstrations: give --demos (teach passes its own)")
+        if not isinstance(model, OnPolicyAlgorithm):
+            raise DgacError(f"anchor {cls.name!r} applies to on-policy algorithms (ppo, a2c, trpo)")
+        anchors.append(cls(parameters, context))
+    return anchors
