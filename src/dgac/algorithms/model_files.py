@@ -75,6 +75,8 @@ _TRAINING_OBJECTS = ("train_freq", "action_noise", "target_entropy", "replay_buf
 # SB3 recomputes these on load or on the next learn(): the last observation and
 # episode starts (a resumed env is reset or replayed), the episode-info buffers
 # (logging only), ARS's weight vector (_setup_model takes it from the policy).
+# Dropped even where JSON holds them (ARS keeps a plain list of episode infos),
+# since SB3 recreates the two buffers only together.
 _RUN_STATE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer", "ep_success_buffer", "weights")
 # A plain field never applied: SB3's load builds an env from a string (gym.make,
 # which imports any "module:Env" it names) when it is given none.
@@ -296,7 +298,7 @@ def _sanitise(
         wrapper = file.pickled(key)
         if wrapper is None:
             settable = key.isidentifier() and not key.startswith("__") and (key in probe or not hasattr(cls, key))
-            if settable and key not in _IGNORED_PLAIN:
+            if settable and key not in _IGNORED_PLAIN and key not in _RUN_STATE:
                 plain[key] = value
             continue
         rebuilt = _rebuild(file, key, wrapper, policy_class=policy_class, env=env, reference=reference)

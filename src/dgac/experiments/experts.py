@@ -28,13 +28,15 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from dgac import _io
+from dgac.algorithms.model_files import load_model
 from dgac.errors import DgacError
+from dgac.experiments import resume
 from dgac.experiments.evaluation import evaluate, make_env
 
 BEST = "best.zip"
 BEST_STATE = "best.json"
 CHECKPOINT = "checkpoint.zip"
-REPLAY_BUFFER = "replay_buffer.pkl"
+REPLAY_BUFFER = "replay_buffer.npz"
 EXPERT = "expert.zip"
 STATE = "expert_state.json"
 
@@ -189,8 +191,7 @@ def save_checkpoint(model: BaseAlgorithm, out_dir: Path, settings: ExpertSetting
     """Write model, replay buffer (off-policy) and a progress file, each atomically."""
     _io.save_zip(out_dir / CHECKPOINT, model.save)
     if isinstance(model, OffPolicyAlgorithm):
-        with _io.atomic_path(out_dir / REPLAY_BUFFER) as tmp:
-            model.save_replay_buffer(tmp)
+        resume.save_replay_buffer(model, out_dir / REPLAY_BUFFER)
     _io.write_json(out_dir / STATE, {"num_timesteps": int(model.num_timesteps), "settings": asdict(settings)})
 
 
@@ -217,6 +218,20 @@ def _train_expert(settings: ExpertSettings, out_dir: Path, *, progress_bar: bool
     algo_cls = _algorithm_classes()[settings.algo]
     env = Monitor(gym.make(settings.env_id))
     done = 0
+    extra: dict[str, Any] = {}
+    if settings.action_noise > 0:
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        dim = int(np.prod(env.action_space.shape))
+        extra["action_noise"] = NormalActionNoise(np.zeros(dim), settings.action_noise * np.ones(dim))
+    model = algo_cls(
+        settings.policy,
+        env,
+        seed=settings.seed,
+        tensorboard_log=str(out_dir / "tb"),
+        **extra,
+        **settings.hyperparams,
+    )
     if (out_dir / CHECKPOINT).exists():
         state = json.loads((out_dir / STATE).read_text())
         if state["settings"]["env_id"] != settings.env_id or state["settings"]["algo"] != settings.algo:
@@ -224,25 +239,14 @@ def _train_expert(settings: ExpertSettings, out_dir: Path, *, progress_bar: bool
                 f"{out_dir} holds a checkpoint of {state['settings']['algo']} on {state['settings']['env_id']}; "
                 "use another --out directory"
             )
-        model = algo_cls.load(out_dir / CHECKPOINT, env=env, tensorboard_log=str(out_dir / "tb"))
+        # Without running code from the zip: the model the settings build supplies
+        # what it keeps as pickled objects (schedules, train_freq, action noise).
+        model = load_model(out_dir / CHECKPOINT, env=env, algorithm_class=algo_cls, reference=model)
+        model.set_env(env)
+        model.tensorboard_log = str(out_dir / "tb")
         if isinstance(model, OffPolicyAlgorithm) and (out_dir / REPLAY_BUFFER).exists():
-            model.load_replay_buffer(out_dir / REPLAY_BUFFER)
+            resume.load_replay_buffer(model, out_dir / REPLAY_BUFFER)
         done = int(model.num_timesteps)
-    else:
-        extra: dict[str, Any] = {}
-        if settings.action_noise > 0:
-            from stable_baselines3.common.noise import NormalActionNoise
-
-            dim = int(np.prod(env.action_space.shape))
-            extra["action_noise"] = NormalActionNoise(np.zeros(dim), settings.action_noise * np.ones(dim))
-        model = algo_cls(
-            settings.policy,
-            env,
-            seed=settings.seed,
-            tensorboard_log=str(out_dir / "tb"),
-            **extra,
-            **settings.hyperparams,
-        )
     remaining = settings.steps - done
     best = _BestModelCallback(out_dir, settings, done=done) if settings.eval_every else None
     try:
