@@ -206,6 +206,7 @@ def teach(
     *,
     progress_bar: bool = False,
     allow_env_mismatch: bool = False,
+    trust_model_file: bool = False,
 ) -> TeachResult:
     """Pre-train from ``demos_source``, then train in the target env; resumable.
 
@@ -217,7 +218,8 @@ def teach(
     With ``settings.seed_replay_buffer`` the training phase starts with the
     demonstrations in its replay buffer. Demonstrations recorded in another
     environment are refused unless ``allow_env_mismatch``. One process at a time: a second one on
-    ``out_dir`` gets a one-line error naming the first.
+    ``out_dir`` gets a one-line error naming the first. The model zips in ``out_dir``
+    load without running code from them, unless ``trust_model_file``.
 
     Raises:
         DgacError: ``out_dir`` is a file or not writable, another process holds it,
@@ -228,7 +230,10 @@ def teach(
     # Held across train(), which takes the same (re-entrant) lock.
     with _io.run_lock(out):
         try:
-            return _teach(demos_source, settings, out, progress_bar=progress_bar, allow_env_mismatch=allow_env_mismatch)
+            return _teach(
+                demos_source, settings, out, progress_bar=progress_bar, allow_env_mismatch=allow_env_mismatch,
+                trust_model_file=trust_model_file,
+            )
         except BaseException:
             # A teach that fails before it has a pre-trained model (bad demonstrations,
             # an interrupted pre-training) leaves no directory behind. Removed under
@@ -245,6 +250,7 @@ def _teach(
     *,
     progress_bar: bool,
     allow_env_mismatch: bool,
+    trust_model_file: bool = False,
 ) -> TeachResult:
     ts = settings.train
     pretrained_path = out / PRETRAINED
@@ -270,7 +276,10 @@ def _teach(
     replay = os.fspath(demos_source) if settings.seed_replay_buffer else None
     # Anchors that clone the demonstrations take the ones the policy was taught from.
     anchor_demos = os.fspath(demos_source) if ts.anchors else None
-    result = train(ts, out, init=pretrained_path, progress_bar=progress_bar, replay_demos=replay, demos=anchor_demos)
+    result = train(
+        ts, out, init=pretrained_path, progress_bar=progress_bar, replay_demos=replay, demos=anchor_demos,
+        trust_model_file=trust_model_file,
+    )
     seed = ts.seed + EVAL_SEED_OFFSET
     env = make_env(ts.env_id)
     scratch = evaluate(
@@ -279,7 +288,8 @@ def _teach(
         episodes=ts.eval_episodes,
         seed=seed,
     )
-    pretrained = evaluate(load_sb3_model(pretrained_path), env, episodes=ts.eval_episodes, seed=seed)
+    pretrained_model = load_sb3_model(pretrained_path, env=env, trust=trust_model_file)
+    pretrained = evaluate(pretrained_model, env, episodes=ts.eval_episodes, seed=seed)
     final = result.progress[-1]
     _io.write_json(
         out / "teach_summary.json",
