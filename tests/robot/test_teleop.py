@@ -7,6 +7,7 @@ import os
 import pty
 import termios
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -23,10 +24,18 @@ from dgac.robot.teleop import (
     TeleopStatus,
     TerminalKeys,
     move_target,
-    record_teleop,
 )
 
 SETTINGS = TeleopSettings(step=0.02, key_timeout=0.0)
+
+
+
+def _record(env: gym.Env, teleop: Teleoperator, **kwargs: Any) -> Any:
+    """Record teleoperated episodes as ``dgac record --teacher keyboard`` does."""
+    from dgac.data.recording import record_episodes
+
+    return record_episodes(teleop, teleop.wrap(env), metadata=teleop.metadata, stop=lambda: teleop.stop_requested,
+                           **kwargs)
 
 
 def test_move_target_is_one_step_along_the_key_axis() -> None:
@@ -83,7 +92,7 @@ def test_scripted_keys_steer_the_fingertip_onto_the_fruit() -> None:
             lengths.append(len(episode))
         statuses: list[TeleopStatus] = []
         with Teleoperator(env, keys=ScriptedKeys(script), settings=SETTINGS, display=statuses.append) as teleop:
-            demos = record_teleop(env, teleop, episodes=2, seed=0, env_id="dgac/InMoovReach-v0")
+            demos = _record(env, teleop, episodes=2, seed=0, env_id="dgac/InMoovReach-v0")
     finally:
         env.close()
     assert demos.num_episodes == 2 and [len(e.actions) for e in demos.episodes] == lengths
@@ -100,7 +109,7 @@ def test_no_key_holds_the_robot_still_and_Q_stops_recording() -> None:
     env = gym.wrappers.TimeLimit(InMoovReachEnv(), max_episode_steps=200)
     try:
         with Teleoperator(env, keys=ScriptedKeys([None, " ", "\r", "Q"]), settings=SETTINGS, display=None) as teleop:
-            demos = record_teleop(env, teleop, episodes=5, seed=3)
+            demos = _record(env, teleop, episodes=5, seed=3)
     finally:
         env.close()
     # The target starts at the fingertip, so the IK pose is the current one: exactly zero actions.
@@ -114,7 +123,7 @@ def test_view_image_is_written_every_n_steps(tmp_path: Path) -> None:
     try:
         settings = TeleopSettings(key_timeout=0.0, view_path=str(view), view_every=2)
         with Teleoperator(env, keys=ScriptedKeys("w"), settings=settings, display=None) as teleop:
-            record_teleop(env, teleop, episodes=1, seed=0)
+            _record(env, teleop, episodes=1, seed=0)
     finally:
         env.close()
     with Image.open(view) as image:

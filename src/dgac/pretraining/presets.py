@@ -219,7 +219,7 @@ class PPOHyperparams(OnPolicyHyperparams):
         """SB3's ``PPO``, or its subclass with the value passes where ``value_epochs`` is set."""
         return PPOWithValueFit if self.value_epochs else PPO
 
-    def ppo_kwargs(self) -> dict[str, Any]:
+    def model_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for ``stable_baselines3.PPO`` (without env and policy)."""
         return {
             "learning_rate": self.learning_rate,
@@ -236,16 +236,6 @@ class PPOHyperparams(OnPolicyHyperparams):
             # Only PPOWithValueFit takes it; stock PPO is built without.
             **({"value_epochs": self.value_epochs} if self.value_epochs else {}),
         }
-
-    model_kwargs = ppo_kwargs
-
-    def build_ppo(
-        self, env: Any, policy_kwargs: dict[str, Any], *, seed: int, tensorboard_log: str | None = None
-    ) -> PPO:
-        """:meth:`build_model` under its earlier name."""
-        model = self.build_model(env, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
-        assert isinstance(model, PPO)
-        return model
 
     def with_rollout(self, n_steps: int, *, n_envs: int = 1) -> PPOHyperparams:
         """A copy with ``n_steps`` per env per rollout (full-batch presets keep full batches)."""
@@ -600,8 +590,6 @@ ALGORITHM_PRESETS: dict[str, dict[str, Hyperparams]] = {
 }
 """Presets by algorithm, then by name; the first of each is the algorithm's default."""
 
-PRESETS: dict[str, PPOHyperparams] = ALGORITHM_PRESETS["ppo"]  # type: ignore[assignment]
-"""PPO's presets by name (kept for callers from before the other algorithms)."""
 
 
 def default_preset(algo: str) -> str:

@@ -6,8 +6,8 @@ an axis (or holds it), and returns the action that steers the right arm toward
 the target — the same IK-following core as the scripted
 :class:`~dgac.robot.teacher.IKReachTeacher`, which follows the fruit instead. The
 actions are the environment's own 53-dim joint-target changes, so a recording
-(:func:`record_teleop`, through :func:`dgac.data.recording.record_episodes`) is a
-dataset like any other.
+(``dgac record --teacher keyboard``, through
+:func:`dgac.data.recording.record_episodes`) is a dataset like any other.
 
 Keys (``KEY_HELP``): ``w``/``s`` move the target forward/back (+x/-x), ``a``/``d``
 left/right (+y/-y), ``r``/``f`` up/down (+z/-z); space or enter holds (so does no
@@ -384,42 +384,3 @@ class TeleopEpisodes(gym.Wrapper):
             from dgac.robot.viewer import save_frames
 
             save_frames([self.env.render()], view)
-
-
-def record_teleop(
-    env: gym.Env,
-    teleop: Teleoperator,
-    *,
-    episodes: int,
-    seed: int,
-    env_id: str | None = None,
-    metadata: dict[str, Any] | None = None,
-    progress: Callable[[int], None] | None = None,
-) -> Any:
-    """Record ``episodes`` teleoperated episodes (fewer if the person presses ``Q``).
-
-    Args:
-        env: The reaching environment, with its time limit.
-        teleop: The teleoperator of that environment (close it afterwards, e.g. with ``with``).
-        episodes: Episodes to record at most.
-        seed: Episode ``i`` resets with seed ``seed + i``.
-        env_id: Stored with the demonstrations.
-        metadata: Extra facts to store; ``teacher: keyboard`` and the step size are added.
-        progress: Called with the number of episodes done after each one.
-
-    Returns:
-        The :class:`~dgac.data.Demonstrations`.
-    """
-    from dgac.data.recording import record_episodes
-
-    info = {**teleop.metadata, **(metadata or {})}
-    return record_episodes(
-        teleop,
-        teleop.wrap(env),
-        episodes=episodes,
-        seed=seed,
-        env_id=env_id,
-        metadata=info,
-        progress=progress,
-        stop=lambda: teleop.stop_requested,
-    )
