@@ -152,6 +152,19 @@ def test_a_trained_model_keeps_its_counters_hyperparameters_and_optimizer_states
         assert torch.equal(loaded.log_ent_coef, plain.log_ent_coef)
 
 
+@pytest.mark.parametrize("algo", ["sac", "td3", "tqc", "ppo", "ars"])
+def test_every_expert_algorithm_loads_with_its_weights_and_predictions(algo: str, tmp_path: Path) -> None:
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from dgac.experiments.experts import _algorithm_classes
+
+    cls = _algorithm_classes()[algo]
+    noise = {"action_noise": NormalActionNoise(np.zeros(1), 0.1 * np.ones(1))} if algo == "td3" else {}
+    cls("LinearPolicy" if algo == "ars" else "MlpPolicy", gym.make(ENV), seed=0, **noise).save(tmp_path / "m.zip")
+    assert algorithm_of(tmp_path / "m.zip") is cls
+    assert_same_model(load_model(tmp_path / "m.zip", env=gym.make(ENV)), cls.load(tmp_path / "m.zip", device="cpu"))
+
+
 def test_the_algorithm_is_read_from_the_policy_reference_without_unpickling(tmp_path: Path) -> None:
     for algo, preset in PRESETS:
         _build(algo, preset).save(tmp_path / f"{algo}.zip")
