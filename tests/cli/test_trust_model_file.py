@@ -64,3 +64,22 @@ def test_trust_model_file_loads_it_with_sb3s_loader(command: str, model: Path, t
     argv = _commands(plant_payload(model, tmp_path / "benign.zip", marker), tmp_path)[command]
     assert main([*argv, "--trust-model-file"]) == 0
     assert marker.exists()
+
+
+@pytest.mark.parametrize("command", ["evaluate", "train --init", "record --expert"])
+@pytest.mark.parametrize("damage", ["truncated", "not-a-model"])
+def test_a_broken_or_foreign_zip_gets_one_line(
+    command: str, damage: str, model: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import zipfile
+
+    bad = tmp_path / "bad.zip"
+    if damage == "truncated":
+        bad.write_bytes(model.read_bytes()[: model.stat().st_size // 3])
+    else:
+        with zipfile.ZipFile(bad, "w") as archive:
+            archive.writestr("readme.txt", "not a model")
+    assert main(_commands(bad, tmp_path)[command]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"dgac: error: {bad} ")
+    assert "Traceback" not in err and "NoneType" not in err
