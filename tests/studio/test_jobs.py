@@ -145,6 +145,8 @@ def test_requests_are_validated(workspace: Workspace, dataset: str) -> None:
         TeachRequest.from_json({"run": "../up", "dataset": dataset})
     with pytest.raises(DgacError, match=r"unknown teach settings \['path'\]"):
         TeachRequest.from_json({"run": "r", "dataset": dataset, "path": "/etc"})
+    with pytest.raises(DgacError, match="preset must be a preset name"):
+        TeachRequest.from_json({"run": "r", "dataset": dataset, "preset": "paper; rm -rf /"})
     with pytest.raises(DgacError, match="steps must be an integer from 1"):
         TeachRequest.from_json({"run": "r", "dataset": dataset, "steps": 0})
     with pytest.raises(NotFound, match="no dataset 'other-v0'"):
@@ -156,13 +158,16 @@ def test_requests_are_validated(workspace: Workspace, dataset: str) -> None:
 
 
 def test_the_commands_are_dgac_teach_train_and_compare(tmp_path: Path) -> None:
-    request = TeachRequest(run="r", dataset="d-v0", steps=4000, actor_epochs=3, critic_epochs=2, seeds=7)
+    request = TeachRequest(
+        run="r", dataset="d-v0", steps=4000, actor_epochs=3, critic_epochs=2, seeds=7, preset="paper:n_steps=512"
+    )
     commands = step_commands(request, env_id="dgac/InMoovReach-v0", demos=Path("datasets/d-v0/dataset"), run_dir=Path("runs/r"))
     assert commands["teach"][1:] == [
         "-m", "dgac.cli.main", "--threads", "1", "teach", "--demos", "datasets/d-v0/dataset", "--out", "runs/r/dgac",
         "--env", "dgac/InMoovReach-v0", "--steps", "4000", "--seed", "0", "--eval-every", "400", "--eval-episodes", "5",
-        "--actor-epochs", "3", "--critic-epochs", "2",
+        "--preset", "paper:n_steps=512", "--actor-epochs", "3", "--critic-epochs", "2",
     ]
+    assert commands["scratch"][-2:] == ["--preset", "paper:n_steps=512"]
     assert commands["scratch"][5:8] == ["train", "--out", "runs/r/scratch"]
     assert commands["compare"][1:] == [
         "-m", "dgac.studio.compare", "--env", "dgac/InMoovReach-v0", "--episodes", "7", "--out", "runs/r/comparison.json",

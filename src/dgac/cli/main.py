@@ -536,7 +536,12 @@ def _studio(args: argparse.Namespace) -> int:
     except ImportError as exc:
         raise DgacError(f"the studio needs FastAPI and uvicorn ({exc}); pip install fastapi uvicorn websockets") from None
 
-    serve(host=args.host, port=args.port, workspace=args.workspace)
+    try:
+        serve(host=args.host, port=args.port, workspace=args.workspace)
+    except KeyboardInterrupt:
+        # Ctrl-C is how the studio is stopped; every episode and run is already on disk.
+        pass
+    print("dgac studio: stopped", file=sys.stderr)
     return 0
 
 

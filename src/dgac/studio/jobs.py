@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -46,6 +47,7 @@ POLICIES = {
 }
 """What the Watch panel can play: label -> file in the run."""
 _STOP_SECONDS = 20.0
+_PRESET = re.compile(r"^[A-Za-z0-9_]+(:[A-Za-z0-9_.=,+-]+)?$")
 
 
 def _positive(name: str, value: Any, *, limit: int) -> None:
@@ -73,8 +75,10 @@ class TeachRequest:
     """Steps per actor epoch (``--actor-steps-per-epoch``); None: dgac's default."""
     critic_epochs: int | None = None
     """Critic pre-training epochs (``--critic-epochs``); None: dgac's default."""
+    preset: str | None = None
+    """PPO hyperparameter preset with overrides (``--preset``, e.g. ``paper:n_steps=512``); None: dgac's default."""
     compare: bool = True
-    """Also train PPO from scratch with the same budget, and compare the two."""
+    """Also train PPO from scratch with the same budget (and preset), and compare the two."""
     seeds: int = 10
     """Reset seeds of the comparison's success rates."""
     seed: int = 0
@@ -91,6 +95,10 @@ class TeachRequest:
             value = getattr(self, name)
             if value is not None:
                 _positive(name, value, limit=10_000_000)
+        if self.preset is not None and not (isinstance(self.preset, str) and _PRESET.match(self.preset)):
+            raise DgacError(
+                f"preset must be a preset name with optional overrides such as 'paper:n_steps=512', got {self.preset!r}"
+            )
         if not isinstance(self.compare, bool):
             raise DgacError(f"compare must be true or false, got {self.compare!r}")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or not 0 <= self.seed < 2**31:
@@ -119,6 +127,7 @@ def step_commands(request: TeachRequest, *, env_id: str, demos: Path, run_dir: P
     budget = [
         "--env", env_id, "--steps", str(request.steps), "--seed", str(request.seed),
         "--eval-every", str(request.every), "--eval-episodes", str(request.eval_episodes),
+        *(["--preset", request.preset] if request.preset is not None else []),
     ]
     pretrain = []
     for flag, value in (
