@@ -265,7 +265,6 @@ def _add_teach(sub: argparse._SubParsersAction) -> None:
         help="add the demonstrations' transitions to the replay buffer before training (sac, td3; default: %(default)s)",
     )
     _add_env_mismatch_option(p)
-    _add_trust_option(p, "the run's pretrained.zip and checkpoint")
     p.set_defaults(run=_teach, train_spec=train_spec, pretrain_spec=pretrain_spec, resumable=True)
 
 
@@ -279,14 +278,7 @@ def _teach(args: argparse.Namespace) -> int:
         pretrain=args.pretrain_spec.build(args),
         seed_replay_buffer=args.seed_replay_buffer,
     )
-    result = teach(
-        args.demos,
-        settings,
-        args.out,
-        progress_bar=True,
-        allow_env_mismatch=args.allow_env_mismatch,
-        trust_model_file=args.trust_model_file,
-    )
+    result = teach(args.demos, settings, args.out, progress_bar=True, allow_env_mismatch=args.allow_env_mismatch)
     ts = settings.train
     _print_progress(result.train.progress, f"dgac ({ts.algo}) on {ts.env_id} (seed {ts.seed})")
     table = Table(title=f"return before any {ts.env_id} step ({ts.eval_episodes} evaluation episodes)")
@@ -325,6 +317,35 @@ def _evaluate(args: argparse.Namespace) -> int:
         )
     result = evaluate(model, env, episodes=args.episodes, seed=args.seed)
     _console().print(f"{args.env}: return {_fmt(result.mean, result.std)} over {args.episodes} episodes")
+    return 0
+
+
+# ----------------------------------------------------------------------- play
+def _add_play(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("play", help="watch a model act, in a window or as a video (.gif, .mp4), on any rendering env")
+    p.add_argument("model", help="SB3 / sb3-contrib model zip")
+    _add_episode_options(p, episodes=1, verb="play")
+    p.add_argument("--out", default=None, help="video to write, .gif or .mp4 (default: show a window)")
+    p.add_argument("--max-steps", type=int, default=None, help="steps at most per episode (default: until it ends)")
+    _add_trust_option(p, "the model zip")
+    p.set_defaults(run=_play)
+
+
+def _play(args: argparse.Namespace) -> int:
+    from dgac.experiments.play import play
+
+    result = play(
+        args.model,
+        args.env,
+        episodes=args.episodes,
+        seed=args.seed,
+        out=args.out,
+        max_steps=args.max_steps,
+        trust_model_file=args.trust_model_file,
+    )
+    returns = ", ".join(f"{r:.1f}" for r in result.returns)
+    where = f"; wrote {result.out} ({result.frames} frames at {result.fps:g} fps)" if result.out else ""
+    _console().print(f"{args.env}: return {returns} over {len(result.returns)} episode(s){where}")
     return 0
 
 
@@ -536,12 +557,7 @@ def _studio(args: argparse.Namespace) -> int:
     except ImportError as exc:
         raise DgacError(f"the studio needs FastAPI and uvicorn ({exc}); pip install fastapi uvicorn websockets") from None
 
-    try:
-        serve(host=args.host, port=args.port, workspace=args.workspace)
-    except KeyboardInterrupt:
-        # Ctrl-C is how the studio is stopped; every episode and run is already on disk.
-        pass
-    print("dgac studio: stopped", file=sys.stderr)
+    serve(host=args.host, port=args.port, workspace=args.workspace)
     return 0
 
 
@@ -557,7 +573,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--threads", type=int, default=1, help="PyTorch CPU threads (default: %(default)s; small nets run best on 1)"
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    commands = (_add_record, _add_pretrain, _add_train, _add_teach, _add_evaluate, _add_expert, _add_package)
+    commands = (_add_record, _add_pretrain, _add_train, _add_teach, _add_evaluate, _add_play, _add_expert, _add_package)
     for add in (*commands, _add_bench, _add_report, _add_robot, _add_studio):
         add(sub)
     return parser
