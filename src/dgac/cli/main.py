@@ -265,6 +265,7 @@ def _add_teach(sub: argparse._SubParsersAction) -> None:
         help="add the demonstrations' transitions to the replay buffer before training (sac, td3; default: %(default)s)",
     )
     _add_env_mismatch_option(p)
+    _add_trust_option(p, "the run's pretrained.zip and checkpoint")
     p.set_defaults(run=_teach, train_spec=train_spec, pretrain_spec=pretrain_spec, resumable=True)
 
 
@@ -278,7 +279,14 @@ def _teach(args: argparse.Namespace) -> int:
         pretrain=args.pretrain_spec.build(args),
         seed_replay_buffer=args.seed_replay_buffer,
     )
-    result = teach(args.demos, settings, args.out, progress_bar=True, allow_env_mismatch=args.allow_env_mismatch)
+    result = teach(
+        args.demos,
+        settings,
+        args.out,
+        progress_bar=True,
+        allow_env_mismatch=args.allow_env_mismatch,
+        trust_model_file=args.trust_model_file,
+    )
     ts = settings.train
     _print_progress(result.train.progress, f"dgac ({ts.algo}) on {ts.env_id} (seed {ts.seed})")
     table = Table(title=f"return before any {ts.env_id} step ({ts.eval_episodes} evaluation episodes)")
@@ -557,7 +565,12 @@ def _studio(args: argparse.Namespace) -> int:
     except ImportError as exc:
         raise DgacError(f"the studio needs FastAPI and uvicorn ({exc}); pip install fastapi uvicorn websockets") from None
 
-    serve(host=args.host, port=args.port, workspace=args.workspace)
+    try:
+        serve(host=args.host, port=args.port, workspace=args.workspace)
+    except KeyboardInterrupt:
+        # Ctrl-C is how the studio is stopped; every episode and run is already on disk.
+        pass
+    print("dgac studio: stopped", file=sys.stderr)
     return 0
 
 
