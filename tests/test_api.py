@@ -13,7 +13,6 @@ from pathlib import Path
 import pytest
 
 import dgac
-from dgac.api import dataset_on_disk
 from dgac.errors import DgacError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,16 +76,6 @@ def test_top_level_names_are_the_library_s() -> None:
         dgac.pretrian  # noqa: B018
 
 
-def test_a_dataset_on_disk_is_its_path_and_a_filtered_one_has_none() -> None:
-    import minari
-
-    dataset = minari.MinariDataset(ROOT / "data/demos/Hopper-v5/dataset/data")
-    assert dataset_on_disk(dataset) == os.fspath(ROOT / "data/demos/Hopper-v5/dataset/data")
-    assert dataset_on_disk("some/dir") == "some/dir"
-    with pytest.raises(DgacError, match="MinariDataset of some of its episodes has no single place"):
-        dataset_on_disk(dataset.filter_episodes(lambda episode: episode.id < 2))
-
-
 def test_teach_refuses_a_train_setting_for_another_env(tmp_path: Path) -> None:
     with pytest.raises(DgacError, match="train.env_id is 'Pendulum-v1' but env_id is 'Hopper-v5'"):
         dgac.teach("unused", "Hopper-v5", tmp_path, train=dgac.TrainSettings(env_id="Pendulum-v1"))
@@ -102,3 +91,9 @@ def test_loaded_demonstrations_are_copied_once_and_a_rerun_with_others_is_refuse
     assert _on_disk(dgac.load_demonstrations(copy), tmp_path) == copy
     with pytest.raises(DgacError, match="was taught from other demonstrations"):
         _on_disk(pendulum_demos, tmp_path)
+
+
+def test_every_lazy_name_is_exported_and_resolves() -> None:
+    lazy = set(dgac._LAZY)
+    assert lazy <= set(dgac.__all__)
+    assert all(getattr(dgac, name) is not None for name in sorted(lazy))

@@ -70,4 +70,24 @@ def __dir__() -> list[str]:
     return sorted({*globals(), *_LAZY})
 
 
-__all__ = ["DgacError", "DgacWarning", "__version__", *_LAZY]
+__all__ = [
+    "ActorPretrainSettings",
+    "BCSettings",
+    "CriticPretrainSettings",
+    "DemoActorEnv",
+    "DemoCriticEnv",
+    "Demonstrations",
+    "DgacError",
+    "DgacWarning",
+    "Episode",
+    "EvaluationResult",
+    "PretrainSettings",
+    "TeachResult",
+    "TeachSettings",
+    "TrainSettings",
+    "__version__",
+    "evaluate",
+    "load_demonstrations",
+    "pretrain",
+    "teach",
+]

@@ -20,6 +20,7 @@ import numpy as np
 
 from dgac.data import Demonstrations
 from dgac.data import load_demonstrations as _load
+from dgac.data.minari_io import dataset_on_disk
 from dgac.errors import DgacError
 
 if TYPE_CHECKING:
@@ -145,12 +146,12 @@ def evaluate(model: BaseAlgorithm | str | os.PathLike[str], env_id: str, *, epis
     from dgac.experiments.evaluation import evaluate as _evaluate
     from dgac.experiments.evaluation import make_env
 
-    if isinstance(model, (str, os.PathLike)):
-        from dgac.data.recording import load_sb3_model
-
-        model = load_sb3_model(model)
     env = make_env(env_id)
     try:
+        if isinstance(model, (str, os.PathLike)):
+            from dgac.data.recording import load_sb3_model
+
+            model = load_sb3_model(model, env=env)
         return _evaluate(model, env, episodes=episodes, seed=seed)
     finally:
         env.close()
@@ -185,24 +186,4 @@ def _same_episodes(a: Demonstrations, b: Demonstrations) -> bool:
         np.array_equal(getattr(x, name), getattr(y, name))
         for x, y in zip(a.episodes, b.episodes, strict=True)
         for name in fields
-    )
-
-
-def dataset_on_disk(source: str | os.PathLike[str] | minari.MinariDataset | Demonstrations) -> str:
-    """Where a dataset lies on disk, for what reads it again later (a replay buffer, a resumed run).
-
-    Raises:
-        DgacError: ``source`` has no single place on disk (loaded demonstrations, a
-            filtered ``minari.MinariDataset``).
-    """
-    if isinstance(source, (str, os.PathLike)):
-        return os.fspath(source)
-    storage = getattr(source, "storage", None)
-    indices = getattr(source, "episode_indices", None)
-    if storage is not None and indices is not None and len(indices) == storage.total_episodes:
-        return os.fspath(storage.data_path)
-    raise DgacError(
-        f"this needs the dataset on disk, and a {type(source).__name__} "
-        f"{'of some of its episodes ' if storage is not None else ''}has no single place there; "
-        "save it with dgac.data.save_demonstrations and pass its directory"
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import warnings
 from pathlib import Path
 
@@ -13,7 +14,7 @@ import pytest
 from minari.data_collector import EpisodeBuffer
 
 from dgac.data import Demonstrations, load_demonstrations, save_demonstrations
-from dgac.data.minari_io import _minari_root
+from dgac.data.minari_io import _minari_root, dataset_on_disk, resolve_dataset_path
 from dgac.errors import DgacError
 from tests.conftest import ACT_SPACE, OBS_SPACE
 
@@ -230,3 +231,16 @@ def test_demos_recorded_in_another_env_are_refused_unless_allowed(tmp_path: Path
     # Spaces are checked even when the env id may differ.
     with pytest.raises(DgacError, match=r"observation shape \(3,\) does not match Hopper-v5's \(11,\)"):
         load_demonstrations(path, env=gym.make("Hopper-v5"), allow_env_mismatch=True)
+
+
+def test_a_whole_minari_dataset_is_on_disk_where_it_lies_and_a_filtered_one_nowhere(
+    tmp_path: Path, pendulum_demos: Demonstrations
+) -> None:
+    out = save_demonstrations(pendulum_demos, tmp_path / "pendulum")
+    dataset = minari.MinariDataset(out / "data")
+    assert dataset_on_disk(dataset) == os.fspath(out / "data") and dataset_on_disk("some/dir") == "some/dir"
+    assert resolve_dataset_path(dataset) == out / "data"
+    with pytest.raises(DgacError, match="MinariDataset of some of its episodes has no single place"):
+        resolve_dataset_path(dataset.filter_episodes(lambda episode: episode.id < 2))
+    with pytest.raises(DgacError, match="a Demonstrations has no single place"):
+        dataset_on_disk(pendulum_demos)

@@ -136,13 +136,39 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
-def resolve_dataset_path(source: str | os.PathLike[str]) -> Path:
-    """Find the ``data`` directory of a dataset given as a path or a local Minari id.
+def dataset_on_disk(source: str | os.PathLike[str] | minari.MinariDataset | Demonstrations) -> str:
+    """Where a dataset lies on disk, for what reads it again later (a replay buffer, a resumed run, a digest).
 
     Args:
-        source: A dataset directory (holding ``data/``), its ``data/`` directory, or a
-            Minari dataset id found under ``MINARI_DATASETS_PATH``.
+        source: A path or Minari id (returned as it is), or a ``minari.MinariDataset``
+            of all its stored episodes (its ``data`` directory).
+
+    Raises:
+        DgacError: ``source`` has no single place on disk (loaded demonstrations, a
+            filtered ``minari.MinariDataset``).
     """
+    if isinstance(source, (str, os.PathLike)):
+        return os.fspath(source)
+    storage = getattr(source, "storage", None)
+    indices = getattr(source, "episode_indices", None)
+    if storage is not None and indices is not None and len(indices) == storage.total_episodes:
+        return os.fspath(storage.data_path)
+    raise DgacError(
+        f"this needs the dataset on disk, and a {type(source).__name__} "
+        f"{'of some of its episodes ' if storage is not None else ''}has no single place there; "
+        "save it with dgac.data.save_demonstrations and pass its directory"
+    )
+
+
+def resolve_dataset_path(source: str | os.PathLike[str] | minari.MinariDataset) -> Path:
+    """Find the ``data`` directory of a dataset given as a path, a local Minari id or an open Minari dataset.
+
+    Args:
+        source: A dataset directory (holding ``data/``), its ``data/`` directory, a
+            Minari dataset id found under ``MINARI_DATASETS_PATH``, or a
+            ``minari.MinariDataset`` of all its episodes (:func:`dataset_on_disk`).
+    """
+    source = dataset_on_disk(source)
     path = Path(source)
     candidates = [path / "data", path]
     if not path.is_absolute():

@@ -14,7 +14,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from dgac import _io
 from dgac.algorithms import get_adapter
 from dgac.data import Demonstrations, load_demonstrations
-from dgac.data.minari_io import dataset_digest, resolve_dataset_path
+from dgac.data.minari_io import dataset_digest, dataset_on_disk, resolve_dataset_path
 from dgac.data.recording import load_sb3_model
 from dgac.errors import DgacError
 from dgac.experiments.evaluation import EvaluationResult, evaluate, make_env
@@ -273,9 +273,9 @@ def _teach(
         # kill in between leaves no model, and a rerun pre-trains (and records) again.
         _io.write_json(out / PRETRAINED_RECORD, record)
         _io.save_zip(pretrained_path, model.save)
-    replay = os.fspath(demos_source) if settings.seed_replay_buffer else None
+    replay = dataset_on_disk(demos_source) if settings.seed_replay_buffer else None
     # Anchors that clone the demonstrations take the ones the policy was taught from.
-    anchor_demos = os.fspath(demos_source) if ts.anchors else None
+    anchor_demos = dataset_on_disk(demos_source) if ts.anchors else None
     result = train(
         ts, out, init=pretrained_path, progress_bar=progress_bar, replay_demos=replay, demos=anchor_demos,
         trust_model_file=trust_model_file,

@@ -43,6 +43,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from dgac import _io
 from dgac.algorithms import ADAPTERS, get_adapter, model_files
 from dgac.data import load_demonstrations
+from dgac.data.minari_io import dataset_on_disk
 from dgac.errors import DgacError
 from dgac.experiments import resume
 from dgac.experiments.evaluation import evaluate, make_env
@@ -394,7 +395,7 @@ def train(
     started = time.perf_counter()
     out = Path(out_dir)
     init_str = os.fspath(init) if init is not None else None
-    replay_str = os.fspath(replay_demos) if replay_demos is not None else None
+    replay_str = dataset_on_disk(replay_demos) if replay_demos is not None else None
     demos_str = os.fspath(demos) if demos is not None else None
     if replay_str is not None and get_adapter(settings.algo).family != "off_policy":
         raise DgacError(
