@@ -129,3 +129,21 @@ def test_a_failing_policy_ends_its_episode_with_a_message(session: LiveSession) 
     assert final["message"] == "the episode stopped: the model takes 17 values"
     assert session.teacher()["mode"] == "teacher"  # the session goes on
     session.discard()
+
+
+def test_the_top_view_map_turns_with_the_camera(session: LiveSession) -> None:
+    status = session.reset("static", 2)
+    top = status["top_view"]
+    # The target starts on the fingertip; heights are world z (the box's floor is at 1.05 m).
+    assert top["target"] == pytest.approx(top["fingertip"])
+    assert len(status["fruit_box"]) == 4 and all(corner[2] == pytest.approx(1.05) for corner in status["fruit_box"])
+    session.record()
+    session.set_keys(["far", "right"])
+    wait_for(lambda: session.status()["step"] >= 5, "5 steps")
+    session.set_keys([])
+    moved = session.status()["top_view"]["target"]
+    session.discard()
+    # Q (far) moves the cross up the map and right moves it right, by the same 1 cm a step; the height stays.
+    assert moved[0] - top["target"][0] == pytest.approx(moved[1] - top["target"][1])
+    assert moved[0] - top["target"][0] >= 0.01 - 1e-9
+    assert moved[2] == pytest.approx(top["target"][2])

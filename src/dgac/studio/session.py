@@ -428,6 +428,28 @@ class LiveSession:
             self._frame_seq += 1
             self._frame_times.append(now)
 
+    def _top_view(self, point: np.ndarray) -> list[float]:
+        """``point`` seen from above, turned as the camera looks: (across, into the screen, height), m.
+
+        The page draws it as a map beside the view, so the depth that the image hides
+        (what Q and E change) can be read off.
+        """
+        rel = np.asarray(point, dtype=np.float64) - self._map_centre
+        return [float(rel @ self.camera.move("right")), float(rel @ self.camera.move("far")), float(point[2])]
+
+    @property
+    def _map_centre(self) -> np.ndarray:
+        from dgac.envs.inmoov import FRUIT_BOX_HIGH, FRUIT_BOX_LOW
+
+        return (np.array(FRUIT_BOX_LOW) + np.array(FRUIT_BOX_HIGH)) / 2
+
+    @property
+    def _box_corners(self) -> list[np.ndarray]:
+        from dgac.envs.inmoov import FRUIT_BOX_HIGH, FRUIT_BOX_LOW
+
+        (x0, y0, z0), (x1, y1, _) = FRUIT_BOX_LOW, FRUIT_BOX_HIGH
+        return [np.array(c) for c in ((x0, y0, z0), (x1, y0, z0), (x1, y1, z0), (x0, y1, z0))]
+
     def _publish(self) -> dict[str, Any]:
         assert self._env is not None and self._hand is not None
         base = self._env.unwrapped
@@ -449,6 +471,15 @@ class LiveSession:
             "target_pixel": None if target_pixel is None else [float(target_pixel[0]), float(target_pixel[1])],
             "fingertip_pixel": _pixel(self.camera.project(base.fingertip_position())),
             "fruit_pixel": _pixel(self.camera.project(base.fruit_position)),
+            "top_view": {
+                name: self._top_view(point)
+                for name, point in (
+                    ("target", self._hand.target),
+                    ("fingertip", base.fingertip_position()),
+                    ("fruit", base.fruit_position),
+                )
+            },
+            "fruit_box": [self._top_view(corner) for corner in self._box_corners],
             "frame_rate": rate if recent else 0.0,
             "pace": self.pace,
             "policy": self._policy_label if self.mode in ("playing", "correcting") else None,
