@@ -11,9 +11,12 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
+from stable_baselines3.common.base_class import BaseAlgorithm
 
 from dgac.algorithms import get_adapter
 from dgac.algorithms.model_files import load_model
+from dgac.experiments.training import TrainSettings, _load_checkpoint, latest_checkpoint, train
 from dgac.pretraining import get_preset
 from tests.algorithms.test_algorithms import same_dgac_env
 
@@ -22,7 +25,7 @@ LIMIT = 20_000
 """The file-size limit of the full-disk runs (bytes): a PPO 64x64 zip is larger, a run.json smaller."""
 
 
-def _model(seed: int):
+def _model(seed: int) -> BaseAlgorithm:
     hyperparams = get_preset(PRESET, "ppo")
     return get_adapter("ppo").build(gym.make("Pendulum-v1"), hyperparams, hyperparams.policy_kwargs(), seed=seed)
 
@@ -53,101 +56,57 @@ _FULL_DISK = """
 import sys, warnings
 warnings.filterwarnings("ignore")
 from pathlib import Path
-import gymnasium as gym
 from dgac import _io
 from dgac.errors import DgacError
 from tests.test_io_faults import _model
 
-target, kind = Path(sys.argv[1]), sys.argv[2]
-try:
-    if kind == "zip":
-        _io.save_zip(target, _model(seed=2).save)
-    elif kind == "text":
-        _io.write_text(target, "x" * 50_000)
-    else:
-        with _io.atomic_dir(target) as tmp:
-            (tmp / "data.bin").write_bytes(bytes(50_000))
-except DgacError as exc:
-    print(exc)
-    sys.exit(2)
-"""
-
-
-@pytest.mark.parametrize("kind", ["zip", "text", "dir"])
-def test_a_full_disk_leaves_the_previous_file_and_says_so_in_one_line(
-    kind: str, checkpoint: tuple[Path, bytes, np.ndarray], tmp_path: Path
-) -> None:
-    path, before, actions = checkpoint
-    if kind == "dir":
-        path = tmp_path / "run" / "dataset"
-        path.mkdir()
-        (path / "data.bin").write_bytes(b"previous")
-    elif kind == "text":
-        path = tmp_path / "run" / "progress.csv"
-        path.write_text("previous\n")
-    listing = sorted(p.name for p in path.parent.iterdir())
-    done = subprocess.run(
-        [sys.executable, "-c", _FULL_DISK, str(path), kind], capture_output=True, text=True,
-        preexec_fn=_limit_file_size, env=same_dgac_env(), cwd=Path(__file__).parents[1], timeout=300,
-    )
-    assert done.returncode == 2, done.stderr
-    assert done.stdout == (
-        f"disk full or file too large writing {path}: File too large; {path.name} was left as it was: free some space "
-        "(or raise the file-size limit) and run again\n"
-    )
-    assert sorted(p.name for p in path.parent.iterdir()) == listing  # no temporary file left behind
-    if kind == "zip":
-        assert path.read_bytes() == before
-        np.testing.assert_array_equal(_actions(path), actions)
-    elif kind == "text":
-        assert path.read_text() == "previous\n"
-    else:
-        assert (path / "data.bin").read_bytes() == b"previous"
-
-
-_KILLED_MID_WRITE = """
-import sys, time, warnings
-warnings.filterwarnings("ignore")
-from pathlib import Path
-from dgac import _io
-from tests.test_io_faults import _model
-
-def save(tmp):
-    _model(seed=2).save(tmp)
-    with open(tmp, "r+b") as handle:  # half of the new zip is on disk when the kill comes
-        handle.truncate(tmp.stat().st_size // 2)
-    print("mid-write", flush=True)
-    time.sleep(600)
-
-_io.save_zip(Path(sys.argv[1]), save)
-"""
-
-
-def test_a_kill_during_a_checkpoint_write_leaves_the_previous_checkpoint_loadable(
-    checkpoint: tuple[Path, bytes, np.ndarray],
-) -> None:
-    path, before, actions = checkpoint
-    proc = subprocess.Popen(
-        [sys.executable, "-c", _KILLED_MID_WRITE, str(path)], stdout=subprocess.PIPE, text=True,
-        env=same_dgac_env(), cwd=Path(__file__).parents[1],
-    )
+for target, kind in zip(sys.argv[1::2], sys.argv[2::2]):
+    target = Path(target)
     try:
-        assert proc.stdout is not None and proc.stdout.readline() == "mid-write\n"
-        proc.send_signal(signal.SIGKILL)
-    finally:
-        proc.kill()
-        proc.wait()
-    assert proc.returncode == -signal.SIGKILL
-    half_written = [p for p in path.parent.iterdir() if p.name.startswith(".checkpoint.zip.")]
-    assert len(half_written) == 1 and 0 < half_written[0].stat().st_size  # the write was under way
-    assert path.read_bytes() == before
-    np.testing.assert_array_equal(_actions(path), actions)
+        if kind == "zip":
+            _io.save_zip(target, _model(seed=2).save)
+        elif kind == "text":
+            _io.write_text(target, "x" * 50_000)
+        else:
+            with _io.atomic_dir(target) as tmp:
+                (tmp / "data.bin").write_bytes(bytes(50_000))
+        print("written")
+    except DgacError as exc:
+        print(exc)
+"""
+
+
+def test_a_full_disk_leaves_the_previous_files_and_says_so_in_one_line(
+    checkpoint: tuple[Path, bytes, np.ndarray], tmp_path: Path
+) -> None:
+    zip_path, before, actions = checkpoint
+    text = tmp_path / "run" / "progress.csv"
+    text.write_text("previous\n")
+    dataset = tmp_path / "run" / "dataset"
+    dataset.mkdir()
+    (dataset / "data.bin").write_bytes(b"previous")
+    listing = sorted(p.name for p in zip_path.parent.iterdir())
+    writes = [(zip_path, "zip"), (text, "text"), (dataset, "dir")]
+    done = subprocess.run(
+        [sys.executable, "-c", _FULL_DISK, *(str(a) for pair in writes for a in pair)], capture_output=True,
+        text=True, preexec_fn=_limit_file_size, env=same_dgac_env(), cwd=Path(__file__).parents[1], timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines() == [
+        f"disk full or file too large writing {path}: File too large; {path.name} was left as it was: free some space "
+        "(or raise the file-size limit) and run again"
+        for path, _ in writes
+    ]
+    assert sorted(p.name for p in zip_path.parent.iterdir()) == listing  # no temporary file left behind
+    assert zip_path.read_bytes() == before
+    np.testing.assert_array_equal(_actions(zip_path), actions)  # the previous checkpoint loads and acts as before
+    assert text.read_text() == "previous\n"
+    assert [p.name for p in dataset.iterdir()] == ["data.bin"] and (dataset / "data.bin").read_bytes() == b"previous"
 
 
 def test_the_cli_turns_a_full_disk_into_one_line(tmp_path: Path) -> None:
-    run = tmp_path / "run"
     argv = ["train", "--env", "Pendulum-v1", "--preset", PRESET, "--steps", "64", "--eval-every", "64",
-            "--eval-episodes", "1", "--out", str(run)]
+            "--eval-episodes", "1", "--out", str(tmp_path / "run")]
     done = subprocess.run(
         [sys.executable, "-m", "dgac.cli.main", *argv], capture_output=True, text=True, preexec_fn=_limit_file_size,
         env={**same_dgac_env(), "PYTHONWARNINGS": "ignore"}, cwd=tmp_path, timeout=300,
@@ -156,3 +115,66 @@ def test_the_cli_turns_a_full_disk_into_one_line(tmp_path: Path) -> None:
     last = done.stderr.strip().splitlines()[-1]
     assert last.startswith("dgac: error: disk full or file too large writing ") and "File too large" in last, done.stderr
     assert "Traceback" not in done.stderr
+
+
+# Kills a run while it writes its second checkpoint (with half of the model zip on disk).
+_KILLED_MID_CHECKPOINT = """
+import sys, time, warnings
+warnings.filterwarnings("ignore")
+from pathlib import Path
+from dgac import _io
+import torch
+from tests.test_io_faults import _run_settings
+from dgac.experiments.training import train
+
+torch.set_num_threads(1)  # as this test process: float sums, and so the runs, depend on the thread count
+
+real, checkpoints = _io.save_zip, []
+
+def save_zip(target, save):
+    if Path(target).parent.parent.name == "checkpoints":
+        checkpoints.append(target)
+    if len(checkpoints) != 2:
+        return real(target, save)
+
+    def half(tmp):  # the second checkpoint: killed with half of its model zip written
+        save(tmp)
+        with open(tmp, "r+b") as handle:
+            handle.truncate(tmp.stat().st_size // 2)
+        print("mid-write", flush=True)
+        time.sleep(600)
+
+    return real(target, half)
+
+_io.save_zip = save_zip
+train(_run_settings(), sys.argv[1])
+"""
+
+
+def _run_settings() -> TrainSettings:
+    return TrainSettings(env_id="Pendulum-v1", algo="ppo", preset=PRESET, steps=192, eval_every=64, eval_episodes=1)
+
+
+def test_a_run_killed_while_writing_a_checkpoint_resumes_from_the_previous_one(tmp_path: Path) -> None:
+    run = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _KILLED_MID_CHECKPOINT, str(run)], stdout=subprocess.PIPE, text=True,
+        env=same_dgac_env(), cwd=Path(__file__).parents[1],
+    )
+    try:
+        assert proc.stdout is not None and proc.stdout.readline() == "mid-write\n"
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert any(p.name.startswith(".model.zip.") for p in (run / "checkpoints" / "64").iterdir())  # killed mid-write
+    previous = latest_checkpoint(run)
+    assert previous is not None and previous.parent.name == "0"  # the checkpoint before the one being written
+    assert _load_checkpoint(previous, _run_settings()).num_timesteps == 0
+    resumed = train(_run_settings(), run)
+    uninterrupted = train(_run_settings(), tmp_path / "uninterrupted")
+    assert [r["timesteps"] for r in resumed.progress] == [0, 64, 128, 192]
+    assert [r["eval_mean_return"] for r in resumed.progress] == [r["eval_mean_return"] for r in uninterrupted.progress]
+    got, want = (load_model(r.model_path).policy.state_dict() for r in (resumed, uninterrupted))
+    for key, value in want.items():
+        assert torch.equal(got[key], value), key
