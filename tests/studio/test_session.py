@@ -41,9 +41,16 @@ def test_the_teacher_button_records_the_ik_teacher(session: LiveSession, workspa
     np.testing.assert_allclose(_replay("dgac/InMoovReach-v0", 3, episode.actions), episode.observations, atol=1e-5)
 
 
-def test_held_keys_move_the_hand_and_the_recorded_actions_are_the_stepped_ones(
-    session: LiveSession, workspace: Workspace
-) -> None:
+def test_held_keys_move_the_hand_and_the_recorded_actions_are_the_stepped_ones(workspace: Workspace) -> None:
+    # A person's pace (60 steps/s, the env's own clock), so that the keys are held from the first steps on.
+    session = LiveSession(workspace, pace=60.0)
+    try:
+        _held_keys(session, workspace)
+    finally:
+        session.close()
+
+
+def _held_keys(session: LiveSession, workspace: Workspace) -> None:
     session.reset("static", 0)
     start = np.array(session.status()["target"])
     session.record()
