@@ -2,9 +2,10 @@
 
 The test starts ``dgac studio`` as a person would, opens the printed URL, records
 two demonstrations with key presses, saves the dataset, teaches a tiny run, waits
-for the learning curve to show two points, plays the taught policy, checks the
-token guard and a path-escape attempt, restarts the studio to check that nothing
-recorded is lost, and saves the screenshots of docs/studio.md. It prints the view's
+for the learning curve to show two points, plays the taught policy, takes over
+from it (a correction) and starts teaching again from the next dataset version,
+checks the token guard and a path-escape attempt, restarts the studio to check
+that nothing recorded is lost, and saves the screenshots of docs/studio.md. It prints the view's
 frame rate as the page counted it and the tiny teach's time.
 """
 
@@ -175,10 +176,27 @@ def test_a_person_demonstrates_teaches_and_watches_in_the_browser(browser: Any, 
         page.click("#play")
         page.wait_for_function("document.getElementById('mode').textContent === 'playing'", timeout=STEP_TIMEOUT_MS)
         page.wait_for_function("Number(document.getElementById('step').textContent) >= 30", timeout=STEP_TIMEOUT_MS)
-        page.screenshot(path=str(DOCS / "studio.png"))
+        page.screenshot(path=str(DOCS / "studio.png"), full_page=True)
         page.click("#stop")
         page.wait_for_function("document.getElementById('note').textContent.includes('tiny: taught played')",
                                timeout=STEP_TIMEOUT_MS)
+
+        # Correct: a key pressed while the policy plays takes over; the rest is recorded as a correction.
+        page.click("#play")
+        page.wait_for_function("Number(document.getElementById('step').textContent) >= 10", timeout=STEP_TIMEOUT_MS)
+        page.keyboard.down("ArrowUp")
+        page.wait_for_function("document.getElementById('mode').textContent === 'correcting'", timeout=STEP_TIMEOUT_MS)
+        page.wait_for_timeout(500)
+        page.keyboard.up("ArrowUp")
+        page.click("#stop")
+        page.wait_for_function("document.querySelectorAll('#episodes tbody tr').length === 3", timeout=STEP_TIMEOUT_MS)
+        assert page.locator("#episodes tbody tr td:nth-child(3)").all_text_contents() == ["person", "person", "correction"]
+        # Teach again from all three: the next dataset version and a new run with the same settings.
+        page.click("#again")
+        page.wait_for_function("document.getElementById('run-shown').textContent === 'tiny-2'", timeout=STEP_TIMEOUT_MS)
+        assert (workspace / "datasets" / "demos-v1" / "manifest.json").is_file()
+        page.click("#cancel")
+        page.wait_for_function("document.getElementById('phase').textContent === 'cancelled'", timeout=STEP_TIMEOUT_MS)
         # A wrong token is refused by the API the page uses.
         status = page.evaluate(
             "fetch('/api/state', {headers: {'X-Studio-Token': 'not-the-token-0123456789'}}).then(r => r.status)"
@@ -194,8 +212,11 @@ def test_a_person_demonstrates_teaches_and_watches_in_the_browser(browser: Any, 
         assert again.token != studio.token
         page = browser.new_page(viewport={"width": 1300, "height": 1000})
         page.goto(again.url)
-        page.wait_for_function("document.querySelectorAll('#episodes tbody tr').length === 2", timeout=STEP_TIMEOUT_MS)
+        page.wait_for_function("document.querySelectorAll('#episodes tbody tr').length === 3", timeout=STEP_TIMEOUT_MS)
+        page.wait_for_function("document.querySelectorAll('#run-select option').length === 2", timeout=STEP_TIMEOUT_MS)
+        page.select_option("#run-select", "tiny")
         page.wait_for_function("document.getElementById('run-shown').textContent === 'tiny'", timeout=STEP_TIMEOUT_MS)
         assert page.text_content("#phase") == "done"
+        assert page.locator("#comparison tbody tr").count() == 2
     finally:
         assert again.stop() == 0

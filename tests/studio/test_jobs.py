@@ -79,6 +79,8 @@ def test_a_run_goes_through_its_steps_and_shows_its_curves(workspace: Workspace,
     expected = [{"timesteps": 100 * i, "return": i - 50.0, "success": 0.5} for i in range(3)]
     assert status["curves"] == {"dgac": expected, "scratch": expected}
     assert (status["task"], status["env_id"], status["dataset"]) == ("static", "dgac/InMoovReach-v0", dataset)
+    assert status["steps"] == 200  # the last evaluation's steps (no monitor file here)
+    assert status["request"]["steps"] == 300
     with pytest.raises(Conflict, match="a run called 'r1' exists"):
         jobs.start(TeachRequest(run="r1", dataset=dataset))
     with pytest.raises(Conflict, match="complete"):

@@ -379,10 +379,15 @@ class Jobs:
             "phase": phase,
             "message": record.get("message", ""),
             "dataset": request.get("dataset"),
+            "request": request,
             "task": record.get("task"),
             "env_id": record.get("env_id"),
             "budget": request.get("steps"),
-            "steps": _monitor_steps(training_dir / "train.monitor.csv"),
+            # Finished training episodes count between evaluations; the last evaluation counts at the end.
+            "steps": max(
+                _monitor_steps(training_dir / "train.monitor.csv"),
+                max((p["timesteps"] for p in curves["scratch" if training_dir == scratch_dir else "dgac"]), default=0),
+            ),
             "done": done,
             "curves": curves,
             "comparison": comparison,
