@@ -5,7 +5,9 @@ two demonstrations with key presses, saves the dataset, teaches a tiny run, wait
 for the learning curve to show two points, plays the taught policy, takes over
 from it (a correction) and starts teaching again from the next dataset version,
 checks the token guard and a path-escape attempt, restarts the studio to check
-that nothing recorded is lost, and saves the screenshots of docs/studio.md. It prints the view's
+that nothing recorded is lost, and saves the screenshots of docs/studio.md
+(``DGAC_STUDIO_SCREENSHOTS=docs`` puts them there; by default they stay in the
+test's temporary folder, so a test run leaves the tree as it was). It prints the view's
 frame rate as the page counted it and the tiny teach's time.
 """
 
@@ -24,7 +26,8 @@ from typing import Any
 
 import pytest
 
-DOCS = Path(__file__).resolve().parents[2] / "docs"
+SCREENSHOTS_ENV = "DGAC_STUDIO_SCREENSHOTS"
+"""A folder to save the screenshots in (``docs`` for docs/studio.md's); by default they stay in the test's tmp dir."""
 STEP_TIMEOUT_MS = 180_000
 """A guard against a hung page, not a timing assertion."""
 
@@ -109,6 +112,8 @@ def _record_by_keys(page: Any, keys: list[str], hold_ms: int) -> None:
 
 def test_a_person_demonstrates_teaches_and_watches_in_the_browser(browser: Any, tmp_path: Path) -> None:
     workspace = tmp_path / "studio"
+    shots = Path(os.environ.get(SCREENSHOTS_ENV) or tmp_path)
+    shots.mkdir(parents=True, exist_ok=True)
     studio = StudioProcess(workspace)
     try:
         page = browser.new_page(viewport={"width": 1300, "height": 1000})
@@ -126,7 +131,7 @@ def test_a_person_demonstrates_teaches_and_watches_in_the_browser(browser: Any, 
         page.keyboard.down("q")
         page.wait_for_timeout(1500)
         frame_rate = int(page.text_content("#fps") or 0)
-        page.screenshot(path=str(DOCS / "studio-demonstrate.png"))
+        page.screenshot(path=str(shots / "studio-demonstrate.png"))
         page.keyboard.up("q")
         page.keyboard.up("ArrowUp")
         page.click("#stop")
@@ -166,7 +171,7 @@ def test_a_person_demonstrates_teaches_and_watches_in_the_browser(browser: Any, 
         started = time.monotonic()
         page.click("#teach")
         page.wait_for_function("Number(document.getElementById('curve').dataset.points) >= 2", timeout=STEP_TIMEOUT_MS)
-        page.screenshot(path=str(DOCS / "studio-teach.png"))
+        page.screenshot(path=str(shots / "studio-teach.png"))
         page.wait_for_function("document.getElementById('phase').textContent === 'done'", timeout=STEP_TIMEOUT_MS)
         teach_seconds = time.monotonic() - started
         assert page.locator("#comparison tbody tr").count() == 2  # pre-trained and taught, on the same seeds
@@ -176,7 +181,7 @@ def test_a_person_demonstrates_teaches_and_watches_in_the_browser(browser: Any, 
         page.click("#play")
         page.wait_for_function("document.getElementById('mode').textContent === 'playing'", timeout=STEP_TIMEOUT_MS)
         page.wait_for_function("Number(document.getElementById('step').textContent) >= 30", timeout=STEP_TIMEOUT_MS)
-        page.screenshot(path=str(DOCS / "studio.png"), full_page=True)
+        page.screenshot(path=str(shots / "studio.png"), full_page=True)
         page.click("#stop")
         page.wait_for_function("document.getElementById('note').textContent.includes('tiny: taught played')",
                                timeout=STEP_TIMEOUT_MS)
