@@ -97,9 +97,9 @@ def test_clone_chooses_epochs_on_held_out_episodes_then_refits_on_all(pendulum_d
     assert len(report.train_losses) == report.epochs and report.steps == 3 * report.epochs
     obs = torch.as_tensor(pendulum_demos.all_observations(), dtype=torch.float32)
     act = torch.as_tensor(pendulum_demos.all_actions(), dtype=torch.float32)
-    spread = torch.as_tensor(ACTION_SCALES["spread"](pendulum_demos), dtype=torch.float32)
+    # The default scale is half of Pendulum's [-2, 2] range.
     with torch.no_grad():
-        direct = float(torch.mean(((mean_action(policy, obs) - act) / spread) ** 2))
+        direct = float(torch.mean(((mean_action(policy, obs) - act) / 2.0) ** 2))
     assert report.final_loss == pytest.approx(direct, rel=1e-5)
 
 
@@ -176,3 +176,18 @@ def test_teach_pretrains_end_to_end(pendulum_demos: Demonstrations, algo: str) -
         pendulum_demos.all_observations().mean(axis=0).tolist()
     )
     assert len(nets.critic_losses) == 1
+
+
+def test_observation_noise_is_scaled_by_each_dimensions_spread_and_seeded(pendulum_demos: Demonstrations) -> None:
+    from dgac.pretraining.clone import _Regression
+
+    regression = _Regression(_make(pendulum_demos)(), pendulum_demos, CloneSettings(observation_noise=0.5), seed=0)
+    std = pendulum_demos.all_observations().std(axis=0)
+    np.testing.assert_allclose(regression.noise_std.numpy(), 0.5 * std, rtol=1e-5)
+    fits = [
+        clone_policy(_make(pendulum_demos), pendulum_demos, CloneSettings(observation_noise=noise), epochs=3, seed=0)[1]
+        for noise in (0.0, 0.1, 0.1)
+    ]
+    assert fits[1] == fits[2] and fits[1].train_losses != fits[0].train_losses
+    with pytest.raises(DgacError, match="clone.observation_noise must be 0 or more, got -1"):
+        CloneSettings(observation_noise=-1)

@@ -5,10 +5,14 @@ done as carefully as plain behaviour cloning can be, with its two choices that
 depend on the data made from the data:
 
 - **action scale** (:data:`ACTION_SCALES`, by name): each action dimension's
-  error is divided by a scale before squaring. ``bounds`` is half the action
-  range (the ``bc`` learner's and E_pi's kernel's scale); ``spread`` is the
-  demonstrations' own standard deviation of that dimension, so that a joint
-  the expert moves little counts as much as one it swings across its range.
+  error is divided by a scale before squaring. ``bounds`` (the default) is half
+  the action range (the ``bc`` learner's and E_pi's kernel's scale); ``spread``
+  is the demonstrations' own standard deviation of that dimension, so that a
+  joint the expert moves little counts as much as one it swings across its
+  range. ``spread`` imitated worse where measured (Ant-v5 and the robot's
+  static reach, docs/teach-closely.md): the joints the expert hardly moves get
+  the largest weights, and on the robot their held-out error stopped the fit
+  after a few hundred steps.
 - **epochs** (passes over the demonstration frames): chosen against overfitting
   on held-out episodes (:func:`choose_epochs`): some whole episodes (their
   number derived from the dataset's size, :func:`holdout_count`) are set
@@ -71,8 +75,8 @@ ACTION_SCALES: dict[str, Callable[[Demonstrations], np.ndarray]] = {"bounds": _b
 class CloneSettings:
     """Close imitation of the actor (the ``clone`` learner); the number of epochs is ``actor.epochs``."""
 
-    action_scale: str = "spread"
-    """Divisor of each action dimension's error: ``spread`` (the demonstrations' std) or ``bounds`` (half the range)."""
+    action_scale: str = "bounds"
+    """Divisor of each action dimension's error: ``bounds`` (half the range) or ``spread`` (the demonstrations' std)."""
     batch_size: int = 256
     """Frames per Adam step."""
     learning_rate: float = 1e-3
@@ -81,6 +85,11 @@ class CloneSettings:
     """Most Adam steps on the fitted episodes while the epochs are chosen (then the choice is the best pass so far)."""
     patience_steps: int = 2_000
     """Adam steps without a lower held-out error after which the choice stops."""
+    observation_noise: float = 0.0
+    """Std of Gaussian noise added to the fitted observations, in units of each dimension's demonstration std.
+
+    A regulariser against covariate shift: the policy is asked to act as the expert
+    did also slightly off the demonstrated states. 0: none."""
 
     def __post_init__(self) -> None:
         if self.action_scale not in ACTION_SCALES:
@@ -90,6 +99,8 @@ class CloneSettings:
         for name in ("batch_size", "learning_rate", "max_steps", "patience_steps"):
             if not getattr(self, name) > 0:
                 raise DgacError(f"clone.{name} must be positive, got {getattr(self, name)}")
+        if not self.observation_noise >= 0:
+            raise DgacError(f"clone.observation_noise must be 0 or more, got {self.observation_noise}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -142,9 +153,15 @@ def should_stop(losses: Sequence[float], *, patience: int) -> bool:
 class _Regression:
     """Minibatch regression of a policy's deterministic action onto scaled expert actions."""
 
-    def __init__(self, policy: BasePolicy, scale: np.ndarray, settings: CloneSettings) -> None:
+    def __init__(self, policy: BasePolicy, demos: Demonstrations, settings: CloneSettings, *, seed: int) -> None:
         self.policy = policy
         self.settings = settings
+        scale = ACTION_SCALES[settings.action_scale](demos)
+        observations = demos.all_observations()
+        self.noise_std = torch.as_tensor(
+            settings.observation_noise * np.sqrt(observations.var(axis=0) + 1e-8), dtype=torch.float32
+        )
+        self.generator = torch.Generator().manual_seed(seed)
         self.params = list(actor_parameters(policy))
         self.factor = torch.as_tensor(1.0 / scale, dtype=torch.float32)
         self.optimizer = torch.optim.Adam(self.params, lr=settings.learning_rate)
@@ -161,7 +178,10 @@ class _Regression:
         self.policy.set_training_mode(True)
         for start in range(0, n, self.settings.batch_size):
             index = order[start : start + self.settings.batch_size]
-            loss = self.loss(observations[index], actions[index])
+            batch = observations[index]
+            if self.settings.observation_noise > 0:
+                batch = batch + self.noise_std * torch.randn(batch.shape, generator=self.generator)
+            loss = self.loss(batch, actions[index])
             self.optimizer.zero_grad()
             loss.backward()
             self.optimizer.step()
@@ -202,7 +222,7 @@ def choose_epochs(
     train_obs, train_act = _frames(demos, fitted)
     held_obs, held_act = _frames(demos, held)
     policy = make_policy()
-    regression = _Regression(policy, ACTION_SCALES[settings.action_scale](demos), settings)
+    regression = _Regression(policy, demos, settings, seed=seed)
     per_pass = math.ceil(len(train_obs) / settings.batch_size)
     patience = passes_for(settings.patience_steps, len(train_obs), settings.batch_size)
     most = passes_for(settings.max_steps, len(train_obs), settings.batch_size)
@@ -241,7 +261,7 @@ def clone_policy(
     elif epochs <= 0:
         raise DgacError(f"actor.epochs must be positive, got {epochs}")
     policy = make_policy()
-    regression = _Regression(policy, ACTION_SCALES[settings.action_scale](demos), settings)
+    regression = _Regression(policy, demos, settings, seed=seed + 1)
     obs, act = _frames(demos, range(demos.num_episodes))
     rng = np.random.default_rng(seed + 1)
     train_losses: list[float] = []

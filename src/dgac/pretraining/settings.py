@@ -34,8 +34,8 @@ METHODS: dict[str, PretrainMethod] = {
         learner="clone",
         normalize_observations=True,
         description=(
-            "close imitation: pi' regressed on the demonstrations (observations standardised, each action "
-            "dimension scaled by the demonstrations' spread, epochs chosen on held-out episodes), then v' in E_v"
+            "close imitation: pi' regressed on the demonstrations (observations standardised, actions scaled "
+            "to [-1, 1], epochs chosen on held-out episodes), then v' in E_v"
         ),
     ),
     "paper": PretrainMethod(
@@ -154,8 +154,8 @@ class ActorPretrainSettings:
 
     ``clone`` is the ``teach`` method's close imitation
     (:mod:`dgac.pretraining.clone`, tuned by ``PretrainSettings.clone``): the same
-    regression with the action dimensions scaled by the demonstrations' spread and
-    the passes (``epochs``) chosen on held-out episodes. The E_pi settings do not
+    regression on standardised observations, with the passes (``epochs``) chosen on
+    held-out episodes and the policy then fitted afresh on every episode. The E_pi settings do not
     apply to it either."""
     off_policy_steps: int = 40_000
     """E_pi steps of the actor phase of SAC and TD3 (all copies together).
