@@ -3,9 +3,10 @@
 Each run is one Ray task (``num_cpus`` = ``cpus_per_run``) calling the same library
 functions as ``dgac train`` and ``dgac teach`` (:func:`~dgac.experiments.training.train`,
 :func:`~dgac.experiments.teach.pretrain_model`); Ray does all the scheduling. Locally
-Ray starts on this machine with ``cpus`` CPUs (one run per core by default); with
-``address`` the tasks go to an existing cluster, whose nodes must have dgac installed
-and see the same paths.
+Ray starts on this machine with ``cpus`` CPUs (one run per core by default),
+listening on 127.0.0.1 only and gone with the driver
+(:mod:`~dgac.experiments.ray_local`); with ``address`` the tasks go to an existing
+cluster, whose nodes must have dgac installed and see the same paths.
 
 Files:
 
@@ -28,6 +29,7 @@ pre-training, Algorithm 1).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
@@ -557,8 +559,11 @@ def _dispatch(
     """Submit one Ray task per run and wait for them as they finish (Ray schedules)."""
     import ray  # lazily: `import dgac` must not pull Ray in
 
-    started_here = not ray.is_initialized()
-    if started_here:
+    from dgac.experiments.ray_local import ray_session
+
+    if ray.is_initialized():
+        session: contextlib.AbstractContextManager[None] = contextlib.nullcontext()  # the caller's own
+    else:
         env_vars = {"OMP_NUM_THREADS": str(cpus_per_run)}
         if os.environ.get("PYTHONPATH"):
             # Absolute, since Ray's workers do not start in this directory.
@@ -566,36 +571,38 @@ def _dispatch(
             env_vars["PYTHONPATH"] = os.pathsep.join(os.path.abspath(p) for p in paths if p)
         kwargs: dict[str, Any] = {"runtime_env": {"env_vars": env_vars}, "log_to_driver": False}
         if address is None:
-            kwargs.update(num_cpus=cpus or os.cpu_count() or 1, include_dashboard=False)
-        else:
-            kwargs["address"] = address
-        ray.init(**kwargs)
-    try:
-        task = ray.remote(num_cpus=cpus_per_run, max_retries=0)(run_one)
-        pending = {task.remote(spec, threads=cpus_per_run): spec for spec in todo}
-        completed: list[str] = []
-        failed: list[tuple[str, str]] = []
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            spec = pending.pop(ready[0])
-            try:
-                result = ray.get(ready[0])
-            except Exception as exc:  # noqa: BLE001  (a failed run must not stop the others)
-                reason = _reason(exc)
-                failed.append((_label(spec), reason))
-                say(f"FAILED {_label(spec)}: {reason} (run directory: {spec.run_dir})")
-                continue
-            completed.append(_label(spec))
-            final = result["eval"]["eval_mean_return"][-1]
-            rate = result["env_steps_per_s"]
-            say(
-                f"done {_label(spec)}: return {final:.1f} after {result['env_steps']} steps, "
-                f"{rate:.0f} env steps/s ({len(completed) + len(failed)}/{len(todo)})"
-            )
-        return completed, failed
-    finally:
-        if started_here:
-            ray.shutdown()
+            kwargs["num_cpus"] = cpus or os.cpu_count() or 1
+        session = ray_session(address=address, **kwargs)
+    with session:
+        return _wait_for_runs(ray, todo, cpus_per_run=cpus_per_run, say=say)
+
+
+def _wait_for_runs(
+    ray: Any, todo: Sequence[RunSpec], *, cpus_per_run: int, say: Callable[[str], None]
+) -> tuple[list[str], list[tuple[str, str]]]:
+    """Submit one Ray task per run and collect them as they finish."""
+    task = ray.remote(num_cpus=cpus_per_run, max_retries=0)(run_one)
+    pending = {task.remote(spec, threads=cpus_per_run): spec for spec in todo}
+    completed: list[str] = []
+    failed: list[tuple[str, str]] = []
+    while pending:
+        ready, _ = ray.wait(list(pending), num_returns=1)
+        spec = pending.pop(ready[0])
+        try:
+            result = ray.get(ready[0])
+        except Exception as exc:  # noqa: BLE001  (a failed run must not stop the others)
+            reason = _reason(exc)
+            failed.append((_label(spec), reason))
+            say(f"FAILED {_label(spec)}: {reason} (run directory: {spec.run_dir})")
+            continue
+        completed.append(_label(spec))
+        final = result["eval"]["eval_mean_return"][-1]
+        rate = result["env_steps_per_s"]
+        say(
+            f"done {_label(spec)}: return {final:.1f} after {result['env_steps']} steps, "
+            f"{rate:.0f} env steps/s ({len(completed) + len(failed)}/{len(todo)})"
+        )
+    return completed, failed
 
 
 def _reason(exc: BaseException) -> str:
