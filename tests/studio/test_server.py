@@ -185,3 +185,30 @@ def test_serve_warns_off_loopback_and_prints_the_url(
         warnings.simplefilter("always")
         server.serve(host="127.0.0.1", port=0, workspace=tmp_path / "w", pace=FAST_PACE)
     assert not [w for w in caught if issubclass(w.category, DgacWarning)]
+
+
+def test_play_runs_a_saved_policy_in_the_live_view_on_its_own_task(client: TestClient, studio: Studio) -> None:
+    from dgac.experiments.teach import scratch_model
+    from dgac.studio.jobs import RUN_FILE
+
+    run_dir = studio.workspace.run_dir("r1")
+    (run_dir / "dgac").mkdir(parents=True)
+    scratch_model("dgac/InMoovReach-v0", algo="ppo", preset=None, seed=0).save(run_dir / "dgac" / "model.zip")
+    record = {"request": {"run": "r1", "dataset": "d-v0"}, "env_id": "dgac/InMoovReach-v0", "task": "static",
+              "done": ["teach"], "state": "done", "message": "", "created": 0}
+    (run_dir / RUN_FILE).write_text(json.dumps(record))
+    assert client.get("/api/runs/r1", headers=AUTH).json()["policies"] == ["taught"]
+    missing = client.post("/api/play", headers=AUTH, json={"run": "r1", "policy": "scratch"})
+    assert missing.status_code == 404 and "no scratch policy yet" in missing.json()["error"]
+    unknown = client.post("/api/play", headers=AUTH, json={"run": "r1", "policy": "best"})
+    assert unknown.status_code == 400 and "unknown policy 'best'" in unknown.json()["error"]
+    client.post("/api/reset", headers=AUTH, json={"task": "moving", "seed": 0})
+    wrong_task = client.post("/api/play", headers=AUTH, json={"run": "r1"})
+    assert wrong_task.status_code == 409 and "static task" in wrong_task.json()["error"]
+    client.post("/api/reset", headers=AUTH, json={"task": "static", "seed": 0})
+    playing = client.post("/api/play", headers=AUTH, json={"run": "r1"}).json()
+    assert (playing["mode"], playing["policy"]) == ("playing", "r1: taught")
+    wait_for(lambda: studio.session.status()["mode"] == "idle", "the policy's episode")
+    result = studio.session.status()["last_result"]
+    assert (result["mode"], result["steps"], result["kept"]) == ("playing", 200, False)
+    assert studio.workspace.episodes("static") == []
