@@ -212,3 +212,8 @@ def test_play_runs_a_saved_policy_in_the_live_view_on_its_own_task(client: TestC
     result = studio.session.status()["last_result"]
     assert (result["mode"], result["steps"], result["kept"]) == ("playing", 200, False)
     assert studio.workspace.episodes("static") == []
+
+
+def test_one_studio_per_workspace(studio: Studio) -> None:
+    with pytest.raises(DgacError, match="another dgac studio is using the workspace"):
+        Studio(studio.workspace.root, pace=FAST_PACE)

@@ -53,12 +53,27 @@ class Studio:
     """
 
     def __init__(self, workspace: str | Path, *, token: str | None = None, pace: float = 30.0) -> None:
-        self.workspace = Workspace(workspace)
+        import filelock
+
         self.token = token if token is not None else secrets.token_urlsafe(24)
         if len(self.token) < 16:
             raise DgacError("the studio token must be at least 16 characters")
-        self.jobs = Jobs(self.workspace)
-        self.session = LiveSession(self.workspace, pace=pace)
+        self.workspace = Workspace(workspace)
+        # One studio per workspace: a second would number episodes and resume runs beside the first.
+        # An OS lock, so the kernel drops it when the studio dies, however it dies.
+        self._lock = filelock.FileLock(self.workspace.root / ".studio.lock", timeout=0)
+        try:
+            self._lock.acquire()
+        except filelock.Timeout:
+            raise DgacError(
+                f"another dgac studio is using the workspace {self.workspace.root}; stop it, or pass another --workspace"
+            ) from None
+        try:
+            self.jobs = Jobs(self.workspace)
+            self.session = LiveSession(self.workspace, pace=pace)
+        except BaseException:
+            self._lock.release()
+            raise
 
     def close(self) -> None:
         """Stop the live session and interrupt a running teach (it resumes later)."""
@@ -66,6 +81,7 @@ class Studio:
             self.jobs.close()
         finally:
             self.session.close()
+            self._lock.release()
 
 
 class _TokenGuard:
