@@ -274,3 +274,26 @@ def test_demos_recorded_in_another_env_are_refused_unless_allowed(
     if argv[0] != "train":
         assert main([*args, "--allow-env-mismatch"]) == 2
         assert capsys.readouterr().err == "dgac: error: reached pre-training\n"
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--threads", "0", "train", "--env", "Pendulum-v1", "--out", "run"], "--threads must be positive, got 0"),
+        (["train", "--env", "Pendulum-v1", "--out", "run", "--preset", "paper:learning_rate=nan"],
+         "learning_rate must be a number, got nan"),
+        (["train", "--env", "Pendulum-v1", "--out", "run", "--preset", "paper:learning_rate=-1"],
+         "learning_rate must be a positive number, got -1.0"),
+        (["teach", "--demos", "d", "--env", "Pendulum-v1", "--out", "run", "--preset", "paper:net_arch=0x0"],
+         "net_arch sizes must be positive, got 0x0; write e.g. 64x64"),
+        (["pretrain", "--demos", "d", "--env", "Pendulum-v1", "--out", "m.zip", "--preset", "paper:net_arch=0x0"],
+         "net_arch sizes must be positive, got 0x0; write e.g. 64x64"),
+    ],
+)  # fmt: skip
+def test_meaningless_settings_are_one_line_errors_before_any_work(
+    argv: list[str], message: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert capsys.readouterr().err == f"dgac: error: {message}\n"
+    assert list(tmp_path.iterdir()) == []

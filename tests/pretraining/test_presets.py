@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 
 import gymnasium as gym
 import pytest
@@ -138,3 +139,27 @@ def test_td3s_actor_anchor_is_a_fine_tuning_setting_that_needs_a_start() -> None
 def test_a_bad_actor_anchor_is_a_one_line_error(name: str, algo: str, message: str) -> None:
     with pytest.raises(DgacError, match=message):
         get_preset(name, algo)
+
+
+@pytest.mark.parametrize(
+    ("name", "algo", "message"),
+    [
+        ("paper:learning_rate=nan", "ppo", "learning_rate must be a number, got nan"),
+        ("paper:learning_rate=-1", "ppo", "learning_rate must be a positive number, got -1.0"),
+        ("paper:learning_rate=0", "trpo", "learning_rate must be a positive number, got 0.0"),
+        ("paper:learning_rate=inf", "a2c", "learning_rate must be a positive number, got inf"),
+        ("paper:value_learning_rate=-0.001", "ppo", "value_learning_rate must be a positive number, got -0.001"),
+        ("paper:clip_range=nan", "ppo", "clip_range must be a number, got nan"),
+        ("sb3:tau=nan", "sac", "tau must be a number, got nan"),
+        ("paper:net_arch=0x0", "ppo", "net_arch sizes must be positive, got 0x0; write e.g. 64x64"),
+        ("sb3:net_arch=256x-1", "td3", "net_arch sizes must be positive, got 256x-1; write e.g. 64x64"),
+    ],
+)
+def test_meaningless_values_are_one_line_errors(name: str, algo: str, message: str) -> None:
+    with pytest.raises(DgacError, match=f"^{re.escape(message)}$"):
+        get_preset(name, algo)
+
+
+def test_a_net_without_hidden_layers_is_still_a_net() -> None:
+    # A linear policy and value function: SB3 builds them from an empty net_arch.
+    assert replace(get_preset("paper", "ppo"), net_arch=()).policy_kwargs()["net_arch"] == {"pi": [], "vf": []}

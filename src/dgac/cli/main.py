@@ -607,9 +607,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.threads < 1:
+        print(f"dgac: error: --threads must be positive, got {args.threads}", file=sys.stderr)
+        return 2
     import torch
 
-    torch.set_num_threads(max(1, args.threads))
+    torch.set_num_threads(args.threads)
     # Minari nags about optional metadata and SB3 about full-batch sizes; neither is
     # actionable for a user of this CLI.
     warnings.filterwarnings("ignore", category=UserWarning, module=r"minari(\..*)?")

@@ -33,6 +33,7 @@ to the user, is the TD3 paper's.
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar
@@ -77,10 +78,20 @@ class Hyperparams:
     """``tanh`` or ``relu``."""
 
     def __post_init__(self) -> None:
+        for spec in dataclasses.fields(self):
+            value = getattr(self, spec.name)
+            if isinstance(value, float) and math.isnan(value):
+                raise DgacError(f"{spec.name} must be a number, got nan")
+        _check_rate("learning_rate", self.learning_rate)
         if self.activation not in _ACTIVATIONS:
             raise DgacError(f"unknown activation {self.activation!r}; choose one of {', '.join(_ACTIVATIONS)}")
         if not 0.0 <= self.gamma <= 1.0:
             raise DgacError(f"gamma must be in [0, 1], got {self.gamma}")
+        if any(not isinstance(size, int) or size <= 0 for size in self.net_arch):
+            # () is a valid, linear net; a layer of no units is not a layer.
+            raise DgacError(
+                f"net_arch sizes must be positive, got {'x'.join(map(str, self.net_arch))}; write e.g. 64x64"
+            )
 
     def algorithm_class(self) -> type[BaseAlgorithm]:
         """The SB3 / sb3-contrib algorithm class."""
@@ -155,6 +166,8 @@ class OnPolicyHyperparams(Hyperparams):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.value_learning_rate is not None:
+            _check_rate("value_learning_rate", self.value_learning_rate)
         if self.n_steps <= 0:
             raise DgacError(f"n_steps must be positive, got {self.n_steps}")
 
@@ -510,6 +523,11 @@ class TD3Hyperparams(OffPolicyHyperparams):
             dim = int(np.prod(model.action_space.shape))
             model.action_noise = NormalActionNoise(np.zeros(dim), self.action_noise * np.ones(dim))
         return model
+
+
+def _check_rate(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0):
+        raise DgacError(f"{name} must be a positive number, got {value}")
 
 
 def _rollout_batch(batch_size: int, n_steps: int, total: int) -> int:
