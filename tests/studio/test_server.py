@@ -217,3 +217,10 @@ def test_play_runs_a_saved_policy_in_the_live_view_on_its_own_task(client: TestC
 def test_one_studio_per_workspace(studio: Studio) -> None:
     with pytest.raises(DgacError, match="another dgac studio is using the workspace"):
         Studio(studio.workspace.root, pace=FAST_PACE)
+
+
+def test_the_cli_refuses_a_bad_port_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from dgac.cli.main import main
+
+    assert main(["studio", "--port", "70000", "--workspace", str(tmp_path / "w")]) == 2
+    assert capsys.readouterr().err == "dgac: error: port must be from 0 to 65535, got 70000\n"
