@@ -20,8 +20,8 @@ PRESET = "sb3:n_steps=256,batch_size=64"
 
 
 def test_specs_parse_into_their_class_and_parameters() -> None:
-    cls, parameters = parse_anchor("demo-bc:weight=0.5,steps=3")
-    assert cls is DemoCloning and parameters == DemoCloning.Parameters(weight=0.5, steps=3)
+    cls, parameters = parse_anchor("demo-bc:learning_rate=0.5,steps=3")
+    assert cls is DemoCloning and parameters == DemoCloning.Parameters(learning_rate=0.5, steps=3)
     assert parse_anchor("critic-first") == (FrozenActorWarmup, FrozenActorWarmup.Parameters(updates=2))
 
 
@@ -29,9 +29,10 @@ def test_specs_parse_into_their_class_and_parameters() -> None:
     ("spec", "message"),
     [
         ("hold", r"^unknown anchor 'hold'; choose from critic-first, demo-bc$"),
-        ("demo-bc:lr=1", r"^anchor 'demo-bc:lr=1': write field=value with a field of weight, decay, steps, batch_size"),
-        ("demo-bc:weight=x", r"^anchor 'demo-bc:weight=x': weight must be a number, got 'x'$"),
-        ("demo-bc:weight=nan", r"^anchor 'demo-bc:weight=nan': weight must be finite, got 'nan'$"),
+        ("demo-bc:lr=1", r"^anchor 'demo-bc:lr=1': write field=value with a field of learning_rate, decay, steps, "),
+        ("demo-bc:steps=x", r"^anchor 'demo-bc:steps=x': steps must be a number, got 'x'$"),
+        ("demo-bc:decay=nan", r"^anchor 'demo-bc:decay=nan': decay must be finite, got 'nan'$"),
+        ("demo-bc:learning_rate=-1", r"^demo-bc: learning_rate must be positive, got -1.0$"),
         ("demo-bc:decay=1.5", r"^demo-bc: decay must be in \(0, 1\], got 1.5$"),
         ("critic-first:updates=0", r"^critic-first: updates must be positive, got 0$"),
     ],
@@ -64,13 +65,45 @@ def test_critic_first_keeps_the_actor_through_its_updates_and_then_lets_go() -> 
     assert not all(torch.equal(a, b) for a, b in zip(_actor(model), start_actor, strict=True))
 
 
-def test_demo_cloning_weight_decays_per_update(pendulum_demos: Demonstrations) -> None:
+def test_demo_cloning_step_size_decays_per_update(pendulum_demos: Demonstrations) -> None:
     model = _model()
-    (anchor,) = build_anchors(("demo-bc:weight=2,decay=0.5",), AnchorContext(demos=pendulum_demos), model)
-    weights = []
-    anchor._after_update = lambda: weights.append(anchor.weight())  # type: ignore[method-assign]
+    (anchor,) = build_anchors(("demo-bc:learning_rate=2,decay=0.5",), AnchorContext(demos=pendulum_demos), model)
+    sizes = []
+    anchor._after_update = lambda: sizes.append(anchor.step_size())  # type: ignore[method-assign]
     model.learn(768, callback=anchor)
-    assert weights == [2.0, 1.0, 0.5]
+    assert sizes == [2.0, 1.0, 0.5]
+
+
+def test_demo_cloning_is_a_plain_gradient_step_that_leaves_the_policy_optimiser_alone(
+    pendulum_demos: Demonstrations,
+) -> None:
+    model = _model()
+    spec = "demo-bc:learning_rate=0.5,steps=1,batch_size=600"
+    (anchor,) = build_anchors((spec,), AnchorContext(demos=pendulum_demos), model)
+    model.learn(256, callback=anchor)  # one update, then one anchor step
+    # Replay the anchor's step by hand from the weights after the update: the same draw, the same SGD step.
+    policy = model.policy
+    adam = policy.optimizer.state
+    adam_state = {id(p): {k: v.clone() for k, v in st.items() if torch.is_tensor(v)} for p, st in adam.items()}
+    before = [p.detach().clone() for p in actor_parameters(policy)]
+    state = np.random.get_state()
+    anchor._after_update()
+    after = [p.detach().clone() for p in actor_parameters(policy)]
+    np.random.set_state(state)
+    with torch.no_grad():
+        for p, value in zip(actor_parameters(policy), before, strict=True):
+            p.copy_(value)
+    index = torch.as_tensor(np.random.randint(0, 600, size=600))
+    obs = torch.as_tensor(pendulum_demos.all_observations()[index.numpy()], dtype=torch.float32)
+    target = torch.as_tensor(pendulum_demos.all_actions()[index.numpy()], dtype=torch.float32)
+    loss = ((deterministic_action(policy, obs) - target) * 0.5).pow(2).mean()  # Pendulum's actions span [-2, 2]
+    grads = torch.autograd.grad(loss, list(actor_parameters(policy)))
+    for value, grad, got in zip(before, grads, after, strict=True):
+        torch.testing.assert_close(got, value - 0.5 * grad)
+    # The policy's Adam moments are as the algorithm's update left them.
+    for p, st in policy.optimizer.state.items():
+        for k, v in adam_state[id(p)].items():
+            assert torch.equal(st[k], v)
 
 
 def _demo_error(model: PPO, demos: Demonstrations) -> float:
@@ -82,7 +115,7 @@ def _demo_error(model: PPO, demos: Demonstrations) -> float:
 def test_demo_cloning_pulls_the_policy_towards_the_demonstrations(pendulum_demos: Demonstrations) -> None:
     plain, anchored = _model(), _model()
     plain.learn(512)
-    anchors = build_anchors(("demo-bc:weight=1,steps=20",), AnchorContext(demos=pendulum_demos), anchored)
+    anchors = build_anchors(("demo-bc:learning_rate=0.5,steps=20",), AnchorContext(demos=pendulum_demos), anchored)
     anchored.learn(512, callback=CallbackList(anchors))
     assert _demo_error(anchored, pendulum_demos) < 0.5 * _demo_error(plain, pendulum_demos)
 

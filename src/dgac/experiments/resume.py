@@ -78,7 +78,9 @@ class EpisodeLog(gym.Wrapper):
         for action in state["actions"]:
             obs, _, terminated, truncated, _ = self.step(np.asarray(action, dtype=state["action_dtype"]))
             if terminated or truncated:
-                raise DgacError("replaying the checkpoint's training episode ended it early: the env is not deterministic")
+                raise DgacError(
+                    "replaying the checkpoint's training episode ended it early: the env is not deterministic"
+                )
         return obs
 
 
@@ -171,7 +173,9 @@ def load_replay_buffer(model: OffPolicyAlgorithm, path: Path) -> None:
         with np.load(path, allow_pickle=False) as saved:
             arrays = {name: saved[name] for name in saved.files}
     except (OSError, ValueError) as exc:
-        raise DgacError(f"cannot read the replay buffer {path}: {exc}; delete the run directory to start over") from None
+        raise DgacError(
+            f"cannot read the replay buffer {path}: {exc}; delete the run directory to start over"
+        ) from None
     pos, full = int(arrays.pop("pos", -1)), bool(arrays.pop("full", False))
     filled = buffer.buffer_size if full else pos
     if not 0 <= pos <= buffer.buffer_size:

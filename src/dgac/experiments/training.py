@@ -70,7 +70,7 @@ class TrainSettings:
     algo: str = "ppo"
     """Target algorithm: ppo, a2c (A3C's synchronous form), trpo (sb3-contrib), sac or td3."""
     preset: str | None = None
-    """Hyperparameter preset, ``paper`` (Table A.1) or ``sb3``, fields changed after a colon (``sb3:learning_starts=1000``).
+    """Hyperparameter preset, ``paper`` (Table A.1) or ``sb3``; fields change after a colon (``sb3:tau=0.01``).
 
     None: the algorithm's default, ``paper`` for ppo, a2c and trpo, ``sb3`` for sac and td3."""
     eval_every: int = 10_000
@@ -78,7 +78,7 @@ class TrainSettings:
     eval_episodes: int = 5
     """Episodes per evaluation."""
     anchors: tuple[str, ...] | None = None
-    """Anchors holding the taught policy while it fine-tunes (``demo-bc``, ``critic-first``, ``name:field=value``); None: none."""
+    """Anchors that hold the taught policy while it fine-tunes: ``demo-bc``, ``critic-first`` (``name:field=value``)."""
 
     def __post_init__(self) -> None:
         for name in ("steps", "eval_every", "eval_episodes"):
@@ -300,7 +300,9 @@ def _load_checkpoint(path: Path, settings: TrainSettings, *, trust_model_file: b
     built = hyperparams.algorithm_class()
     saved_by = model_files.algorithm_of(path)  # also checks that the file is an SB3 model
     if not issubclass(built, saved_by):
-        raise DgacError(f"{path} holds a {saved_by.__name__} model, the run is {settings.algo}; delete it to start over")
+        raise DgacError(
+            f"{path} holds a {saved_by.__name__} model, the run is {settings.algo}; delete it to start over"
+        )
     if trust_model_file:
         return model_files.load_model(path, algorithm_class=built, trust=True)
     env = make_env(settings.env_id)

@@ -85,7 +85,7 @@ class Anchor(BaseCallback):
         return True
 
     def update_index(self) -> int:
-        """k for the k-th update since the policy was taught: the one just made, or about to be made on the rollout just collected."""
+        """k of the k-th update since the policy was taught: the one just made, or the one due on the new rollout."""
         model = self.model
         assert isinstance(model, OnPolicyAlgorithm)
         per_update = model.n_steps * model.n_envs
@@ -107,15 +107,22 @@ class Anchor(BaseCallback):
 
 
 class DemoCloning(Anchor):
-    """Behaviour cloning on the demonstrations after each update, with a weight that decays per update.
+    """Behaviour cloning on the demonstrations after each update, with a step size that decays per update.
 
     DAPG (Rajeswaran et al. 2018) adds the demonstrations' log-likelihood to the
     policy gradient with the weight ``lambda_0 lambda_1^k``. This anchor keeps that
     schedule but takes the clone's own loss (squared error of the mean action,
     each dimension scaled by half its range, as :mod:`dgac.pretraining.bc`) in
-    separate Adam steps after the algorithm's update, through the policy's own
-    optimiser: the log-std is left to RL (a likelihood term would shrink it, and
-    exploration with it), and the algorithm's loss and loop stay SB3's.
+    separate plain gradient steps after the algorithm's update: the log-std is
+    left to RL (a likelihood term would shrink it, and exploration with it), and
+    the algorithm's loss and loop stay SB3's.
+
+    The steps are SGD's, on an optimiser of their own, for two reasons. A step of
+    the policy's Adam would also re-apply the momentum of the algorithm's last
+    update, and Adam's steps have about the same size whatever the gradient's, so
+    they would move a policy that still matches the demonstrations as much as one
+    that has drifted. A gradient step is zero where the clone still fits and grows
+    with the drift, which is what an anchor should do.
     """
 
     name = "demo-bc"
@@ -125,17 +132,17 @@ class DemoCloning(Anchor):
     class Parameters:
         """Settings of ``demo-bc``."""
 
-        weight: float = 1.0
-        """Weight of the cloning loss at the first update (DAPG's lambda_0)."""
+        learning_rate: float = 0.1
+        """SGD step size at the first update (DAPG's lambda_0, on the cloning loss)."""
         decay: float = 0.95
-        """Factor the weight is multiplied by at each update (DAPG's lambda_1)."""
+        """Factor the step size is multiplied by at each update (DAPG's lambda_1)."""
         steps: int = 8
-        """Adam steps on the cloning loss after each update."""
+        """Gradient steps on the cloning loss after each update."""
         batch_size: int = 256
         """Demonstration frames per step."""
 
         def __post_init__(self) -> None:
-            for name in ("weight", "steps", "batch_size"):
+            for name in ("learning_rate", "steps", "batch_size"):
                 if not getattr(self, name) > 0:
                     raise DgacError(f"demo-bc: {name} must be positive, got {getattr(self, name)}")
             if not 0 < self.decay <= 1:
@@ -151,31 +158,34 @@ class DemoCloning(Anchor):
         self._actions = torch.as_tensor(demos.all_actions(), dtype=torch.float32)
         self._scale = torch.as_tensor(space_action_scale(policy.action_space), dtype=torch.float32)
         self._parameters = list(actor_parameters(policy))
+        # Plain SGD keeps no state, so a resumed run steps exactly as the uninterrupted one.
+        self._optimizer = torch.optim.SGD(self._parameters, lr=self.parameters.learning_rate)
 
-    def weight(self) -> float:
-        """The weight at the current update: ``weight * decay^(k - 1)`` for the k-th update."""
+    def step_size(self) -> float:
+        """The step size at the current update: ``learning_rate * decay^(k - 1)`` for the k-th update."""
         p = self.parameters
-        return p.weight * p.decay ** max(0, self.update_index() - 1)
+        return p.learning_rate * p.decay ** max(0, self.update_index() - 1)
 
     def _after_update(self) -> None:
-        weight = self.weight()
+        step_size = self.step_size()
         policy = self.model.policy
-        optimizer = policy.optimizer
+        for group in self._optimizer.param_groups:
+            group["lr"] = step_size
         policy.set_training_mode(True)
         loss = torch.zeros(())
         for _ in range(self.parameters.steps):
             index = torch.as_tensor(np.random.randint(0, len(self._observations), size=self.parameters.batch_size))
             obs = policy.obs_to_tensor(self._observations[index].numpy())[0]
             error = (deterministic_action(policy, obs) - self._actions[index]) * self._scale
-            loss = weight * error.pow(2).mean()
-            optimizer.zero_grad(set_to_none=True)
+            loss = error.pow(2).mean()
+            self._optimizer.zero_grad(set_to_none=True)
             loss.backward()
-            # Only the actor's parameters have gradients; the optimiser leaves the rest.
-            torch.nn.utils.clip_grad_norm_(self._parameters, self.model.max_grad_norm)
-            optimizer.step()
+            self._optimizer.step()
+        # Left without gradients, so the algorithm's next update starts as it would have.
+        self._optimizer.zero_grad(set_to_none=True)
         policy.set_training_mode(False)
-        self.logger.record("anchor/demo_bc_weight", weight)
-        self.logger.record("anchor/demo_bc_loss", float(loss.item()) / weight)
+        self.logger.record("anchor/demo_bc_step_size", step_size)
+        self.logger.record("anchor/demo_bc_loss", float(loss.item()))
 
 
 class FrozenActorWarmup(Anchor):
