@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
+import ipaddress
 import os
-import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -82,15 +81,37 @@ def _alive(pid: int) -> bool:
 
 
 def _listening(pids: set[int]) -> list[tuple[str, str]]:
-    """``(local address, process name)`` of every TCP socket the processes listen on (``ss -ltnp``)."""
-    out = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True, check=True).stdout
+    """``(local address, process name)`` of every TCP socket the processes listen on (from ``/proc``)."""
+    addresses: dict[str, str] = {}  # socket inode -> local address
+    for table in ("tcp", "tcp6"):
+        for line in Path(f"/proc/net/{table}").read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[3] == "0A":  # TCP_LISTEN
+                addresses[fields[9]] = _address(fields[1].split(":")[0])
     found = []
-    for line in out.splitlines():
-        fields = line.split()
-        for name, pid in re.findall(r'\("([^"]+)",pid=(\d+),', line):
-            if int(pid) in pids:
-                found.append((fields[3].rsplit(":", 1)[0], name))
+    for pid in pids:
+        try:
+            name = Path(f"/proc/{pid}/comm").read_text().strip()
+            links = [os.readlink(fd) for fd in Path(f"/proc/{pid}/fd").iterdir()]
+        except OSError:
+            continue
+        for link in links:
+            inode = link[len("socket:[") : -1] if link.startswith("socket:[") else None
+            if inode in addresses:
+                found.append((addresses[inode], name))
     return found
+
+
+def _loopback(address: str) -> bool:
+    ip = ipaddress.ip_address(address)
+    return ip.is_loopback or (ip.version == 6 and ip.ipv4_mapped is not None and ip.ipv4_mapped.is_loopback)
+
+
+def _address(hex_address: str) -> str:
+    """An address as ``/proc/net/tcp*`` writes it (32-bit words in host order) in the usual notation."""
+    raw = bytes.fromhex(hex_address)
+    words = b"".join(raw[i : i + 4][::-1] for i in range(0, len(raw), 4)) if sys.byteorder == "little" else raw
+    return str(ipaddress.ip_address(words))
 
 
 @pytest.fixture
@@ -114,7 +135,6 @@ def driver(tmp_path: Path) -> subprocess.Popen[str]:
     reap(proc.pid)
 
 
-@pytest.mark.skipif(shutil.which("ss") is None, reason="needs ss(8) to list listening sockets")
 def test_a_local_instance_listens_on_loopback_only_and_goes_with_a_terminated_driver(
     driver: subprocess.Popen[str],
 ) -> None:
@@ -125,7 +145,7 @@ def test_a_local_instance_listens_on_loopback_only_and_goes_with_a_terminated_dr
     sockets = _listening({driver.pid, *instance})
     names = {name for _, name in sockets}
     assert {"gcs_server", "raylet"} <= names, sockets
-    assert {address for address, _ in sockets} <= {"127.0.0.1", "[::ffff:127.0.0.1]", "[::1]"}, sockets
+    assert all(_loopback(address) for address, _ in sockets), sockets
 
     driver.send_signal(signal.SIGTERM)
     _, err = driver.communicate(timeout=120)
