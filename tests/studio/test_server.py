@@ -65,9 +65,8 @@ def test_the_token_opens_the_page_and_the_api(client: TestClient) -> None:
 
 
 def test_the_live_socket_needs_the_token(client: TestClient) -> None:
-    with pytest.raises(WebSocketDisconnect) as refused:
-        with client.websocket_connect("/api/live"):
-            pass
+    with pytest.raises(WebSocketDisconnect) as refused, client.websocket_connect("/api/live"):
+        pass
     assert refused.value.code == 4401
 
 

@@ -300,7 +300,7 @@ class Jobs:
                     break
                 record["done"].append(step)
                 _io.write_json(path, {**record, "state": "running"})
-        except Exception as exc:  # reported in the page; the run can be resumed
+        except Exception as exc:  # noqa: BLE001  (reported in the page; the run can be resumed)
             state, message = "failed", str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         finally:
             record = _read_json(path)

@@ -260,7 +260,7 @@ class LiveSession:
                     next_tick = max(next_tick + 1.0 / self.pace, now)
                     try:
                         self._tick()
-                    except Exception as exc:  # a policy or env error ends the episode, not the studio
+                    except Exception as exc:  # noqa: BLE001  (a policy or env error ends the episode, not the studio)
                         self._finish(keep=False, note=f"the episode stopped: {_one_line(exc)}")
                     self._publish()
                 else:
@@ -283,7 +283,7 @@ class LiveSession:
             if future.set_running_or_notify_cancel():
                 try:
                     future.set_result(command())
-                except BaseException as exc:  # handed to the caller, who reports it
+                except BaseException as exc:  # noqa: BLE001  (handed to the caller, who reports it)
                     future.set_exception(exc)
             try:
                 command, future = self._commands.get_nowait()

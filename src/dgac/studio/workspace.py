@@ -168,7 +168,7 @@ class Workspace:
                 task=task,
                 source=source,
                 seed=int(seed),
-                steps=int(len(rewards)),
+                steps=len(rewards),
                 episode_return=float(np.sum(rewards)),
                 success=bool(success),
                 final_distance=float(final_distance),
