@@ -10,7 +10,9 @@ model deterministically on ``--episodes`` reset seeds ``seed + 1,000,000 + i``
 (the first five are those of the bench grids' step-0 evaluation; the
 demonstrations were recorded from seeds 0-19). Methods (:data:`METHODS`):
 
-- ``teach``: ``dgac pretrain``'s defaults (the ``teach`` method), critic phase included;
+- ``teach``: ``dgac pretrain``'s defaults (the ``teach`` method) without the critic phase,
+  which does not touch the actor: the same actor, so the same return, at less cost;
+- ``teach-full``: ``dgac pretrain``'s defaults as they are, critic phase included (for its time);
 - ``bc``: plain behaviour cloning done carefully on the same network: observations
   standardised by the demonstrations' mean and std, MSE on actions scaled by half
   their range, Adam 1e-3, 10,000 minibatches of 256 (whole passes, so slightly
@@ -70,10 +72,15 @@ def _bc(demos: Demonstrations, seed: int, preset: str | None = None) -> Pretrain
     return replace(settings, actor=replace(settings.actor, epochs=epochs))
 
 
+NO_CRITIC = CriticPretrainSettings(epochs=0)
+
 METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
-    "teach": lambda demos, seed: PretrainSettings(seed=seed),
+    # The critic phase does not touch the actor (tests/pretraining/test_clone.py), so the
+    # return before any step is the same without it; teach-full times the whole defaults.
+    "teach": lambda demos, seed: PretrainSettings(seed=seed, critic=NO_CRITIC),
+    "teach-full": lambda demos, seed: PretrainSettings(seed=seed),
     "bc": _bc,
-    "teach-256": lambda demos, seed: PretrainSettings(seed=seed, preset=WIDE),
+    "teach-256": lambda demos, seed: PretrainSettings(seed=seed, preset=WIDE, critic=NO_CRITIC),
     "bc-256": lambda demos, seed: _bc(demos, seed, WIDE),
 }
 """Pre-training of each method, by name, from the demonstrations and the seed."""
@@ -123,6 +130,17 @@ def run_one(env_id: str, method: str, seed: int, episodes: int, demos_root: Path
     }
 
 
+def check_finished(path: Path, env_id: str, method: str, seed: int, demos_root: Path) -> None:
+    """Raise unless the result file at ``path`` records the settings this run would use."""
+    data = json.loads(path.read_text())
+    demos = load_for_env(demos_root / env_id / "dataset", env_id)
+    want = json.loads(json.dumps(asdict(METHODS[method](demos, seed))))
+    got = data.get("settings", {})
+    # The recorded settings are those after pre-training resolved them (the learner, the preset).
+    if {k: got.get(k) for k in want if want[k] is not None} != {k: v for k, v in want.items() if v is not None}:
+        raise SystemExit(f"{path} records other settings than {method}'s now; move it away to run it again")
+
+
 def write_result(path: Path, record: dict[str, Any]) -> None:
     lines = [f"  {json.dumps(k)}: {json.dumps(record[k], sort_keys=True)}" for k in sorted(record)]
     _io.write_text(path, "{\n" + ",\n".join(lines) + "\n}\n")
@@ -153,7 +171,7 @@ def make_report(out: Path, baseline: Path, command: str) -> str:
         {k[0] for k in records} - set(ENVS))
     commits = sorted({r["git"]["commit"][:10] for rs in records.values() for r in rs})
     header = ["task", *[f"{m} (n)" for m in methods], "paper's method (n)", "teach: epochs chosen",
-              "teach: wall s / CPU s"]
+              "`dgac pretrain` defaults: wall s / CPU s (n)"]
     lines = [
         "# Teach closely: return before any target-env step",
         "",
@@ -191,11 +209,15 @@ def make_report(out: Path, baseline: Path, command: str) -> str:
         if teach:
             epochs = [r["clone"]["epochs"] for r in teach]
             cells.append(f"{min(epochs)}-{max(epochs)}" if min(epochs) != max(epochs) else f"{epochs[0]}")
-            wall = np.mean([r["pretrain_wall_s"] for r in teach])
-            cpu = np.mean([r["pretrain_cpu_s"] for r in teach])
-            cells.append(f"{wall:.0f} / {cpu:.0f}")
         else:
-            cells += ["", ""]
+            cells.append("")
+        full = records.get((env_id, "teach-full"), [])
+        if full:
+            wall = np.mean([r["pretrain_wall_s"] for r in full])
+            cpu = np.mean([r["pretrain_cpu_s"] for r in full])
+            cells.append(f"{wall:.0f} / {cpu:.0f} ({len(full)})")
+        else:
+            cells.append("")
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "Per run: pre-training steps and time (E_pi steps 0: the clone learner regresses the",
               "demonstrations instead of stepping E_pi; Adam steps of the actor: choice on held-out episodes +",
@@ -256,6 +278,7 @@ def main(argv: list[str] | None = None) -> int:
                 for method in args.methods:
                     path = out / env_id / f"{method}-seed{seed}.json"
                     if path.exists():
+                        check_finished(path, env_id, method, seed, Path(args.demos_root))
                         continue
                     record = run_one(env_id, method, seed, args.episodes, Path(args.demos_root), git)
                     write_result(path, record)

@@ -191,3 +191,13 @@ def test_observation_noise_is_scaled_by_each_dimensions_spread_and_seeded(pendul
     assert fits[1] == fits[2] and fits[1].train_losses != fits[0].train_losses
     with pytest.raises(DgacError, match="clone.observation_noise must be 0 or more, got -1"):
         CloneSettings(observation_noise=-1)
+
+
+def test_the_critic_phase_leaves_the_cloned_actor_as_it_is(pendulum_demos: Demonstrations) -> None:
+    """So the return before any step of ``teach`` can be measured without its critic phase."""
+    clone = CloneSettings(max_steps=20, patience_steps=4)
+    actors = [
+        pretrain(pendulum_demos, PretrainSettings(clone=clone, critic=critic)).actor.state_dict()
+        for critic in (CriticPretrainSettings(epochs=0), CriticPretrainSettings(epochs=2, steps_per_epoch=64, iterations=3))
+    ]
+    assert all(torch.equal(actors[0][k], actors[1][k]) for k in actors[0])
