@@ -19,7 +19,7 @@ TINY_PRETRAIN = [
     "--actor-epochs", "1", "--actor-steps-per-epoch", "256", "--actor-n-envs", "2",
     "--critic-epochs", "1", "--critic-steps-per-epoch", "256", "--critic-iterations", "2",
 ]
-TINY_TRAIN = ["--steps", "512", "--eval-every", "256", "--eval-episodes", "1", "--preset", "sb3"]
+TINY_TRAIN = ["--steps", "512", "--eval-every", "256", "--eval-episodes", "1", "--preset", "sb3:n_steps=256,batch_size=64"]
 
 
 @pytest.fixture(scope="module")
