@@ -223,8 +223,8 @@ def _holder(directory: Path) -> str:
         info = json.loads((directory / HOLDER_NAME).read_text(encoding="utf-8"))
         return f"pid {int(info['pid'])} ({info['command']})"
     except (OSError, ValueError, KeyError, TypeError):
-        # The holder has the lock but has not written its name yet (or was killed
-        # between the two): the lock itself is what counts.
+        # The holder has taken the lock but not yet written its name: the lock
+        # itself is what counts.
         return "another process"
 
 
