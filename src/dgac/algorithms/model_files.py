@@ -66,10 +66,10 @@ MAX_MEMBERS = 64
 _TEXT_MEMBERS = ("data", "_stable_baselines3_version", "system_info.txt")
 # SB3 names each state dict after the attribute it restores ("policy",
 # "actor.optimizer", "pytorch_variables"): dotted identifiers, no directories.
-_PTH_MEMBER = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*\.pth")
+_PTH_MEMBER = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*\.pth", re.ASCII)
 
-# Pickled fields by what is done with them.
-_REBUILT = ("policy_class", "observation_space", "action_space", "policy_kwargs")
+# Pickled fields by what is done with them, besides those rebuilt from readable
+# data (policy_class, observation_space, action_space, policy_kwargs).
 _SCHEDULES = ("learning_rate", "lr_schedule", "clip_range", "clip_range_vf", "delta_std_schedule")
 _TRAINING_OBJECTS = ("train_freq", "action_noise", "target_entropy", "replay_buffer_class", "rollout_buffer_class")
 # SB3 recomputes these on load or on the next learn(): the last observation and
