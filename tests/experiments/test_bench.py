@@ -209,13 +209,31 @@ def test_a_result_recorded_before_pretraining_had_methods_is_the_papers(tmp_path
         bench.is_finished(replace(taught, result_path=spec.result_path))
 
 
+def test_a_bc_run_recorded_before_careful_bc_is_the_same_run_only_with_its_old_settings(
+    tmp_path: Path, demos_root: Path
+) -> None:
+    old = BCSettings(epochs=100, normalize_observations=False)
+    (spec,) = plan(_settings(methods=("bc",), demos_root=str(demos_root), bc=old), results_dir=tmp_path, runs_dir=tmp_path)
+    recorded = json.loads(json.dumps(spec.config))
+    recorded["bc"] = {"epochs": 100, "batch_size": 256, "learning_rate": 1e-3}  # as the committed grids hold it
+    bench.write_result(spec.result_path, {"schema": bench.RESULT_SCHEMA, "config": recorded})
+    assert bench.is_finished(spec)
+    (careful,) = plan(_settings(methods=("bc",), demos_root=str(demos_root), bc=BCSettings()), results_dir=tmp_path,
+                      runs_dir=tmp_path)
+    assert careful.config["bc"]["steps"] == 10_000 and careful.config["bc"]["normalize_observations"] is True
+    with pytest.raises(DgacError, match=r"bc.normalize_observations=False \(now True\)"):
+        bench.is_finished(careful)
+
+
 def test_dgac_with_a_cloned_actor_is_named_by_its_learner_and_records_its_cloning(tmp_path: Path, demos_root: Path) -> None:
     cloned = replace(TINY_PRETRAIN, actor=replace(TINY_PRETRAIN.actor, learner="bc"))
     settings = _settings(methods=("dgac", "bc"), demos_root=str(demos_root), pretrain=cloned, actor_epochs=(1, 2))
     specs = {s.name: s for s in plan(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")}
     assert sorted(specs) == ["ppo-bc-seed0", "ppo-dgac-bc-seed0"]
     config = specs["ppo-dgac-bc-seed0"].config
-    assert config["pretrain"]["bc"] == {"epochs": 100, "batch_size": 256, "learning_rate": 1e-3}
+    assert config["pretrain"]["bc"] == {
+        "epochs": None, "steps": 10_000, "batch_size": 256, "learning_rate": 1e-3, "normalize_observations": True,
+    }
     assert config["pretrain"]["actor"]["learner"] == "bc"
     # Without the bc learner the block stays unset, as in every result recorded before it existed.
     (default,) = plan(_settings(methods=("dgac",), demos_root=str(demos_root)), results_dir=tmp_path, runs_dir=tmp_path)

@@ -99,3 +99,16 @@ def test_bc_refuses_a_policy_it_cannot_clone(tiny_demos: Demonstrations) -> None
 
     with pytest.raises(DgacError, match=r"^behaviour cloning fits an SB3 ActorCriticPolicy \(ppo, a2c, trpo\) or a SAC / TD3 policy, got Other$"):
         clone_actor(Other(), tiny_demos, BCSettings(epochs=1), seed=0)  # type: ignore[arg-type]
+
+
+def test_bc_defaults_to_10000_minibatches_in_whole_passes() -> None:
+    from dgac.pretraining.bc import BC_STEPS
+
+    settings = BCSettings()
+    assert settings.steps == BC_STEPS == 10_000 and settings.epochs is None and settings.normalize_observations
+    assert settings.passes(20_000) == 127  # 79 minibatches a pass: 10,033 steps
+    assert settings.passes(100) == 10_000 and BCSettings(epochs=3).passes(20_000) == 3
+    with pytest.raises(DgacError, match=r"give bc.epochs \(3\) or bc.steps \(5\), not both"):
+        BCSettings(epochs=3, steps=5)
+    with pytest.raises(DgacError, match="bc.steps must be positive, got 0"):
+        BCSettings(steps=0)

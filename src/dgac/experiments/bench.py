@@ -326,6 +326,12 @@ def _identity(config: dict[str, Any]) -> dict[str, Any]:
     if "pretrain" in config and "method" not in config["pretrain"]:
         # Recorded before pre-training had methods: every such run is the paper's.
         config = {**config, "pretrain": {**config["pretrain"], "method": "paper"}}
+    if isinstance(config.get("bc"), dict) and "normalize_observations" not in config["bc"]:
+        # Recorded before bc could standardise observations: it did not.
+        config = {**config, "bc": {**config["bc"], "normalize_observations": False}}
+    pretrain_bc = config.get("pretrain", {}).get("bc") if isinstance(config.get("pretrain"), dict) else None
+    if isinstance(pretrain_bc, dict) and "normalize_observations" not in pretrain_bc:
+        config = {**config, "pretrain": {**config["pretrain"], "bc": {**pretrain_bc, "normalize_observations": False}}}
     return _without_unset(config)
 
 
@@ -405,9 +411,20 @@ def _initial_model(spec: RunSpec, run_dir: Path) -> str | None:
         from dgac.pretraining.bc import clone_actor
 
         assert spec.bc is not None
-        # The very model the algorithm from scratch starts with (same seed), so bc
-        # differs from scratch in the actor's weights only.
-        model = scratch_model(ts.env_id, algo=ts.algo, preset=ts.preset, seed=ts.seed)
+        if spec.bc.normalize_observations:
+            from dgac.algorithms import get_adapter
+            from dgac.experiments.evaluation import make_env
+            from dgac.pretraining import policy_kwargs_for
+
+            # The scratch model's network (same seed) behind the demonstrations' fixed
+            # observation normaliser, which has no weights of its own.
+            hp = get_preset(ts.preset, ts.algo).without_fine_tuning()
+            kwargs = policy_kwargs_for(demos, hp, normalize_observations=True)
+            model = get_adapter(ts.algo).build(make_env(ts.env_id), hp, kwargs, seed=ts.seed)
+        else:
+            # The very model the algorithm from scratch starts with (same seed), so bc
+            # differs from scratch in the actor's weights only.
+            model = scratch_model(ts.env_id, algo=ts.algo, preset=ts.preset, seed=ts.seed)
         info["bc_losses"] = clone_actor(model.policy, demos, spec.bc, seed=ts.seed)
     info["pretrain_time_s"] = time.perf_counter() - started
     _io.write_json(run_dir / "pretrain.json", info)

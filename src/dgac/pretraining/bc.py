@@ -2,10 +2,12 @@
 
 Section 1 of the paper calls pre-training the policy by supervised learning on the
 demonstrations "the most common way" of using them, and argues that it leaves the
-critic untrained. The ``bc`` benchmark method is exactly that: the actor's mean
-action is regressed onto the expert's actions, the value net is left at its
-initialisation, and PPO fine-tunes from there with the same preset, network and
-seed as ``dgac``, so that only the pre-training differs.
+critic untrained. The ``bc`` benchmark method is exactly that, done carefully: the
+actor's mean action is regressed onto the expert's actions (observations
+standardised by the demonstrations' mean and std, 10,000 minibatches: plain
+behaviour cloning at its strongest, so that it is a fair baseline), the value net
+is left at its initialisation, and PPO fine-tunes from there with the same preset,
+network and seed as ``dgac``, so that only the pre-training differs.
 
 Loss: mean squared error between the policy's mean action and the expert's, both
 mapped from the action bounds onto ``[-1, 1]`` as E_pi's Gaussian kernel maps them
@@ -40,21 +42,55 @@ from dgac.data import Demonstrations
 from dgac.errors import DgacError
 
 
+BC_STEPS = 10_000
+"""Adam steps of behaviour cloning when neither :attr:`BCSettings.epochs` nor ``steps`` is given."""
+
+
 @dataclass(frozen=True, kw_only=True)
 class BCSettings:
-    """Behaviour cloning of the actor's mean action."""
+    """Behaviour cloning of the actor's mean action.
 
-    epochs: int = 100
-    """Passes over every demonstration frame (20 Hopper episodes: 100 x 79 Adam steps)."""
+    The defaults are plain behaviour cloning done carefully: observations
+    standardised by the demonstrations' mean and std, 10,000 minibatches of 256,
+    Adam 1e-3. The ``bc`` bench runs of the committed grids used
+    ``--bc-epochs 100 --no-bc-normalize-observations``.
+    """
+
+    epochs: int | None = None
+    """Passes over every demonstration frame; None: as many whole passes as make ``steps`` Adam steps."""
+    steps: int | None = None
+    """Adam steps, rounded up to whole passes; None: ``BC_STEPS`` (10,000) unless ``epochs`` is given."""
     batch_size: int = 256
     """Frames per Adam step."""
     learning_rate: float = 1e-3
     """Adam learning rate (the usual supervised-learning rate for 64x64 networks)."""
+    normalize_observations: bool = True
+    """The ``bc`` bench method's network standardises observations by the demonstrations' mean and std.
+
+    The ``bc`` actor learner inside pre-training follows
+    ``PretrainSettings.normalize_observations`` instead."""
 
     def __post_init__(self) -> None:
-        for name in ("epochs", "batch_size", "learning_rate"):
+        if self.epochs is not None and self.steps is not None:
+            raise DgacError(f"give bc.epochs ({self.epochs}) or bc.steps ({self.steps}), not both")
+        if self.epochs is None and self.steps is None:
+            # Resolved here, so recorded settings name the steps that ran.
+            object.__setattr__(self, "steps", BC_STEPS)
+        for name in ("epochs", "steps"):
+            value = getattr(self, name)
+            if value is not None and not value > 0:
+                raise DgacError(f"bc.{name} must be positive, got {value}")
+        for name in ("batch_size", "learning_rate"):
             if not getattr(self, name) > 0:
                 raise DgacError(f"bc.{name} must be positive, got {getattr(self, name)}")
+
+    def passes(self, frames: int) -> int:
+        """Passes over ``frames`` frames: ``epochs``, or the fewest whole passes that make ``steps`` Adam steps."""
+        if self.epochs is not None:
+            return self.epochs
+        assert self.steps is not None
+        per_pass = -(-frames // self.batch_size)
+        return max(1, -(-self.steps // per_pass))
 
 
 def actor_parameters(policy: BasePolicy) -> Iterator[torch.nn.Parameter]:
@@ -156,7 +192,7 @@ def clone_actor(policy: BasePolicy, demos: Demonstrations, settings: BCSettings,
     losses: list[float] = []
     policy.set_training_mode(True)
     try:
-        for _ in range(settings.epochs):
+        for _ in range(settings.passes(n)):
             order = torch.as_tensor(rng.permutation(n))
             total = 0.0
             batches = 0
