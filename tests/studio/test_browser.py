@@ -136,6 +136,17 @@ def test_a_person_demonstrates_teaches_and_watches_in_the_browser(browser: Any, 
         page.keyboard.up("ArrowUp")
         page.click("#stop")
         page.wait_for_function("document.querySelectorAll('#episodes tbody tr').length === 1", timeout=STEP_TIMEOUT_MS)
+        # A reload during a recording loses nothing: the studio records on, the page picks it up again.
+        page.click("#record")
+        page.wait_for_function("document.getElementById('mode').textContent === 'recording'", timeout=STEP_TIMEOUT_MS)
+        page.reload()
+        page.wait_for_function("document.getElementById('mode').textContent === 'recording'", timeout=STEP_TIMEOUT_MS)
+        page.click("#view")  # a click sends the hand to that point of the image
+        page.click("#stop")
+        page.wait_for_function("document.querySelectorAll('#episodes tbody tr').length === 2", timeout=STEP_TIMEOUT_MS)
+        page.once("dialog", lambda dialog: dialog.accept())  # "Delete episode 2?"
+        page.locator("#episodes tbody tr:nth-child(2) button.delete").click()
+        page.wait_for_function("document.querySelectorAll('#episodes tbody tr').length === 1", timeout=STEP_TIMEOUT_MS)
         _record_by_keys(page, ["w", "d", "q"], 1200)
         sources = page.locator("#episodes tbody tr td:nth-child(3)").all_text_contents()
         assert sources == ["person", "person"]

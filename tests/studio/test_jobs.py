@@ -176,3 +176,23 @@ def test_the_commands_are_dgac_teach_train_and_compare(tmp_path: Path) -> None:
         "--model", "pretrained=runs/r/dgac/pretrained.zip", "--model", "taught=runs/r/dgac/model.zip",
         "--model", "scratch=runs/r/scratch/model.zip",
     ]
+
+
+def test_evaluate_again_reruns_only_the_comparison_with_the_new_seeds(
+    workspace: Workspace, dataset: str, fake: FakeSteps
+) -> None:
+    jobs = Jobs(workspace, command_factory=fake)
+    fake.how["teach"] = "fail"
+    jobs.start(TeachRequest(run="r1", dataset=dataset, seeds=3))
+    _finished(jobs, "r1")
+    with pytest.raises(Conflict, match="has not finished teaching"):
+        jobs.evaluate("r1", 5)
+    fake.how["teach"] = "ok"
+    jobs.resume("r1")
+    _finished(jobs, "r1")
+    jobs.evaluate("r1", 7)
+    status = _finished(jobs, "r1")
+    assert status["state"] == "done" and status["request"]["seeds"] == 7
+    assert fake.ran() == ["teach", "teach", "scratch", "compare", "compare"]
+    with pytest.raises(DgacError, match="seeds must be an integer from 1 to 1000"):
+        jobs.evaluate("r1", 0)
