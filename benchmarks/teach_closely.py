@@ -162,7 +162,7 @@ def anchors(baseline: Path, env_id: str) -> tuple[float | None, list[float]]:
 
 def make_report(out: Path, baseline: Path, command: str) -> str:
     records: dict[tuple[str, str], list[dict[str, Any]]] = {}
-    for path in sorted(out.glob("*/*.json")):
+    for path in sorted(out.rglob("*.json")):
         data = json.loads(path.read_text())
         if data.get("schema") == SCHEMA:
             records.setdefault((data["env_id"], data["method"]), []).append(data)
