@@ -261,7 +261,7 @@ class LiveSession:
                     try:
                         self._tick()
                     except Exception as exc:  # noqa: BLE001  (a policy or env error ends the episode, not the studio)
-                        self._finish(keep=False, note=f"the episode stopped: {_one_line(exc)}")
+                        self._fail(exc)
                     self._publish()
                 else:
                     next_tick = time.perf_counter()
@@ -273,6 +273,16 @@ class LiveSession:
                 except Empty:
                     break
                 future.set_exception(DgacError("the studio is shutting down"))
+
+    def _fail(self, exc: Exception) -> None:
+        """End the episode after an error, keeping nothing; if even that fails, reopen the env."""
+        note = f"the episode stopped: {_one_line(exc)}"
+        try:
+            self._finish(keep=False, note=note)
+        except Exception:  # noqa: BLE001  (the env itself is broken: start it afresh)
+            self._episode, self.mode, self._policy, self.message = None, "idle", None, note
+            self._close_env()
+            self._open(self.task, self.seed)
 
     def _drain_commands(self, *, block: bool, timeout: float = 0.1) -> None:
         try:
