@@ -1,7 +1,8 @@
 """End to end in a real headless Chromium (Debian's ``chromium``, driven by Playwright's Python package).
 
 The test starts ``dgac studio`` as a person would, opens the printed URL, records
-two demonstrations with key presses, saves the dataset, teaches a tiny run, waits
+two demonstrations with key presses (reloading the page during a recording),
+saves the dataset, teaches a tiny run (refusing a second one meanwhile), waits
 for the learning curve to show two points, plays the taught policy, takes over
 from it (a correction) and starts teaching again from the next dataset version,
 checks the token guard and a path-escape attempt, restarts the studio to check
@@ -181,6 +182,15 @@ def test_a_person_demonstrates_teaches_and_watches_in_the_browser(browser: Any, 
         page.uncheck("#teach-compare")
         started = time.monotonic()
         page.click("#teach")
+        page.wait_for_function("document.getElementById('run-shown').textContent === 'tiny'", timeout=STEP_TIMEOUT_MS)
+        # A second teach while this one runs is refused, with the reason in the page.
+        page.fill("#run-name", "second")
+        page.click("#teach")
+        page.wait_for_selector("#error", state="visible", timeout=STEP_TIMEOUT_MS)
+        assert page.text_content("#error-text") == (
+            "run 'tiny' is still going; wait for it or cancel it before starting another"
+        )
+        page.click("#error-close")
         page.wait_for_function("Number(document.getElementById('curve').dataset.points) >= 2", timeout=STEP_TIMEOUT_MS)
         page.screenshot(path=str(shots / "studio-teach.png"))
         page.wait_for_function("document.getElementById('phase').textContent === 'done'", timeout=STEP_TIMEOUT_MS)
