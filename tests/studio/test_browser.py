@@ -246,3 +246,13 @@ def test_a_person_demonstrates_teaches_and_watches_in_the_browser(browser: Any, 
         assert page.locator("#comparison tbody tr").count() == 2
     finally:
         assert again.stop() == 0
+
+
+def test_without_chromium_the_browser_test_skips_and_fails_under_ci(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    monkeypatch.delenv("CI", raising=False)
+    with pytest.raises(pytest.skip.Exception, match=r"^chromium is not installed \(apt-get install chromium\)$"):
+        _chromium()
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception, match="the browser test must run under CI: chromium is not installed"):
+        _chromium()
