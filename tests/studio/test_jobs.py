@@ -80,6 +80,7 @@ def test_a_run_goes_through_its_steps_and_shows_its_curves(workspace: Workspace,
     assert status["curves"] == {"dgac": expected, "scratch": expected}
     assert (status["task"], status["env_id"], status["dataset"]) == ("static", "dgac/InMoovReach-v0", dataset)
     assert status["steps"] == 200  # the last evaluation's steps (no monitor file here)
+    assert isinstance(status["elapsed_s"], int) and status["elapsed_s"] >= 0
     assert status["request"]["steps"] == 300
     with pytest.raises(Conflict, match="a run called 'r1' exists"):
         jobs.start(TeachRequest(run="r1", dataset=dataset))

@@ -198,6 +198,7 @@ class Jobs:
                 "state": "running",
                 "message": "",
                 "created": time.time(),
+                "started": time.time(),
             }
             _io.write_json(run_dir / RUN_FILE, record)
             self._launch(request.run)
@@ -210,7 +211,7 @@ class Jobs:
             self._check_free()
             if record.get("state") == "done":
                 raise Conflict(f"run {name!r} is complete; there is nothing to resume")
-            _io.write_json(self.workspace.run_dir(name) / RUN_FILE, {**record, "state": "running", "message": ""})
+            _io.write_json(self.workspace.run_dir(name) / RUN_FILE, {**record, "state": "running", "message": "", "started": time.time()})
             self._launch(name)
         return self.run_status(name)
 
@@ -224,7 +225,7 @@ class Jobs:
             self._check_free()
             record["request"] = {**record["request"], "seeds": seeds}
             record["done"] = [step for step in record["done"] if step != "compare"]
-            _io.write_json(self.workspace.run_dir(name) / RUN_FILE, {**record, "state": "running", "message": ""})
+            _io.write_json(self.workspace.run_dir(name) / RUN_FILE, {**record, "state": "running", "message": "", "started": time.time()})
             self._launch(name)
         return self.run_status(name)
 
@@ -393,6 +394,10 @@ class Jobs:
             "comparison": comparison,
             "policies": sorted(label for label, parts in POLICIES.items() if run_dir.joinpath(*parts).is_file()),
             "created": record.get("created", 0),
+            # Seconds since this stretch of the run started (to its end, once it stopped).
+            "elapsed_s": round(
+                (time.time() if state == "running" else record.get("finished", time.time())) - record.get("started", time.time())
+            ),
             "active": self._active == name,
         }
 
