@@ -54,7 +54,7 @@ def test_an_optional_block_left_at_its_defaults_stays_none() -> None:
     spec = DataclassArguments(PretrainSettings)
     spec.add_to(parser)
     assert spec.build(parser.parse_args([])).bc is None
-    assert spec.build(parser.parse_args(["--bc-epochs", "100"])).bc is None
+    assert spec.build(parser.parse_args(["--bc-steps", "10000"])).bc is None
     assert spec.build(parser.parse_args(["--bc-epochs", "7"])).bc == BCSettings(epochs=7)
 
 
