@@ -50,6 +50,23 @@ def demos_root(tmp_path_factory: pytest.TempPathFactory, pendulum_demos: Demonst
     return root
 
 
+def test_the_papers_method_pretrains_with_algorithm_1_whatever_the_grids_pretraining(
+    tmp_path: Path, demos_root: Path
+) -> None:
+    from dgac.pretraining import PretrainSettings
+
+    settings = _settings(methods=("dgac", "paper"), demos_root=str(demos_root), anchors=("critic-first",),
+                         pretrain=PretrainSettings())
+    dgac, paper = plan(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")
+    assert (dgac.name, paper.name) == ("ppo-dgac-seed0", "ppo-paper-ep50-seed0")
+    assert dgac.pretrain.method == "teach" and dgac.pretrain.actor.learner == "clone"  # type: ignore[union-attr]
+    assert paper.pretrain.method == "paper" and paper.pretrain.actor.learner is None  # type: ignore[union-attr]
+    assert paper.pretrain.actor.epochs == 50 and paper.pretrain.normalize_observations is False  # type: ignore[union-attr]
+    # Anchors belong to the dgac method's fine-tuning only.
+    assert dgac.train.anchors == ("critic-first",) and paper.train.anchors is None
+    assert paper.config["pretrain"]["method"] == "paper" and "demos" in paper.config
+
+
 def test_plan_names_every_run_once_in_a_fixed_order(tmp_path: Path, demos_root: Path) -> None:
     settings = _settings(
         methods=("ppo", "bc", "dgac", "scratch"), seeds=(1, 0, 1), actor_epochs=(20, 5), demos_root=str(demos_root)

@@ -27,7 +27,7 @@ def _result(
     }  # fmt: skip
     if method != "scratch":
         config["demos"] = {"path": "d", "sha256": "0", "episodes": 20, "transitions": 1, "expert_mean_return": 200.0}
-    if method == "dgac":
+    if method in ("dgac", "paper"):
         config["pretrain"] = {"actor": {"epochs": k_pi, "learner": learner}, "critic": {"epochs": k_v}}
     return {
         "schema": RESULT_SCHEMA,
@@ -254,3 +254,20 @@ def test_report_names_a_behaviour_cloned_actor_and_only_then_a_learner(tmp_path:
     write_result(root / "Hopper-v5" / "ppo-dgac-bc-seed0.json", _result("Hopper-v5", "dgac", 0, [1.0, 2.0, 3.0, 4.0]))
     write_report(root, tmp_path / "REPORT.md", tmp_path / "figures")
     assert "dgac's critic phase: K_v = 20 rounds.\n" in (tmp_path / "REPORT.md").read_text()
+
+
+def test_the_papers_method_gets_its_column_only_where_the_grid_has_its_runs(results: Path, tmp_path: Path) -> None:
+    write_report(results, tmp_path / "without.md", tmp_path / "figures")
+    assert "paper's method" not in (tmp_path / "without.md").read_text()
+    for seed, returns in enumerate(([40, 50, 60, 70], [40, 60, 70, 90])):
+        write_result(results / "Hopper-v5" / f"ppo-paper-ep50-seed{seed}.json",
+                     _result("Hopper-v5", "paper", seed, list(map(float, returns))))
+    write_report(results, tmp_path / "with.md", tmp_path / "figures")
+    text = (tmp_path / "with.md").read_text()
+    # Table 2 (initial returns): one more column, the paper's method's mean ± std over its two seeds.
+    header = "| task | PPO from scratch | bc | dgac | paper's method | paper: PPO | paper: Ours |"
+    assert header in text
+    lines = text.splitlines()
+    row = next(line for line in lines[lines.index(header):] if line.startswith("| Hopper-v5 |"))
+    assert row.split(" | ")[4] == "40.0 ± 0.0 (n=2)"
+    assert "| task | runs (PPO/bc/dgac/paper) |" in text and "| Hopper-v5 | 2/2/2/2 |" in text

@@ -46,15 +46,19 @@ from dgac.data.minari_io import dataset_digest
 from dgac.errors import DgacError
 from dgac.experiments.training import TrainSettings, read_progress, train
 from dgac.pretraining import PretrainSettings, actor_learner_hyperparams, get_preset
+from dgac.pretraining.settings import PAPER_EPOCHS
 from dgac.pretraining.bc import BCSettings
 
 RESULT_SCHEMA = "dgac-bench-run/1"
 """The ``schema`` of a result file; the report reads only files that carry it."""
-METHODS = ("scratch", "bc", "dgac")
+METHODS = ("scratch", "bc", "dgac", "paper")
 """Benchmark methods, in report order."""
+PIPELINE_METHODS = ("dgac", "paper")
+"""Methods pre-trained by ``dgac pretrain``: ``dgac`` with the grid's pre-training settings, ``paper`` with the
+paper's method (Algorithm 1) whatever they say."""
 METHOD_ALIASES = {"ppo": "scratch"}
 """Other names accepted for a method (the issue's ``ppo`` is PPO from scratch)."""
-PRETRAINED = ("bc", "dgac")
+PRETRAINED = ("bc", "dgac", "paper")
 """Methods that need demonstrations."""
 
 
@@ -208,10 +212,11 @@ def plan(
     specs: dict[str, RunSpec] = {}
     methods = list(dict.fromkeys(canonical_method(m) for m in settings.methods))
     epochs = settings.actor_epochs or (settings.pretrain.actor.epochs,)
+    paper_epochs = settings.actor_epochs or (settings.pretrain.actor.epochs or PAPER_EPOCHS,)
     for env_id in dict.fromkeys(settings.envs):
         for algo in dict.fromkeys(settings.algos):
             for method in methods:
-                for k_pi in dict.fromkeys(epochs) if method == "dgac" else (None,):
+                for k_pi in dict.fromkeys(epochs if method == "dgac" else paper_epochs if method == "paper" else (None,)):
                     for seed in dict.fromkeys(settings.seeds):
                         spec = _spec(settings, env_id, algo, method, k_pi, seed, results, runs, cache,
                                      allow_env_mismatch=allow_env_mismatch)
@@ -246,6 +251,8 @@ def _spec(
     # K_pi does not apply to a behaviour-cloned actor, so such runs are named by their learner;
     # the clone learner's unset epochs are chosen in the run, so those runs name none.
     variant = "-bc" if clones else (f"-ep{k_pi}" if k_pi is not None else "")
+    if method == "paper":
+        variant = f"-ep{k_pi}"
     name = f"{algo}-{method}{variant}-seed{seed}"
     config: dict[str, Any] = {"env_id": env_id, "method": method, "algo": algo, "seed": seed, "train": asdict(ts)}
     # The preset's values, not only its name: a preset whose values change (as
@@ -265,6 +272,18 @@ def _spec(
             actor=replace(settings.pretrain.actor, epochs=k_pi),
             # Recorded with their values, so that a change of BCSettings' defaults makes new runs.
             bc=(settings.pretrain.bc or BCSettings()) if clones else settings.pretrain.bc,
+        )
+        config["pretrain"] = asdict(pretrain)
+        config["actor_learner_hyperparams"] = asdict(actor_learner_hyperparams(pretrain))
+    if method == "paper":
+        # Algorithm 1 as the paper has it: only the phases' shared settings (E_pi, E_v) come from the grid.
+        pretrain = PretrainSettings(
+            method="paper",
+            algo=algo,
+            preset=settings.preset,
+            seed=seed,
+            actor=replace(settings.pretrain.actor, learner=None, epochs=k_pi),
+            critic=settings.pretrain.critic,
         )
         config["pretrain"] = asdict(pretrain)
         config["actor_learner_hyperparams"] = asdict(actor_learner_hyperparams(pretrain))
@@ -401,7 +420,7 @@ def _initial_model(spec: RunSpec, run_dir: Path) -> str | None:
     started = time.perf_counter()
     demos = load_for_env(spec.demos, ts.env_id, allow_env_mismatch=spec.allow_env_mismatch)
     info: dict[str, Any] = {}
-    if spec.method == "dgac":
+    if spec.method in PIPELINE_METHODS:
         assert spec.pretrain is not None
         model, nets = pretrain_model(demos, ts.env_id, spec.pretrain, algo=ts.algo, tensorboard_log=str(run_dir / "tb"))
         info["critic_losses"] = [list(pair) for pair in nets.critic_losses]

@@ -47,13 +47,19 @@ import numpy as np
 from dgac import _io
 from dgac.errors import DgacError
 from dgac.experiments import paper_results as paper
-from dgac.experiments.bench import METHODS, RESULT_SCHEMA
+from dgac.experiments.bench import METHODS, PIPELINE_METHODS, RESULT_SCHEMA
 from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings
 from dgac.pretraining.settings import PAPER_EPOCHS
 
 TASKS: tuple[str, ...] = tuple(paper.PAPER_ENVS)
 """The paper's six tasks, always listed (as "not run yet" until they are)."""
-METHOD_LABELS = {"scratch": "from scratch", "bc": "bc", "dgac": "dgac"}
+METHOD_LABELS = {"scratch": "from scratch", "bc": "bc", "dgac": "dgac", "paper": "paper's method"}
+SHORT_LABELS = {"scratch": "PPO", "bc": "bc", "dgac": "dgac", "paper": "paper"}
+"""Method names in the summary's compact cells."""
+ALWAYS_SHOWN = ("scratch", "bc", "dgac")
+PRETRAINED_METHODS = ("bc", "dgac", "paper")
+"""Methods whose runs start from demonstrations."""
+"""Methods every table has a column for, with or without runs (``paper`` only where a grid has its runs)."""
 BOOTSTRAP_REPS = 2000
 BOOTSTRAP_SEED = 0
 DEFAULT_K_PI = PAPER_EPOCHS
@@ -137,7 +143,7 @@ def _pretrain_changes(pretrain: dict[str, Any]) -> tuple[str, ...]:
 
 def _k_pi(config: dict[str, Any]) -> int | None:
     """A dgac run's recorded actor epochs; None for other methods and for epochs the run chose."""
-    epochs = config["pretrain"]["actor"].get("epochs") if config["method"] == "dgac" else None
+    epochs = config["pretrain"]["actor"].get("epochs") if config["method"] in PIPELINE_METHODS else None
     return None if epochs is None else int(epochs)
 
 
@@ -171,6 +177,7 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
         end_steps = np.asarray(episodes.get("end_step", []), dtype=np.int64)
         train_returns = np.asarray(episodes.get("return", []), dtype=np.float64)
         within = end_steps <= budget
+        pipeline = config["method"] in PIPELINE_METHODS
         runs.append(
             Run(
                 env_id=config["env_id"],
@@ -191,9 +198,9 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
                 train_returns=train_returns[within],
                 budget=budget,
                 preset=config["train"].get("preset"),
-                critic_epochs=int(config["pretrain"]["critic"]["epochs"]) if config["method"] == "dgac" else None,
-                actor_learner=config["pretrain"]["actor"].get("learner") if config["method"] == "dgac" else None,
-                pretrain_changes=_pretrain_changes(config["pretrain"]) if config["method"] == "dgac" else (),
+                critic_epochs=int(config["pretrain"]["critic"]["epochs"]) if pipeline else None,
+                actor_learner=config["pretrain"]["actor"].get("learner") if pipeline else None,
+                pretrain_changes=_pretrain_changes(config["pretrain"]) if pipeline else (),
             )
         )
     return sorted(runs, key=_run_order)
@@ -293,19 +300,21 @@ class _Grid:
         present = sorted({r.env_id for r in runs} - set(TASKS))
         self.envs = [*TASKS, *present]
         self.algos = sorted({r.algo for r in runs}, key=lambda a: (a != "ppo", a))
+        present = {r.method for r in runs}
+        self.methods = tuple(m for m in METHODS if m in ALWAYS_SHOWN or m in present)
 
     def group(self, env_id: str, method: str, *, algo: str = "ppo", k_pi: int | None = None) -> list[Run]:
         runs = [r for r in self.runs if r.env_id == env_id and r.algo == algo and r.method == method]
-        if method == "dgac":
-            k = k_pi if k_pi is not None else self.main_k_pi(env_id, algo)
+        if method in PIPELINE_METHODS:
+            k = k_pi if k_pi is not None else self.main_k_pi(env_id, algo, method)
             runs = [r for r in runs if r.k_pi == k]
         return runs
 
-    def main_k_pi(self, env_id: str, algo: str) -> int | None:
-        """The dgac variant of Tables 1-3: the K_pi with most runs, ties to the default, then the smaller."""
+    def main_k_pi(self, env_id: str, algo: str, method: str = "dgac") -> int | None:
+        """The variant of Tables 1-3 of a pre-trained method: the K_pi with most runs, ties to the default, then the smaller."""
         counts: dict[int, int] = {}
         for r in self.runs:
-            if r.env_id == env_id and r.algo == algo and r.method == "dgac" and r.k_pi is not None:
+            if r.env_id == env_id and r.algo == algo and r.method == method and r.k_pi is not None:
                 counts[r.k_pi] = counts.get(r.k_pi, 0) + 1
         if not counts:
             return None
@@ -346,11 +355,11 @@ def _summary(grid: _Grid) -> list[str]:
     ]
     rows = []
     for env_id in grid.envs:
-        groups = {m: grid.group(env_id, m) for m in METHODS}
-        if not groups["scratch"] or not (groups["dgac"] or groups["bc"]):
+        groups = {m: grid.group(env_id, m) for m in grid.methods}
+        if not groups["scratch"] or not any(groups[m] for m in PRETRAINED_METHODS if m in groups):
             continue
         area, final, reach = [], [], []
-        for method in METHODS:
+        for method in grid.methods:
             runs = groups[method]
             if not runs:
                 for cells in (area, final, reach):
@@ -361,10 +370,11 @@ def _summary(grid: _Grid) -> list[str]:
             final.append(f"{np.mean([r.returns[-1] for r in runs]):.1f}")
             why, steps = _steps_at(grid, env_id, method, 0.8)
             reach.append(why or f"{steps:,}")
-        counts = "/".join(str(len(groups[m])) for m in METHODS)
+        counts = "/".join(str(len(groups[m])) for m in grid.methods)
         rows.append([env_id, counts, " / ".join(area), " / ".join(final), " / ".join(reach)])
-    header = ["task", "runs (PPO/bc/dgac)", "curve mean: PPO / bc / dgac", "final: PPO / bc / dgac",
-              "steps to 80 %: PPO / bc / dgac"]
+    names = [SHORT_LABELS[m] for m in grid.methods]
+    header = ["task", f"runs ({'/'.join(names)})", f"curve mean: {' / '.join(names)}", f"final: {' / '.join(names)}",
+              f"steps to 80 %: {' / '.join(names)}"]
     if not rows:
         return [*lines, f"{NOT_RUN}: no task has PPO and pre-trained runs.", ""]
     return [*lines, *_table(header, rows)]
@@ -379,13 +389,14 @@ def _table1(grid: _Grid) -> list[str]:
         "0 means the pre-trained policy starts above the level; '—' where PPO itself starts above it."),
         "",
     ]
+    compared = ("dgac", "bc", *(("paper",) if "paper" in grid.methods else ()))
     rows = []
     for env_id in grid.envs:
         ref = paper.TABLE1_STEP_RATIO.get(paper.PAPER_ENVS.get(env_id, ""), {})
         for level in paper.TABLE1_LEVELS:
             why_ppo, ppo_steps = _steps_at(grid, env_id, "scratch", level)
             cells = []
-            for method in ("dgac", "bc"):
+            for method in compared:
                 why, steps = _steps_at(grid, env_id, method, level)
                 if why_ppo:
                     cells.append(why_ppo)
@@ -398,7 +409,8 @@ def _table1(grid: _Grid) -> list[str]:
                     cells.append(f"{steps / ppo_steps:.2f}")
             ppo_cell = why_ppo or f"{ppo_steps:,}"
             rows.append([env_id, f"{int(level * 100)} %", ppo_cell, *cells, _num(ref.get(level), 2) if ref else "—"])
-    lines += _table(["task", "level", "PPO's steps", "dgac / PPO", "bc / PPO", "paper (Ours / PPO)"], rows)
+    ratios = [f"{SHORT_LABELS[m]} / PPO" for m in compared]
+    lines += _table(["task", "level", "PPO's steps", *ratios, "paper (Ours / PPO)"], rows)
     return lines
 
 
@@ -418,11 +430,12 @@ def _returns_table(grid: _Grid, *, final: bool) -> list[str]:
     for env_id in grid.envs:
         ref = ref_table.get(paper.PAPER_ENVS.get(env_id, ""), {})
         cells = []
-        for method in METHODS:
+        for method in grid.methods:
             runs = grid.group(env_id, method)
             cells.append(_mean_std([float(r.returns[-1] if final else r.returns[0]) for r in runs]))
         rows.append([env_id, *cells, _paper_pair(ref.get("ppo")), _paper_pair(ref.get("dgac"))])
-    header = ["task", "PPO from scratch", "bc", "dgac", "paper: PPO", "paper: Ours"]
+    names = {"scratch": "PPO from scratch", "bc": "bc", "dgac": "dgac", "paper": "paper's method"}
+    header = ["task", *(names[m] for m in grid.methods), "paper: PPO", "paper: Ours"]
     return [f"## Table {number}: {title} (mean ± std over seeds)", "", intro, "", *_table(header, rows)]
 
 
@@ -446,7 +459,7 @@ def _exploration_table(grid: _Grid) -> list[str]:
     """
     rows = []
     for env_id in grid.envs:
-        for method in METHODS:
+        for method in grid.methods:
             runs = grid.group(env_id, method)
             if not runs:
                 continue
@@ -530,7 +543,7 @@ def aggregate_scores(grid: _Grid) -> tuple[list[str], dict[str, dict[str, list[n
     tasks = [
         e
         for e in grid.envs
-        if all(grid.group(e, m) for m in METHODS) and grid.expert_return(e) is not None and grid.ppo_max(e)
+        if all(grid.group(e, m) for m in grid.methods) and grid.expert_return(e) is not None and grid.ppo_max(e)
     ]
     metrics: dict[str, dict[str, list[np.ndarray]]] = {
         "normalised initial return": {},
@@ -538,7 +551,7 @@ def aggregate_scores(grid: _Grid) -> tuple[list[str], dict[str, dict[str, list[n
         "fraction of budget to 50 % of PPO's max": {},
         "fraction of budget to 80 % of PPO's max": {},
     }
-    for method in METHODS:
+    for method in grid.methods:
         for name in metrics:
             metrics[name][method] = []
         for env_id in tasks:
@@ -579,7 +592,7 @@ def _aggregate(grid: _Grid) -> list[str]:
     lines += [f"Tasks: {', '.join(tasks)}.", ""]
     rows = []
     for name, per_method in metrics.items():
-        for method in METHODS:
+        for method in per_method:
             point, low, high = stratified_bootstrap_ci(per_method[method])
             digits = 3
             rows.append([name, METHOD_LABELS[method], f"{point:.{digits}f}", f"[{low:.{digits}f}, {high:.{digits}f}]"])
@@ -679,7 +692,7 @@ def _plot_curves(grid: _Grid, path: Path) -> bool:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colors = {"scratch": "tab:gray", "bc": "tab:orange", "dgac": "tab:blue"}
+    colors = {"scratch": "tab:gray", "bc": "tab:orange", "dgac": "tab:blue", "paper": "tab:green"}
     ncols = min(3, len(envs))
     nrows = math.ceil(len(envs) / ncols)
     with matplotlib.rc_context({"svg.hashsalt": "dgac", "font.size": 9}):
@@ -721,7 +734,7 @@ def _plot_robot(runs: list[Run], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     envs = sorted({r.env_id for r in runs})
-    colors = {"scratch": "tab:gray", "bc": "tab:orange", "dgac": "tab:blue"}
+    colors = {"scratch": "tab:gray", "bc": "tab:orange", "dgac": "tab:blue", "paper": "tab:green"}
     with matplotlib.rc_context({"svg.hashsalt": "dgac", "font.size": 9}):
         fig, axes = plt.subplots(1, len(envs), figsize=(5 * len(envs), 3.4), squeeze=False)
         for ax, env_id in zip(axes.flat, envs, strict=True):
