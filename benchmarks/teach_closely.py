@@ -89,10 +89,11 @@ METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
 def git_state() -> dict[str, Any]:
     """The commit this process runs, and the files under src/ that differed from it when it started."""
     def git(*args: str) -> str:
-        return subprocess.run(["git", *args], capture_output=True, text=True, check=True).stdout.strip()
+        return subprocess.run(["git", *args], capture_output=True, text=True, check=True).stdout
 
-    dirty = [line[3:] for line in git("status", "--porcelain", "--", "src").splitlines()]
-    return {"commit": git("rev-parse", "HEAD"), "src_modified": dirty}
+    # Porcelain lines are "XY path": the two status letters (either may be a space), a space, the path.
+    dirty = [line[3:] for line in git("status", "--porcelain", "--", "src").splitlines() if line]
+    return {"commit": git("rev-parse", "HEAD").strip(), "src_modified": dirty}
 
 
 def run_one(env_id: str, method: str, seed: int, episodes: int, demos_root: Path, git: dict[str, Any]) -> dict[str, Any]:
