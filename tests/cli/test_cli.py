@@ -263,6 +263,15 @@ def test_demos_recorded_in_another_env_are_refused_unless_allowed(
         raise DgacError("reached pre-training")
 
     monkeypatch.setattr("dgac.experiments.teach.pretrain_model", reached)
+    from dgac.experiments import training
+
+    real_load = training.load_demonstrations
+
+    def loaded_then_reached(*args: object, **kwargs: object) -> None:
+        real_load(*args, **kwargs)  # type: ignore[arg-type]
+        reached()
+
+    monkeypatch.setattr(training, "load_demonstrations", loaded_then_reached)
     demos = [] if argv[0] == "train" else ["--demos", str(WALKER)]
     args = [a.replace("{t}", str(tmp_path)) for a in [*argv, *demos, "--env", "HalfCheetah-v5"]]
     assert main(args) == 2
@@ -271,9 +280,8 @@ def test_demos_recorded_in_another_env_are_refused_unless_allowed(
         "recorded in HalfCheetah-v5, or pass --allow-env-mismatch to use them anyway\n"
     )
     assert not (tmp_path / "run").exists() and not (tmp_path / "m.zip").exists()
-    if argv[0] != "train":
-        assert main([*args, "--allow-env-mismatch"]) == 2
-        assert capsys.readouterr().err == "dgac: error: reached pre-training\n"
+    assert main([*args, "--allow-env-mismatch"]) == 2
+    assert capsys.readouterr().err == "dgac: error: reached pre-training\n"
 
 
 @pytest.mark.parametrize(

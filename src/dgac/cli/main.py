@@ -210,6 +210,7 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="Minari dataset directory or id the --init policy was taught from, for anchors that use it (demo-bc)",
     )
+    _add_env_mismatch_option(p, "--replay-demos and --demos")
     _add_trust_option(p, "the --init zip and the run's checkpoint")
     spec = _train_arguments()
     spec.add_to(p)
@@ -243,6 +244,7 @@ def _train(args: argparse.Namespace) -> int:
         replay_demos=args.replay_demos,
         demos=args.demos,
         trust_model_file=args.trust_model_file,
+        allow_env_mismatch=args.allow_env_mismatch,
     )
     _print_progress(result.progress, f"{settings.algo} on {settings.env_id} (seed {settings.seed})")
     _console().print(f"model: {result.model_path}; evaluations: {Path(args.out) / 'progress.csv'}")

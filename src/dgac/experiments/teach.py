@@ -278,7 +278,7 @@ def _teach(
     anchor_demos = dataset_on_disk(demos_source) if ts.anchors else None
     result = train(
         ts, out, init=pretrained_path, progress_bar=progress_bar, replay_demos=replay, demos=anchor_demos,
-        trust_model_file=trust_model_file,
+        trust_model_file=trust_model_file, allow_env_mismatch=allow_env_mismatch,
     )
     seed = ts.seed + EVAL_SEED_OFFSET
     env = make_env(ts.env_id)

@@ -377,6 +377,7 @@ def train(
     replay_demos: str | os.PathLike[str] | None = None,
     demos: str | os.PathLike[str] | None = None,
     trust_model_file: bool = False,
+    allow_env_mismatch: bool = False,
 ) -> TrainResult:
     """Train (or resume) a run in ``out_dir``.
 
@@ -391,6 +392,8 @@ def train(
             algorithms only); none if ``None``.
         demos: The demonstrations the policy was taught from, for the anchors
             that use them (``demo-bc``); none if ``None``.
+        allow_env_mismatch: Accept ``replay_demos`` and ``demos`` recorded in another
+            environment whose spaces match ``settings.env_id``'s (``--allow-env-mismatch``).
         trust_model_file: Load ``init`` and the run's checkpoint with SB3's own
             loader, which runs code the files hold (``--trust-model-file``).
     """
@@ -405,23 +408,24 @@ def train(
             f"use one of {', '.join(a for a in sorted(ADAPTERS) if get_adapter(a).family == 'off_policy')}"
         )
     created = not out.exists()
-    try:
-        with _io.run_lock(out):
+    with _io.run_lock(out):
+        try:
             return _train_locked(
                 settings, out, init_str, replay_str, demos_str, progress_bar=progress_bar, started=started,
-                trust_model_file=trust_model_file,
+                trust_model_file=trust_model_file, allow_env_mismatch=allow_env_mismatch,
             )
-    except BaseException:
-        # A run that fails before its first checkpoint (bad settings, a model that
-        # does not fit) leaves nothing behind, not an empty run directory.
-        if created and out.is_dir() and not (out / CHECKPOINT).exists() and not (out / "model.zip").exists():
-            shutil.rmtree(out, ignore_errors=True)
-        raise
+        except BaseException:
+            # A run that fails before its first checkpoint (bad settings, a model that
+            # does not fit) leaves nothing behind, not an empty run directory; removed
+            # under the lock, so no other process can have started in it.
+            if created and out.is_dir() and not (out / CHECKPOINT).exists() and not (out / "model.zip").exists():
+                shutil.rmtree(out, ignore_errors=True)
+            raise
 
 
 def _train_locked(
     settings: TrainSettings, out: Path, init_str: str | None, replay_str: str | None, demos_str: str | None, *,
-    progress_bar: bool, started: float, trust_model_file: bool = False,
+    progress_bar: bool, started: float, trust_model_file: bool = False, allow_env_mismatch: bool = False,
 ) -> TrainResult:
     state_file = out / "run.json"
     state = _state(settings, init_str, replay_str, demos_str)
@@ -467,10 +471,13 @@ def _train_locked(
             settings, env, init=init_str, tensorboard_log=str(out / "tb"), trust_model_file=trust_model_file
         )
         if replay_str is not None:
-            get_adapter(settings.algo).seed_replay_buffer(model, load_demonstrations(replay_str, env=env))
+            get_adapter(settings.algo).seed_replay_buffer(model, load_demonstrations(replay_str, env=env, allow_env_mismatch=allow_env_mismatch))
         # Written once the model is built: a run refused on its settings leaves no run.json.
         _io.write_json(state_file, state)
-    context = AnchorContext(demos=load_demonstrations(demos_str, env=env) if demos_str is not None else None)
+    anchor_demos = (
+        None if demos_str is None else load_demonstrations(demos_str, env=env, allow_env_mismatch=allow_env_mismatch)
+    )
+    context = AnchorContext(demos=anchor_demos)
     # Anchors first: their step after an update belongs to it, before it is evaluated and checkpointed.
     anchors = build_anchors(settings.anchors or (), context, model)
     remaining = settings.steps - run.done
