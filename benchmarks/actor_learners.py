@@ -24,10 +24,10 @@ import shlex
 import sys
 
 import numpy as np
+from imitation import actor_phase_curve, mean_std, start, write_rows
 
 from dgac import _io
 from dgac.pretraining import ActorPretrainSettings, get_preset
-from imitation import actor_phase_curve, mean_std, start, write_rows
 
 # name -> (algorithm, rollout steps per copy of E_pi, preset fields replaced)
 VARIANTS: dict[str, tuple[str, int, dict[str, float]]] = {

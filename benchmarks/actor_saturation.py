@@ -34,11 +34,11 @@ import argparse
 import gymnasium as gym
 import numpy as np
 import torch
+from imitation import start, write_rows
 
 from dgac import _io
 from dgac.data.recording import load_sb3_model
 from dgac.experiments.training import EVAL_SEED_OFFSET
-from imitation import start, write_rows
 
 FIELDS = ["label", "model", "demo_saturated", "demo_pre_tanh", "demo_mse", "own_saturated", "own_pre_tanh",
           "own_return"]
@@ -117,7 +117,7 @@ def main() -> None:
     if len(args.labels) != len(args.models):
         parser.error(f"--labels gives {len(args.labels)} labels for {len(args.models)} --models")
     out, raw, rows, demos = start(args, "actor-saturation", text_fields=("label", "model"))
-    for label, path in zip(args.labels, args.models):
+    for label, path in zip(args.labels, args.models, strict=True):
         row = {"label": label, "model": path, **measure(load_sb3_model(path), demos, args.env, seed=args.seed)}
         print(row, flush=True)
         rows = [r for r in rows if r["label"] != label] + [row]

@@ -36,16 +36,16 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch
+from imitation import mean_std, start, write_rows
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
-from dgac.algorithms import get_adapter
-from dgac.pretraining.bc import action_scale, deterministic_action
-from dgac.experiments.evaluation import evaluate, make_env
 from dgac._io import write_text
+from dgac.algorithms import get_adapter
+from dgac.experiments.evaluation import evaluate, make_env
 from dgac.experiments.training import EVAL_SEED_OFFSET, TrainSettings, build_model
-from imitation import mean_std, start, write_rows
+from dgac.pretraining.bc import action_scale, deterministic_action
 
 FIELDS = ["preset", "seed", "check", "timesteps", "weight_change", "action_mse", "ent_coef", "return"]
 
@@ -148,7 +148,7 @@ def preset_curve(preset: str, args, demos) -> list[dict]:
             set_actor_trainable(model, model.num_timesteps >= args.freeze_actor_steps)
             model.learn(args.every, reset_num_timesteps=False, callback=cloning)
         with torch.no_grad():
-            change = torch.cat([(p - p0).abs().flatten() for p, p0 in zip(actor_parameters(model), start_weights)])
+            change = torch.cat([(p - p0).abs().flatten() for p, p0 in zip(actor_parameters(model), start_weights, strict=True)])
         predicted, _ = model.predict(obs, deterministic=True)
         ret = evaluate(model, eval_env, episodes=3, seed=EVAL_SEED_OFFSET + args.seed).mean
         rows.append({"preset": preset, "seed": args.seed, "check": check, "timesteps": model.num_timesteps,

@@ -24,10 +24,10 @@ import itertools
 import sys
 
 import numpy as np
+from imitation import actor_phase_curve, mean_std, start, write_rows
 
 from dgac import _io
 from dgac.pretraining import ActorPretrainSettings, get_preset
-from imitation import actor_phase_curve, mean_std, start, write_rows
 
 FIELDS = ("initial_std", "sigma", "seed", "epoch", "action_mse", "policy_std", "return", "seconds")
 PRESET = "preset"

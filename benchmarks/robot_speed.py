@@ -69,7 +69,7 @@ def main() -> None:
         for driver in DRIVERS:
             # Rendering costs ~10x a step; a tenth of the steps gives the same precision.
             n = args.steps // 10 if "render" in driver else args.steps
-            wall, cpu = zip(*(steps_per_second(env_id, driver, n, seed) for seed in range(args.repeats)))
+            wall, cpu = zip(*(steps_per_second(env_id, driver, n, seed) for seed in range(args.repeats)), strict=True)
             rows.append({"env_id": env_id, "driver": driver, "steps": n, "steps_per_second": wall, "steps_per_cpu_second": cpu})
             print(f"{env_id:28s} {driver:24s} {statistics.median(wall):7.1f} steps/s, {statistics.median(cpu):7.1f} per CPU s", flush=True)
     out = Path(args.out)

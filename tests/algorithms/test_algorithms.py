@@ -13,12 +13,10 @@ import pytest
 import torch
 
 import dgac
-
 from dgac.algorithms import ADAPTERS, get_adapter
 from dgac.data import Demonstrations
 from dgac.data.recording import load_sb3_model
 from dgac.errors import DgacError
-from dgac.pretraining.bc import BCSettings, clone_actor
 from dgac.pretraining import (
     ALGORITHM_PRESETS,
     ActorPretrainSettings,
@@ -27,6 +25,7 @@ from dgac.pretraining import (
     build_policy,
     pretrain,
 )
+from dgac.pretraining.bc import BCSettings, clone_actor
 
 NEW_ALGOS = ["a2c", "trpo", "sac", "td3"]
 TINY = dict(

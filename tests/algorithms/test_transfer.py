@@ -13,7 +13,6 @@ import pytest
 import torch
 
 import dgac
-
 from dgac.algorithms import get_adapter
 from dgac.data import Demonstrations
 from dgac.errors import DgacError

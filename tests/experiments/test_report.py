@@ -131,7 +131,7 @@ def test_exploration_table_averages_training_episodes_at_both_ends_of_the_budget
     for seed, episodes in enumerate(([(2, 5.0), (3, 7.0), (10, 100.0), (28, 20.0), (30, 30.0), (40, 999.0)],
                                      [(1, 9.0), (29, 40.0)])):
         data = _result("Hopper-v5", "bc", seed, [0.0, 0.0, 30.0, 80.0])
-        steps, rets = zip(*episodes)
+        steps, rets = zip(*episodes, strict=True)
         data["train_episodes"] = {"end_step": list(steps), "return": list(rets), "length": [1] * len(steps)}
         write_result(results / "Hopper-v5" / f"ppo-bc-seed{seed}.json", data)
     (bc0, _bc1) = [r for r in load_runs(results) if r.method == "bc"]

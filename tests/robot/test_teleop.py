@@ -73,7 +73,7 @@ def keys_to(start: np.ndarray, goal: np.ndarray, step: float) -> list[str]:
     """The key presses that move a target from ``start`` to the grid point nearest ``goal``."""
     counts = np.rint((goal - start) / step).astype(int)
     keys: list[str] = []
-    for count, (plus, minus) in zip(counts, (("w", "s"), ("a", "d"), ("r", "f"))):
+    for count, (plus, minus) in zip(counts, (("w", "s"), ("a", "d"), ("r", "f")), strict=True):
         keys += [plus if count > 0 else minus] * abs(int(count))
     return keys
 

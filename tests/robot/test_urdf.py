@@ -58,7 +58,7 @@ def test_text_is_deterministic_and_joint_order_matches(tree: ET.Element) -> None
     fixed = [joint for joint in tree.iter("joint") if joint.get("type") == "fixed"]
     assert tuple(joint.get("name") for joint in revolute) == urdf.JOINT_NAMES
     assert [joint.find("child").get("link") for joint in fixed] == [urdf.FINGERTIP_LINK]  # type: ignore[union-attr]
-    for joint, (lower, upper) in zip(revolute, urdf.JOINT_LIMITS):
+    for joint, (lower, upper) in zip(revolute, urdf.JOINT_LIMITS, strict=True):
         limit = joint.find("limit")
         assert limit is not None
         assert float(limit.get("lower")) == pytest.approx(lower) and float(limit.get("upper")) == pytest.approx(upper)
@@ -95,7 +95,7 @@ def test_pybullet_loads_53_revolute_joints_and_the_fingertip(tmp_path: Path) -> 
         revolute = [info for info in infos if info[2] == pybullet.JOINT_REVOLUTE]
         assert len(infos) == 54 and len(revolute) == 53
         assert tuple(info[1].decode() for info in revolute) == urdf.JOINT_NAMES
-        for info, (lower, upper) in zip(revolute, urdf.JOINT_LIMITS):
+        for info, (lower, upper) in zip(revolute, urdf.JOINT_LIMITS, strict=True):
             assert info[8] == pytest.approx(lower) and info[9] == pytest.approx(upper)
         _, tip = joint_indices(client, body)
         assert infos[tip][12].decode() == urdf.FINGERTIP_LINK and infos[tip][2] == pybullet.JOINT_FIXED

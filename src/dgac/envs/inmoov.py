@@ -231,7 +231,7 @@ class InMoovReachEnv(gym.Env[np.ndarray, np.ndarray]):
                     f"fruit_position must be an (x, y, z) inside {FRUIT_BOX_LOW}..{FRUIT_BOX_HIGH}, got {options['fruit_position']!r}"
                 )
         # Teleporting is for resets only; steps move the joints with the motors.
-        for index, angle in zip(self._joint_list, self.rest):
+        for index, angle in zip(self._joint_list, self.rest, strict=True):
             self.client.resetJointState(self.robot, index, float(angle), 0.0)
         self._targets = self.rest.copy()
         self._apply_targets()

@@ -46,8 +46,8 @@ from dgac.data.minari_io import dataset_digest
 from dgac.errors import DgacError
 from dgac.experiments.training import TrainSettings, read_progress, train
 from dgac.pretraining import PretrainSettings, actor_learner_hyperparams, get_preset
-from dgac.pretraining.settings import PAPER_EPOCHS
 from dgac.pretraining.bc import BCSettings
+from dgac.pretraining.settings import PAPER_EPOCHS
 
 RESULT_SCHEMA = "dgac-bench-run/1"
 """The ``schema`` of a result file; the report reads only files that carry it."""

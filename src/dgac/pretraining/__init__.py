@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dgac.pretraining.pipeline import (
     PRETRAINERS,
-    Pretrainer,
     PretrainedNets,
+    Pretrainer,
     actor_learner_hyperparams,
     build_policy,
     get_pretrainer,

@@ -41,7 +41,6 @@ from stable_baselines3.td3.policies import Actor as TD3Actor
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
 
-
 BC_STEPS = 10_000
 """Adam steps of behaviour cloning when neither :attr:`BCSettings.epochs` nor ``steps`` is given."""
 

@@ -9,7 +9,6 @@ from dgac.pretraining.bc import BCSettings
 from dgac.pretraining.clone import CloneSettings
 from dgac.pretraining.presets import OFF_POLICY, check_ent_coef, default_preset, get_preset
 
-
 LEARNERS = ("ppo", "target", "bc", "clone")
 """Values of :attr:`ActorPretrainSettings.learner`."""
 

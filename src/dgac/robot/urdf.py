@@ -347,7 +347,7 @@ def _finger(side: str, sign: float, finger: str, parent: str) -> list[str]:
     offsets = (knuckle, (0.0, 0.0, -lengths[0]), (0.0, 0.0, -lengths[1]))
     masses = (0.020, 0.012, 0.008)
     for (phalanx, joint), offset, length, mass in zip(
-        (("proximal", "mcp"), ("middle", "pip"), ("distal", "dip")), offsets, lengths, masses
+        (("proximal", "mcp"), ("middle", "pip"), ("distal", "dip")), offsets, lengths, masses, strict=True
     ):
         link = f"{side}_{finger}_{phalanx}"
         parts += [
