@@ -167,7 +167,8 @@ def make_report(out: Path, baseline: Path, command: str) -> str:
         data = json.loads(path.read_text())
         if data.get("schema") == SCHEMA:
             records.setdefault((data["env_id"], data["method"]), []).append(data)
-    methods = [m for m in METHODS if any(k[1] == m for k in records)]
+    # teach-full is teach with its critic phase: the same returns, so it is reported for its time only.
+    methods = [m for m in METHODS if m != "teach-full" and any(k[1] == m for k in records)]
     envs = [e for e in ENVS if any(k[0] == e for k in records)] + sorted(
         {k[0] for k in records} - set(ENVS))
     commits = sorted({r["git"]["commit"][:10] for rs in records.values() for r in rs})
@@ -245,7 +246,9 @@ def make_report(out: Path, baseline: Path, command: str) -> str:
         beats = [e for e in both if summary[e]["teach"] >= summary[e]["bc"]]
         lines += ["", f"teach >= 0.9 on {len(above)} of {len(both)} tasks ({', '.join(above) or 'none'}); "
                   f"teach >= bc on {len(beats)} of {len(both)} ({', '.join(beats) or 'none'})."]
-    lines += ["", f"Code: commit(s) {', '.join(commits)}. Made by `{command}`.", ""]
+    lines += ["", f"Code: commit(s) {', '.join(commits)} (each result file records its own). Runs: "
+              "`nice -n 10 .venv/bin/python benchmarks/teach_closely.py --commit --seeds 0 1 2 3 4 --methods teach bc` "
+              f"and `... --seeds 0 --methods teach-full`; this report: `{command}`.", ""]
     return "\n".join(lines)
 
 
