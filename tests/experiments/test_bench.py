@@ -189,6 +189,8 @@ def test_grid_on_ray_end_to_end(tmp_path: Path, demos_root: Path) -> None:
         assert result["env_steps_per_s"] > 0 and set(result["versions"]) >= {"torch", "stable-baselines3"}
         assert (result["pretrain_time_s"] is None) == (name == "ppo-scratch-seed0")
         assert result["threads"] == 1
+        # The code version that ran, for "one grid, one commit".
+        assert result["git"] is None or len(result["git"]["commit"]) == 40
     # The bc model's value net is the scratch model's (same seed): only the actor was cloned.
     again = run_bench(replace(settings), **kwargs)  # type: ignore[arg-type]
     assert len(again.skipped) == 3 and not again.completed
@@ -320,3 +322,16 @@ def test_demos_recorded_in_another_env_are_refused_before_anything_runs(
     assert not (tmp_path / "runs").exists()
     (spec,) = plan(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs", allow_env_mismatch=True)
     assert spec.allow_env_mismatch and "allow_env_mismatch" not in json.dumps(spec.config)
+
+
+def test_git_state_names_the_running_checkouts_commit() -> None:
+    import subprocess
+
+    state = bench.git_state()
+    src = Path(bench.__file__).resolve().parents[1]
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=src, capture_output=True, text=True)
+    if head.returncode != 0:
+        assert state is None
+    else:
+        assert state is not None and state["commit"] == head.stdout.strip()
+        assert all(isinstance(path, str) for path in state["modified"])

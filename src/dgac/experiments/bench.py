@@ -515,7 +515,29 @@ def collect(spec: RunSpec, run_dir: str | os.PathLike[str]) -> dict[str, Any]:
         "pretrain_time_s": pretrain_info.get("pretrain_time_s"),
         "pretrain": {k: v for k, v in pretrain_info.items() if k != "pretrain_time_s"},
         "versions": _versions(),
+        "git": git_state(),
     }
+
+
+def git_state() -> dict[str, Any] | None:
+    """The commit of the dgac source that is running and its modified files; None outside a git checkout.
+
+    A grid's runs must all come from one code version; the report can only check
+    that if every result file names it.
+    """
+    import subprocess
+
+    src = Path(__file__).resolve().parents[1]
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=src, capture_output=True, text=True, check=True, timeout=30).stdout
+
+    try:
+        commit = git("rev-parse", "HEAD").strip()
+        modified = [line[3:] for line in git("status", "--porcelain", "--", ".").splitlines() if line.strip()]
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"commit": commit, "modified": modified}
 
 
 # ----------------------------------------------------------------- the grid
