@@ -23,11 +23,12 @@ from __future__ import annotations
 
 import argparse
 import csv
-import subprocess
 from pathlib import Path
 
 import numpy as np
 from seed_runs import command_line, dgac_command, run_logged, run_seeds, seed_parser, write_report
+
+from dgac.experiments.bench import git_state
 
 
 def tag(variant: str) -> str:
@@ -65,10 +66,9 @@ def run_seed(args: argparse.Namespace, seed: int, pretrain_extra: list[str]) -> 
 
 
 def commit() -> str:
-    """The commit of the code this script runs (its own checkout's HEAD)."""
-    here = Path(__file__).resolve().parent
-    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here, capture_output=True, text=True,
-                          check=True).stdout.strip()
+    """The commit of the dgac code the runs use, as ``git rev-parse --short`` prints it."""
+    state = git_state()
+    return "unknown" if state is None else state["commit"][:7]
 
 
 def read_curve(path: Path) -> tuple[np.ndarray, np.ndarray]:

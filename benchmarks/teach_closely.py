@@ -51,6 +51,7 @@ import torch
 
 from dgac import _io
 from dgac.data import Demonstrations
+from dgac.experiments.bench import git_state
 from dgac.experiments.evaluation import evaluate, make_env
 from dgac.experiments.teach import load_for_env, pretrain_model
 from dgac.experiments.training import EVAL_SEED_OFFSET
@@ -84,16 +85,6 @@ METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "bc-256": lambda demos, seed: _bc(demos, seed, WIDE),
 }
 """Pre-training of each method, by name, from the demonstrations and the seed."""
-
-
-def git_state() -> dict[str, Any]:
-    """The commit this process runs, and the files under src/ that differed from it when it started."""
-    def git(*args: str) -> str:
-        return subprocess.run(["git", *args], capture_output=True, text=True, check=True).stdout
-
-    # Porcelain lines are "XY path": the two status letters (either may be a space), a space, the path.
-    dirty = [line[3:] for line in git("status", "--porcelain", "--", "src").splitlines() if line]
-    return {"commit": git("rev-parse", "HEAD").strip(), "src_modified": dirty}
 
 
 def run_one(env_id: str, method: str, seed: int, episodes: int, demos_root: Path, git: dict[str, Any]) -> dict[str, Any]:
@@ -171,7 +162,7 @@ def make_report(out: Path, baseline: Path, command: str) -> str:
     methods = [m for m in METHODS if m != "teach-full" and any(k[1] == m for k in records)]
     envs = [e for e in ENVS if any(k[0] == e for k in records)] + sorted(
         {k[0] for k in records} - set(ENVS))
-    commits = sorted({r["git"]["commit"][:10] for rs in records.values() for r in rs})
+    commits = sorted({(r["git"] or {"commit": "unknown"})["commit"][:10] for rs in records.values() for r in rs})
     header = ["task", *[f"{m} (n)" for m in methods], "paper's method (n)", "teach: epochs chosen",
               "`dgac pretrain` defaults: wall s / CPU s (n)"]
     lines = [

@@ -112,6 +112,12 @@ def sb3_policy(model_path: str | os.PathLike[str], env: gym.Env, *, trust_model_
             f"the environment gives {env.observation_space.shape}; use the model trained on this environment"
         )
 
+    return deterministic_policy(model)
+
+
+def deterministic_policy(model: Any) -> Policy:
+    """An SB3 model's deterministic action as a :data:`Policy`."""
+
     def act(obs: np.ndarray) -> np.ndarray:
         action, _ = model.predict(obs, deterministic=True)
         return np.asarray(action)

@@ -141,11 +141,9 @@ def _policy(model: Any, env: gym.Env, *, trust_model_file: bool) -> Callable[[np
             f"gives {env.observation_space.shape}; play it on the environment it was trained for"
         )
 
-    def act(observation: np.ndarray) -> np.ndarray:
-        action, _ = model.predict(observation, deterministic=True)
-        return action
+    from dgac.data.recording import deterministic_policy
 
-    return act
+    return deterministic_policy(model)
 
 
 class _Episodes:

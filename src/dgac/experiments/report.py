@@ -47,7 +47,7 @@ import numpy as np
 from dgac import _io
 from dgac.errors import DgacError
 from dgac.experiments import paper_results as paper
-from dgac.experiments.bench import METHODS, PIPELINE_METHODS, RESULT_SCHEMA
+from dgac.experiments.bench import METHODS, PIPELINE_METHODS, PRETRAINED, RESULT_SCHEMA
 from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings
 from dgac.pretraining.settings import PAPER_EPOCHS
 
@@ -57,8 +57,6 @@ METHOD_LABELS = {"scratch": "from scratch", "bc": "bc", "dgac": "dgac", "paper":
 SHORT_LABELS = {"scratch": "PPO", "bc": "bc", "dgac": "dgac", "paper": "paper"}
 """Method names in the summary's compact cells."""
 ALWAYS_SHOWN = ("scratch", "bc", "dgac")
-PRETRAINED_METHODS = ("bc", "dgac", "paper")
-"""Methods whose runs start from demonstrations."""
 """Methods every table has a column for, with or without runs (``paper`` only where a grid has its runs)."""
 BOOTSTRAP_REPS = 2000
 BOOTSTRAP_SEED = 0
@@ -356,7 +354,7 @@ def _summary(grid: _Grid) -> list[str]:
     rows = []
     for env_id in grid.envs:
         groups = {m: grid.group(env_id, m) for m in grid.methods}
-        if not groups["scratch"] or not any(groups[m] for m in PRETRAINED_METHODS if m in groups):
+        if not groups["scratch"] or not any(groups[m] for m in PRETRAINED if m in groups):
             continue
         area, final, reach = [], [], []
         for method in grid.methods:

@@ -220,9 +220,13 @@ class FrozenActorWarmup(Anchor):
             params.append(log_std)
         return params
 
+    def __init__(self, parameters: Any, context: AnchorContext) -> None:
+        super().__init__(parameters, context)
+        self._saved: list[tuple[torch.Tensor, dict[str, Any] | None]] | None = None
+
     def _before_update(self) -> None:
         if self.update_index() > self.parameters.updates:
-            self._saved: list[tuple[torch.Tensor, dict[str, Any] | None]] | None = None
+            self._saved = None
             return
         optimizer = self.model.policy.optimizer
         self._saved = [
@@ -231,7 +235,7 @@ class FrozenActorWarmup(Anchor):
         ]
 
     def _after_update(self) -> None:
-        saved = getattr(self, "_saved", None)
+        saved = self._saved
         if not saved:
             return
         optimizer = self.model.policy.optimizer
