@@ -305,3 +305,45 @@ def test_meaningless_settings_are_one_line_errors_before_any_work(
     assert main(argv) == 2
     assert capsys.readouterr().err == f"dgac: error: {message}\n"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_record_by_a_minari_id_and_read_it_back_by_that_id(
+    tmp_path: Path, expert: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import minari
+
+    root = tmp_path / "minari"
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
+    record = ["record", "--expert", str(expert), "--env", "Pendulum-v1", "--episodes", "2"]
+    assert main([*record, "--dataset-id", "test/pendulum/expert-v0"]) == 0
+    assert (root / "test" / "pendulum" / "expert-v0" / "data" / "main_data.hdf5").is_file()
+    assert list(minari.list_local_datasets()) == ["test/pendulum/expert-v0"]
+    assert minari.load_dataset("test/pendulum/expert-v0").total_episodes == 2
+    model = tmp_path / "pre.zip"
+    pretrain = ["pretrain", "--env", "Pendulum-v1", "--preset", "sb3", "--out", str(model), *TINY_PRETRAIN]
+    assert main([*pretrain, "--demos", "test/pendulum/expert-v0"]) == 0 and model.exists()
+    # A three-level id also names a dataset written outside the root.
+    assert main([*record, "--episodes", "1", "--out", str(tmp_path / "d"), "--dataset-id", "a/b/c-v0"]) == 0
+    assert minari.MinariDataset(tmp_path / "d" / "data").spec.dataset_id == "a/b/c-v0"
+    capsys.readouterr()
+    assert main([*pretrain, "--demos", "mujoco/hopper/expert-v0", "--overwrite"]) == 2
+    assert capsys.readouterr().err == (
+        f"dgac: error: no dataset 'mujoco/hopper/expert-v0': no such directory, nor a local Minari dataset in {root}; "
+        "if it is a remote Minari dataset, download it first with 'minari download mujoco/hopper/expert-v0'\n"
+    )
+
+
+def test_record_settles_where_the_dataset_goes_before_recording(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    root = tmp_path / "minari"
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
+    # The expert does not exist: these fail on the place, before loading it.
+    record = ["record", "--expert", str(tmp_path / "missing.zip"), "--env", "Pendulum-v1"]
+    assert main(record) == 2
+    assert capsys.readouterr().err.startswith("dgac: error: say where the dataset goes: a dataset directory (--out DIR)")
+    assert main([*record, "--out", str(root / "demos")]) == 2
+    assert capsys.readouterr().err.startswith(f"dgac: error: {root / 'demos'} lies in Minari's datasets root {root}")
+    assert main([*record, "--dataset-id", "hopper"]) == 2
+    assert capsys.readouterr().err.startswith("dgac: error: invalid dataset id 'hopper'; use the form")
+    assert not root.exists() or list(root.iterdir()) == []

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import shutil
+import sys
 import warnings
 from pathlib import Path
 
@@ -244,3 +246,137 @@ def test_a_whole_minari_dataset_is_on_disk_where_it_lies_and_a_filtered_one_nowh
         resolve_dataset_path(dataset.filter_episodes(lambda episode: episode.id < 2))
     with pytest.raises(DgacError, match="a Demonstrations has no single place"):
         dataset_on_disk(pendulum_demos)
+
+
+# ------------------------------------------------------------- Minari's ids and its datasets root
+@pytest.mark.parametrize(
+    ("dataset_id", "parts"),
+    [
+        ("hopper-v0", (None, "hopper", 0)),
+        ("dgac/hopper-expert-v0", ("dgac", "hopper-expert", 0)),
+        ("mujoco/hopper/expert-v12", ("mujoco/hopper", "expert", 12)),
+        ("dgac/hopper-v5-expert-v0", ("dgac", "hopper-v5-expert", 0)),
+        ("a/b/c_d-v3", ("a/b", "c_d", 3)),
+    ],
+)
+def test_dataset_ids_parse_as_minari_parses_them(dataset_id: str, parts: tuple[str | None, str, int]) -> None:
+    from minari.dataset.minari_dataset import parse_dataset_id as minari_parse
+
+    from dgac.data.minari_io import parse_dataset_id
+
+    assert parse_dataset_id(dataset_id) == parts
+    assert minari_parse(dataset_id) == parts
+
+
+@pytest.mark.parametrize("dataset_id", ["hopper", "mujoco/hopper/expert", "a.b-v0", "a/x-v0", "/x-v0", "ns//x-v0", "x-v0/", ""])
+def test_ids_minari_cannot_list_are_refused(dataset_id: str) -> None:
+    from dgac.data.minari_io import parse_dataset_id
+
+    with pytest.raises(DgacError) as error:
+        parse_dataset_id(dataset_id)
+    assert str(error.value) == (
+        f"invalid dataset id {dataset_id!r}; use the form 'name-v0' or 'namespace/name-v0' (letters, digits, '_', "
+        "'-'; a namespace may have levels, as in 'mujoco/hopper/expert-v0')"
+    )
+
+
+@pytest.fixture
+def minari_root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    root = tmp_path / "minari-root"
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
+    return root
+
+
+def test_an_id_alone_writes_the_dataset_where_minari_loads_it(minari_root: Path, tiny_demos: Demonstrations) -> None:
+    out = save_demonstrations(tiny_demos, dataset_id="mujoco/tiny/expert-v0")
+    assert out == minari_root / "mujoco" / "tiny" / "expert-v0"
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*")) == [
+        "data", "data/main_data.hdf5", "data/metadata.json"
+    ]
+    assert minari.load_dataset("mujoco/tiny/expert-v0").total_episodes == 2
+    assert load_demonstrations("mujoco/tiny/expert-v0").num_transitions == 6
+
+
+def test_list_local_datasets_reads_a_root_of_dgac_datasets(minari_root: Path, tiny_demos: Demonstrations) -> None:
+    save_demonstrations(tiny_demos, dataset_id="dgac/tiny-v0")
+    save_demonstrations(tiny_demos, minari_root / "mine-v1")  # the id comes from the folder inside the root
+    save_demonstrations(tiny_demos, minari_root / "ns" / "deep" / "c-v2", dataset_id="ns/deep/c-v2")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # Minari warns about, and skips, a dataset whose folder is not its id
+        listed = minari.list_local_datasets()
+    assert sorted(listed) == ["dgac/tiny-v0", "mine-v1", "ns/deep/c-v2"]
+    assert {key: value["total_episodes"] for key, value in listed.items()} == dict.fromkeys(listed, 2)
+
+
+def test_a_folder_in_the_root_that_is_no_id_is_refused_as_minari_cannot_list_it(
+    tmp_path: Path, minari_root: Path, tiny_demos: Demonstrations
+) -> None:
+    # A dataset folder whose path is no id, as a package's 'dataset/' or a plain name, breaks Minari's listing.
+    outside = save_demonstrations(tiny_demos, tmp_path / "Hopper-v5" / "dataset")
+    shutil.copytree(outside.parent, minari_root / "Hopper-v5")
+    with pytest.raises(TypeError):
+        minari.list_local_datasets()
+    shutil.rmtree(minari_root / "Hopper-v5")
+    with pytest.raises(DgacError) as error:
+        save_demonstrations(tiny_demos, minari_root / "demos")
+    assert str(error.value) == (
+        f"{minari_root / 'demos'} lies in Minari's datasets root {minari_root}, where a dataset's folder is its id "
+        f"(namespace/name-vN) and 'demos' is none; write to {minari_root / 'demos-v0'}, or give the id alone "
+        "('dgac record --dataset-id ID' without --out) to place it there"
+    )
+    with pytest.raises(DgacError) as error:
+        save_demonstrations(tiny_demos, minari_root / "x-v0", dataset_id="y-v0")
+    assert str(error.value) == (
+        f"{minari_root / 'x-v0'} lies in Minari's datasets root {minari_root}, where the dataset 'y-v0' belongs at "
+        f"{minari_root / 'y-v0'}; write it there ('dgac record --dataset-id y-v0' without --out) or outside the root"
+    )
+    assert sorted(p.name for p in minari_root.iterdir()) == []
+    minari.list_local_datasets()
+
+
+def test_a_dataset_needs_a_place_or_an_id(minari_root: Path, tiny_demos: Demonstrations) -> None:
+    with pytest.raises(DgacError) as error:
+        save_demonstrations(tiny_demos)
+    assert str(error.value) == (
+        "say where the dataset goes: a dataset directory (--out DIR), or a Minari id (--dataset-id namespace/name-v0), "
+        f"which writes it to Minari's datasets root {minari_root}"
+    )
+
+
+def test_a_remote_minari_id_is_a_hint_to_download_it_first(minari_root: Path) -> None:
+    with pytest.raises(DgacError) as error:
+        load_demonstrations("mujoco/hopper/expert-v0")
+    assert str(error.value) == (
+        f"no dataset 'mujoco/hopper/expert-v0': no such directory, nor a local Minari dataset in {minari_root}; "
+        "if it is a remote Minari dataset, download it first with 'minari download mujoco/hopper/expert-v0'"
+    )
+
+
+def test_a_package_directory_points_to_its_dataset(tmp_path: Path, tiny_demos: Demonstrations) -> None:
+    save_demonstrations(tiny_demos, tmp_path / "Hopper-v5" / "dataset")
+    with pytest.raises(DgacError, match=r"; did you mean .*Hopper-v5/dataset \(a packaged dataset\)\?$"):
+        load_demonstrations(tmp_path / "Hopper-v5")
+
+
+def test_dgac_writes_datasets_without_jax(tmp_path: Path, tiny_demos: Demonstrations, monkeypatch: pytest.MonkeyPatch) -> None:
+    # minari.DataCollector needs jax (minari[create]); create_dataset_from_buffers does not.
+    monkeypatch.setitem(sys.modules, "jax", None)
+    with pytest.raises(ImportError):
+        import jax  # noqa: F401
+    assert load_demonstrations(save_demonstrations(tiny_demos, tmp_path / "d", dataset_id="a/b/c-v0")).num_episodes == 2
+
+
+def test_a_dataset_recorded_by_minaris_data_collector_loads_by_its_id(minari_root: Path) -> None:
+    # minari.DataCollector needs jax, which dgac's 'create' and 'test' extras install.
+    env = minari.DataCollector(gym.make("Pendulum-v1"))
+    for seed in (0, 1):
+        env.reset(seed=seed)
+        truncated = False
+        while not truncated:
+            _, _, _, truncated, _ = env.step(np.array([0.5], np.float32))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        env.create_dataset(dataset_id="test/pendulum/constant-v0", algorithm_name="constant action")
+    assert list(minari.list_local_datasets()) == ["test/pendulum/constant-v0"]
+    demos = load_demonstrations("test/pendulum/constant-v0", env=gym.make("Pendulum-v1"))
+    assert demos.num_episodes == 2 and demos.num_transitions == 400 and demos.env_id == "Pendulum-v1"

@@ -66,8 +66,15 @@ def _add_record(sub: argparse._SubParsersAction) -> None:
         help="a registered teacher of the robot envs: 'ik' (scripted inverse kinematics) or 'keyboard' (teleoperation)",
     )
     _add_episode_options(p, episodes=20, verb="record")
-    p.add_argument("--out", required=True, help="dataset directory to write")
-    p.add_argument("--dataset-id", default=None, help="Minari dataset id (default: from the directory name)")
+    p.add_argument(
+        "--out", default=None, help="dataset directory to write (default: Minari's datasets root, at DATASET_ID)"
+    )
+    p.add_argument(
+        "--dataset-id",
+        default=None,
+        help="Minari id, [namespace/]name-vN; alone, it writes to MINARI_DATASETS_PATH/ID, where minari.load_dataset "
+        "finds it (default: from --out's name; docs/datasets.md)",
+    )
     _add_trust_option(p, "the --expert zip")
     teleop = p.add_argument_group("keyboard teacher")
     spec = _teleop_arguments()
@@ -78,31 +85,34 @@ def _add_record(sub: argparse._SubParsersAction) -> None:
 def _record(args: argparse.Namespace) -> int:
     from rich.progress import Progress
 
+    from dgac.data.minari_io import dataset_location
     from dgac.experiments.teachers import record_demonstrations
 
     teleop = args.teleop_spec.build(args)
+    out, dataset_id = dataset_location(args.out, args.dataset_id)
     common: dict[str, Any] = {
         "expert": args.expert,
         "teacher": args.teacher,
         "episodes": args.episodes,
         "seed": args.seed,
-        "dataset_id": args.dataset_id,
+        "dataset_id": dataset_id,
         "teleop": teleop,
         "trust_model_file": args.trust_model_file,
     }
     if args.teacher == "keyboard":
         # The person watches the teleoperation status line; a progress bar would overwrite it.
-        demos = record_demonstrations(args.env, args.out, **common)
+        demos = record_demonstrations(args.env, out, **common)
     else:
         with Progress(console=_console(), transient=True) as progress:
             task = progress.add_task("recording", total=args.episodes)
             demos = record_demonstrations(
-                args.env, args.out, progress=lambda done: progress.update(task, completed=done), **common
+                args.env, out, progress=lambda done: progress.update(task, completed=done), **common
             )
     m = demos.metadata
     _console().print(
         f"recorded {demos.num_episodes} episodes ({demos.num_transitions} steps) of {args.env} by "
-        f"{args.teacher or 'the expert'} to {args.out}; return {_fmt(m['expert_mean_return'], m['expert_std_return'])}"
+        f"{args.teacher or 'the expert'} to {out} ({dataset_id}); "
+        f"return {_fmt(m['expert_mean_return'], m['expert_std_return'])}"
     )
     return 0
 

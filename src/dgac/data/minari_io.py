@@ -3,9 +3,17 @@
 The on-disk format is Minari's own, so that any Minari dataset can be used and ours
 open in Minari's tools. A dataset is a directory holding ``data/main_data.hdf5`` and
 ``data/metadata.json``. We write through the public
-``minari.create_dataset_from_buffers`` (which needs no jax) into a temporary
-datasets root and then move the result into place, so that the target directory is
-either the complete new dataset or untouched.
+``minari.create_dataset_from_buffers`` (which needs no jax, unlike
+``minari.DataCollector``) into a temporary datasets root and then move the result
+into place, so that the target directory is either the complete new dataset or
+untouched.
+
+Minari's local datasets root (``MINARI_DATASETS_PATH``, else ``~/.minari/datasets``)
+holds each dataset at ``ROOT/<id>``, its id being ``namespace/name-vN`` (the
+namespace optional, and of any depth, as in ``mujoco/hopper/expert-v0``).
+``minari.list_local_datasets`` takes every folder there that holds ``data/`` for a
+dataset named by its path, and fails on one whose path is no such id, so a dataset
+we write inside the root always sits at its id (:func:`dataset_location`).
 """
 
 from __future__ import annotations
@@ -32,14 +40,100 @@ if TYPE_CHECKING:
     import minari
 
 _METADATA_KEY = "dgac"
-# Minari's own id grammar (minari.dataset.minari_dataset.DATASET_ID_RE): no dots.
-_DATASET_ID = re.compile(r"^(?:[\w-]+/)?[\w-]+-v\d+$")
+# Minari's id grammar (minari.dataset.minari_dataset.DATASET_ID_RE) with the version
+# required: Minari's listing and sorting fail on an id without one. Its namespace is
+# one segment of two or more characters, or several segments.
+_DATASET_ID = re.compile(
+    r"^(?:(?P<namespace>[\w-]+(?:/[\w-]+)+|[\w-]{2,})/)?(?P<name>[\w-]+?)-v(?P<version>\d+)$"
+)
+_ID_FORM = "use the form 'name-v0' or 'namespace/name-v0' (letters, digits, '_', '-'; a namespace may have levels, as in 'mujoco/hopper/expert-v0')"
+
+
+def parse_dataset_id(dataset_id: str) -> tuple[str | None, str, int]:
+    """Split a Minari dataset id ``[namespace/]name-vN`` into its namespace, name and version.
+
+    Raises:
+        DgacError: ``dataset_id`` is no such id.
+    """
+    match = _DATASET_ID.match(dataset_id)
+    if match is None:
+        raise DgacError(f"invalid dataset id {dataset_id!r}; {_ID_FORM}")
+    return match["namespace"], match["name"], int(match["version"])
+
+
+def is_dataset_id(text: str) -> bool:
+    """Whether ``text`` has the form of a Minari dataset id (:func:`parse_dataset_id`)."""
+    return _DATASET_ID.match(text) is not None
 
 
 def dataset_id_for(out_dir: str | os.PathLike[str]) -> str:
     """Derive a valid Minari dataset id (``name-vN``) from a directory name."""
     name = re.sub(r"[^\w-]+", "-", Path(out_dir).name).strip("-") or "demos"
     return name if _DATASET_ID.match(name) else f"{name}-v0"
+
+
+def datasets_root() -> Path:
+    """Minari's local datasets root: ``MINARI_DATASETS_PATH``, else ``~/.minari/datasets``.
+
+    The rule of ``minari.storage.get_dataset_path``, which also creates the root; this
+    only names it, so that reading or checking a path leaves the home directory alone.
+    """
+    configured = os.environ.get("MINARI_DATASETS_PATH")
+    return Path(configured) if configured is not None else Path.home() / ".minari" / "datasets"
+
+
+def dataset_location(
+    out_dir: str | os.PathLike[str] | None, dataset_id: str | None
+) -> tuple[Path, str]:
+    """Where a new dataset goes and the id it gets, from an output directory, an id, or both.
+
+    An id alone places the dataset in Minari's datasets root, at ``ROOT/<id>``, where
+    ``minari.load_dataset(id)`` finds it. A directory outside the root is used as it
+    is, its id derived from its name unless given. A directory inside the root must be
+    ``ROOT/<id>``, the only place Minari reads a dataset from (elsewhere there,
+    ``minari.list_local_datasets`` skips it or fails).
+
+    Args:
+        out_dir: Dataset directory to write, or ``None`` for ``ROOT/<dataset_id>``.
+        dataset_id: Minari id ``[namespace/]name-vN``, or ``None`` to derive it from ``out_dir``.
+
+    Returns:
+        The dataset directory and its id.
+
+    Raises:
+        DgacError: Neither is given, the id is invalid, or a directory inside the
+            root is not at its id.
+    """
+    if dataset_id is not None:
+        parse_dataset_id(dataset_id)
+    root = datasets_root()
+    if out_dir is None:
+        if dataset_id is None:
+            raise DgacError(
+                "say where the dataset goes: a dataset directory (--out DIR), or a Minari id "
+                f"(--dataset-id namespace/name-v0), which writes it to Minari's datasets root {root}"
+            )
+        return root / dataset_id, dataset_id
+    out = Path(out_dir)
+    try:
+        inside = out.resolve().relative_to(root.resolve()).as_posix()
+    except ValueError:
+        return out, dataset_id or dataset_id_for(out)
+    if dataset_id is None:
+        if not is_dataset_id(inside):
+            raise DgacError(
+                f"{out} lies in Minari's datasets root {root}, where a dataset's folder is its id "
+                f"(namespace/name-vN) and {inside!r} is none; write to {root / dataset_id_for(out)}, "
+                "or give the id alone ('dgac record --dataset-id ID' without --out) to place it there"
+            )
+        return out, inside
+    if inside != dataset_id:
+        raise DgacError(
+            f"{out} lies in Minari's datasets root {root}, where the dataset {dataset_id!r} belongs at "
+            f"{root / dataset_id}; write it there ('dgac record --dataset-id {dataset_id}' without --out) "
+            "or outside the root"
+        )
+    return out, dataset_id
 
 
 @contextlib.contextmanager
@@ -58,7 +152,7 @@ def _minari_root(root: Path) -> Iterator[None]:
 
 def save_demonstrations(
     demos: Demonstrations,
-    out_dir: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str] | None = None,
     *,
     dataset_id: str | None = None,
     algorithm_name: str | None = None,
@@ -68,21 +162,20 @@ def save_demonstrations(
 
     Args:
         demos: The demonstrations.
-        out_dir: Dataset directory to create.
-        dataset_id: Minari id; derived from the directory name if omitted.
+        out_dir: Dataset directory to create; ``None`` for Minari's datasets root,
+            ``ROOT/<dataset_id>`` (:func:`dataset_location`).
+        dataset_id: Minari id ``[namespace/]name-vN``; derived from the directory
+            name if omitted.
         algorithm_name: Stored in Minari's metadata (e.g. ``"SB3-SAC expert"``).
         description: Stored in Minari's metadata.
 
     Returns:
-        ``out_dir`` as a path.
+        The dataset directory.
     """
     import minari
     from minari.data_collector import EpisodeBuffer
 
-    out_dir = Path(out_dir)
-    dataset_id = dataset_id or dataset_id_for(out_dir)
-    if not _DATASET_ID.match(dataset_id):
-        raise DgacError(f"invalid dataset id {dataset_id!r}; use the form 'name-v0' or 'namespace/name-v0'")
+    out_dir, dataset_id = dataset_location(out_dir, dataset_id)
     buffers = [
         EpisodeBuffer(
             id=i,
@@ -165,22 +258,35 @@ def resolve_dataset_path(source: str | os.PathLike[str] | minari.MinariDataset) 
 
     Args:
         source: A dataset directory (holding ``data/``), its ``data/`` directory, a
-            Minari dataset id found under ``MINARI_DATASETS_PATH``, or a
+            Minari dataset id ``[namespace/]name-vN`` found in Minari's datasets root
+            (:func:`datasets_root`; a path that exists is taken first), or a
             ``minari.MinariDataset`` of all its episodes (:func:`dataset_on_disk`).
+
+    Raises:
+        DgacError: None of these holds a dataset; for an id that is not local, the
+            message says to download it first (``minari download ID``).
     """
     source = dataset_on_disk(source)
     path = Path(source)
+    text = str(source)
     candidates = [path / "data", path]
     if not path.is_absolute():
-        from minari.storage.datasets_root_dir import get_dataset_path
-
-        candidates.append(Path(get_dataset_path(str(source))) / "data")
+        candidates.append(datasets_root() / text / "data")
     for candidate in candidates:
         if (candidate / "main_data.hdf5").is_file() and (candidate / "metadata.json").is_file():
             return candidate
+    if is_dataset_id(text) and not path.exists():
+        raise DgacError(
+            f"no dataset {text!r}: no such directory, nor a local Minari dataset in {datasets_root()}; "
+            f"if it is a remote Minari dataset, download it first with 'minari download {text}'"
+        )
+    packaged = path / "dataset" / "data"
+    hint = f"; did you mean {path / 'dataset'} (a packaged dataset)?" if (packaged / "main_data.hdf5").is_file() else (
+        "; pass a dataset directory written by 'dgac record' or a local Minari id"
+    )
     raise DgacError(
-        f"no Minari dataset at {str(source)!r} (looked for data/main_data.hdf5 and data/metadata.json there and "
-        "under MINARI_DATASETS_PATH); pass a dataset directory written by 'dgac record' or a local Minari id"
+        f"no Minari dataset at {text!r} (looked for data/main_data.hdf5 and data/metadata.json there and "
+        f"in Minari's datasets root){hint}"
     )
 
 

@@ -20,6 +20,7 @@ import gymnasium as gym
 
 from dgac import _io
 from dgac.data import Demonstrations, save_demonstrations
+from dgac.data.minari_io import dataset_location
 from dgac.data.recording import record_episodes, sb3_policy
 from dgac.errors import DgacError
 from dgac.experiments.experts import BEST, BEST_STATE, EXPERT, STATE, read_best
@@ -88,6 +89,9 @@ def package_demos(
         expert = expert_dir / EXPERT
         if not expert.exists():
             raise DgacError(f"no {EXPERT} in {expert_dir}; train one with 'dgac expert --out {expert_dir}'")
+    dataset_id = f"dgac/{env_id.lower().replace('-', '_').replace('_v', '-v')}-expert-v0"
+    # A package inside Minari's datasets root is refused here, before any episode is recorded.
+    dataset_location(out / "dataset", dataset_id)
     env = gym.make(env_id)
     demos = record_episodes(
         sb3_policy(expert, env, trust_model_file=trust_model_file),
@@ -103,7 +107,7 @@ def package_demos(
     save_demonstrations(
         demos,
         out / "dataset",
-        dataset_id=f"dgac/{env_id.lower().replace('-', '_').replace('_v', '-v')}-expert-v0",
+        dataset_id=dataset_id,
         algorithm_name=f"SB3 {state.get('settings', {}).get('algo', 'expert')}",
     )
     settings = state.get("settings", {})

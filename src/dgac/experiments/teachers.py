@@ -19,6 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 from dgac.data import Demonstrations, save_demonstrations
+from dgac.data.minari_io import dataset_location
 from dgac.data.recording import record_episodes, sb3_policy
 from dgac.errors import DgacError
 from dgac.experiments.evaluation import make_env
@@ -65,7 +66,7 @@ def _check_one_source(expert: str | os.PathLike[str] | None, teacher: str | None
 
 def record_demonstrations(
     env_id: str,
-    out: str | os.PathLike[str],
+    out: str | os.PathLike[str] | None,
     *,
     expert: str | os.PathLike[str] | None = None,
     teacher: str | None = None,
@@ -81,12 +82,13 @@ def record_demonstrations(
 
     Args:
         env_id: Gymnasium id of the environment.
-        out: Dataset directory to write (replaced atomically).
+        out: Dataset directory to write (replaced atomically); ``None`` for Minari's
+            datasets root, ``ROOT/<dataset_id>`` (:func:`dgac.data.minari_io.dataset_location`).
         expert: An SB3 / sb3-contrib model zip (deterministic actions), or None.
         teacher: A name in :data:`TEACHERS`, or None; exactly one of ``expert`` and ``teacher``.
         episodes: Episodes to record (the keyboard teacher may stop sooner).
         seed: Episode ``i`` resets with seed ``seed + i``.
-        dataset_id: Minari id; derived from ``out`` if omitted.
+        dataset_id: Minari id ``[namespace/]name-vN``; derived from ``out`` if omitted.
         teleop: Settings of the ``keyboard`` teacher.
         teacher_options: More keyword arguments of the teacher's class (e.g. the
             keyboard teacher's ``keys`` source or ``display``).
@@ -99,6 +101,8 @@ def record_demonstrations(
         (``expert``, ``ik`` or ``keyboard``).
     """
     _check_one_source(expert, teacher)
+    # Settle where the dataset goes before recording, so a bad id or place costs no episodes.
+    out, dataset_id = dataset_location(out, dataset_id)
     options = _teacher_options(teacher or EXPERT_TEACHER, teleop, teacher_options)
     if episodes <= 0:
         raise DgacError(f"episodes must be positive, got {episodes}")
