@@ -11,12 +11,28 @@ from __future__ import annotations
 
 from dgac.finetuning.anchors import (
     ANCHORS,
+    NO_ANCHORS,
+    TAUGHT_ON_POLICY_ANCHORS,
     Anchor,
     AnchorContext,
     DemoCloning,
     FrozenActorWarmup,
     build_anchors,
+    default_anchors,
+    needs_demos,
     parse_anchor,
 )
 
-__all__ = ["ANCHORS", "Anchor", "AnchorContext", "DemoCloning", "FrozenActorWarmup", "build_anchors", "parse_anchor"]
+__all__ = [
+    "ANCHORS",
+    "NO_ANCHORS",
+    "TAUGHT_ON_POLICY_ANCHORS",
+    "Anchor",
+    "AnchorContext",
+    "DemoCloning",
+    "FrozenActorWarmup",
+    "build_anchors",
+    "default_anchors",
+    "needs_demos",
+    "parse_anchor",
+]

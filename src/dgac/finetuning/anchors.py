@@ -253,6 +253,21 @@ class FrozenActorWarmup(Anchor):
 ANCHORS: dict[str, type[Anchor]] = {cls.name: cls for cls in (DemoCloning, FrozenActorWarmup)}
 """The registered anchors by name."""
 
+TAUGHT_ON_POLICY_ANCHORS: tuple[str, ...] = ("critic-first",)
+"""The anchors an on-policy algorithm fine-tunes a taught policy with when none are named.
+
+Chosen by the fine-tuning benchmark (docs/fine-tuning.md): of the registered
+anchors, ``critic-first`` held the taught start best at no cost to the final return.
+"""
+
+NO_ANCHORS = "none"
+"""The anchor list that names no anchor (``--anchors none``)."""
+
+
+def default_anchors(*, on_policy: bool, taught: bool) -> tuple[str, ...]:
+    """The anchors a run uses when it names none: :data:`TAUGHT_ON_POLICY_ANCHORS` for a taught on-policy start."""
+    return TAUGHT_ON_POLICY_ANCHORS if on_policy and taught else ()
+
 
 def parse_anchor(spec: str) -> tuple[type[Anchor], Any]:
     """``name`` or ``name:field=value,...`` as its class and parameters (one-line error otherwise)."""
@@ -275,6 +290,11 @@ def parse_anchor(spec: str) -> tuple[type[Anchor], Any]:
             raise DgacError(f"anchor {spec!r}: {key} must be finite, got {text!r}")
         values[key] = value
     return cls, cls.Parameters(**values)
+
+
+def needs_demos(specs: tuple[str, ...]) -> bool:
+    """Whether any of the anchors ``specs`` name draws on the demonstrations."""
+    return any(parse_anchor(spec)[0].needs_demos for spec in specs)
 
 
 def build_anchors(specs: tuple[str, ...], context: AnchorContext, model: BaseAlgorithm) -> list[Anchor]:
