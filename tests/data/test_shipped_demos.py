@@ -42,3 +42,24 @@ def test_shipped_demonstrations_match_their_manifest(manifest: Path) -> None:
     assert returns.std() == pytest.approx(info["expert_std_return"], abs=1e-2)
     if info["env_id"] in EXPERT_BARS:
         assert info["expert_mean_return"] >= EXPERT_BARS[info["env_id"]]
+
+
+def test_shipped_datasets_list_and_load_in_minari_once_linked_at_their_ids(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import minari
+
+    from dgac.data.minari_io import parse_dataset_id
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    ids = {}
+    for manifest in MANIFESTS:
+        dataset = manifest.parent / "dataset"
+        dataset_id = json.loads((dataset / "data" / "metadata.json").read_text())["dataset_id"]
+        parse_dataset_id(dataset_id)
+        (tmp_path / dataset_id).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / dataset_id).symlink_to(dataset, target_is_directory=True)
+        ids[dataset_id] = json.loads(manifest.read_text())["recorded_episodes"]
+    listed = minari.list_local_datasets()
+    assert {key: value["total_episodes"] for key, value in listed.items()} == ids
+    assert load_demonstrations("dgac/hopper-v5-expert-v0").env_id == "Hopper-v5"
