@@ -346,4 +346,11 @@ def test_record_settles_where_the_dataset_goes_before_recording(
     assert capsys.readouterr().err.startswith(f"dgac: error: {root / 'demos'} lies in Minari's datasets root {root}")
     assert main([*record, "--dataset-id", "hopper"]) == 2
     assert capsys.readouterr().err.startswith("dgac: error: invalid dataset id 'hopper'; use the form")
+    # A package holds its dataset in 'dataset/', which is no id, so it goes outside the root.
+    assert main(["package", "--teacher", "ik", "--env", "dgac/InMoovReach-v0", "--out", str(root / "robot")]) == 2
+    assert capsys.readouterr().err == (
+        f"dgac: error: {root / 'robot' / 'dataset'} lies in Minari's datasets root {root}, where the dataset "
+        f"'dgac/inmoovreach-v0-ik-v0' belongs at {root / 'dgac' / 'inmoovreach-v0-ik-v0'}; write it there "
+        "('dgac record --dataset-id dgac/inmoovreach-v0-ik-v0' without --out) or outside the root\n"
+    )
     assert not root.exists() or list(root.iterdir()) == []

@@ -79,7 +79,7 @@ def datasets_root() -> Path:
     only names it, so that reading or checking a path leaves the home directory alone.
     """
     configured = os.environ.get("MINARI_DATASETS_PATH")
-    return Path(configured) if configured is not None else Path.home() / ".minari" / "datasets"
+    return Path(configured if configured is not None else os.path.join(os.path.expanduser("~"), ".minari", "datasets"))
 
 
 def dataset_location(

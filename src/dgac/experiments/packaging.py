@@ -155,8 +155,9 @@ def package_teacher_demos(
         The manifest.
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     dataset_id = f"dgac/{env_id.split('/')[-1].lower()}-{teacher}-v0"
+    dataset_location(out / "dataset", dataset_id)  # refused inside Minari's datasets root before anything is made
+    out.mkdir(parents=True, exist_ok=True)
     demos = record_demonstrations(
         env_id, out / "dataset", teacher=teacher, episodes=episodes, seed=seed, dataset_id=dataset_id
     )
