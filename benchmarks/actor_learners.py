@@ -27,7 +27,8 @@ import numpy as np
 from imitation import actor_phase_curve, mean_std, start, write_rows
 
 from dgac import _io
-from dgac.pretraining import ActorPretrainSettings, get_preset
+from dgac.algorithms import get_preset
+from dgac.pretraining import ActorPretrainSettings
 
 # name -> (algorithm, rollout steps per copy of E_pi, preset fields replaced)
 VARIANTS: dict[str, tuple[str, int, dict[str, float]]] = {

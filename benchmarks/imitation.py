@@ -17,11 +17,11 @@ import numpy as np
 import torch
 
 from dgac import _io
+from dgac.algorithms.presets import OnPolicyHyperparams
 from dgac.data import Demonstrations, load_demonstrations
 from dgac.experiments.evaluation import evaluate
 from dgac.pretraining import ActorPretrainSettings, policy_kwargs_for
 from dgac.pretraining.actor import build_actor_model
-from dgac.pretraining.presets import OnPolicyHyperparams
 
 
 def actor_phase_curve(demos: Demonstrations, env_id: str, settings: ActorPretrainSettings,

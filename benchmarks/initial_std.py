@@ -27,7 +27,8 @@ import numpy as np
 from imitation import actor_phase_curve, mean_std, start, write_rows
 
 from dgac import _io
-from dgac.pretraining import ActorPretrainSettings, get_preset
+from dgac.algorithms import get_preset
+from dgac.pretraining import ActorPretrainSettings
 
 FIELDS = ("initial_std", "sigma", "seed", "epoch", "action_mse", "policy_std", "return", "seconds")
 PRESET = "preset"

@@ -14,10 +14,9 @@ import pytest
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from dgac.algorithms import get_adapter
+from dgac.algorithms import get_adapter, get_preset
 from dgac.algorithms.model_files import load_model
 from dgac.experiments.training import TrainSettings, _load_checkpoint, latest_checkpoint, train
-from dgac.pretraining import get_preset
 from tests.algorithms.test_algorithms import same_dgac_env
 
 PRESET = "sb3:n_steps=64,batch_size=64"

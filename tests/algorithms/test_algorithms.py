@@ -13,18 +13,11 @@ import pytest
 import torch
 
 import dgac
-from dgac.algorithms import ADAPTERS, get_adapter
+from dgac.algorithms import ADAPTERS, ALGORITHM_PRESETS, get_adapter
 from dgac.data import Demonstrations
 from dgac.data.recording import load_sb3_model
 from dgac.errors import DgacError
-from dgac.pretraining import (
-    ALGORITHM_PRESETS,
-    ActorPretrainSettings,
-    CriticPretrainSettings,
-    PretrainSettings,
-    build_policy,
-    pretrain,
-)
+from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings, build_policy, pretrain
 from dgac.pretraining.bc import BCSettings, clone_actor
 
 NEW_ALGOS = ["a2c", "trpo", "sac", "td3"]
@@ -47,6 +40,17 @@ def test_every_algorithm_has_an_adapter_and_presets() -> None:
     assert {a: get_adapter(a).family for a in ADAPTERS} == {
         "ppo": "on_policy", "a2c": "on_policy", "trpo": "on_policy", "sac": "off_policy", "td3": "off_policy",
     }
+
+
+
+def test_algorithms_is_the_base_it_imports_no_other_dgac_package() -> None:
+    # A fresh interpreter: this one has imported everything already.
+    script = (
+        "import sys, dgac.algorithms, dgac.algorithms.model_files\n"
+        "print(' '.join(sorted({m.split('.')[1] for m in sys.modules if m.startswith('dgac.')})))"
+    )
+    result = subprocess.run([sys.executable, "-c", script], check=True, capture_output=True, text=True)
+    assert result.stdout.split() == ["algorithms", "errors"]
 
 
 @pytest.fixture(scope="module")

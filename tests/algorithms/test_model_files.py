@@ -17,13 +17,12 @@ import torch
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from dgac.algorithms import get_adapter
+from dgac.algorithms import ALGORITHM_PRESETS, get_adapter, get_preset
 from dgac.algorithms.model_files import MAX_DATA_BYTES, algorithm_of, load_model
+from dgac.algorithms.policies import AnchoredTD3Policy, FixedObservationNormalizer
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
-from dgac.pretraining import ALGORITHM_PRESETS, get_preset
 from dgac.pretraining.pipeline import policy_kwargs_for
-from dgac.pretraining.policies import AnchoredTD3Policy, FixedObservationNormalizer
 
 ENV = "Pendulum-v1"
 # Every preset of every algorithm, and TD3's anchored variant (its own policy class).
@@ -169,6 +168,44 @@ def test_the_algorithm_is_read_from_the_policy_reference_without_unpickling(tmp_
     for algo, preset in PRESETS:
         _build(algo, preset).save(tmp_path / f"{algo}.zip")
         assert algorithm_of(tmp_path / f"{algo}.zip") is get_adapter(algo).algorithm_class
+
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize("path", sorted(ROOT.glob("data/demos/*/expert.zip")), ids=lambda p: p.parent.name)
+def test_every_committed_model_zip_loads_as_sb3_loads_it(path: Path) -> None:
+    loaded = load_model(path)
+    want = algorithm_of(path).load(path, device="cpu")
+    assert type(loaded.policy) is type(want.policy)
+    obs = np.stack([loaded.observation_space.sample() for _ in range(8)])
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], want.predict(obs, deterministic=True)[0])
+
+
+def _class_pickle(module: str, name: str) -> str:
+    """What cloudpickle writes for a class by reference (``module.name``), built by hand so the module need not exist."""
+    raw = b"\x80\x04" + b"".join(b"\x8c" + bytes([len(t)]) + t.encode() for t in (module, name)) + b"\x93."
+    return base64.b64encode(raw).decode()
+
+
+def test_a_zip_naming_dgacs_policy_classes_by_their_earlier_module_loads(
+    pendulum_demos: Demonstrations, tmp_path: Path
+) -> None:
+    # dgac's policies lived in dgac.pretraining.policies; zips saved then name them by that path.
+    kwargs = policy_kwargs_for(pendulum_demos, get_preset("paper", "ppo"), normalize_observations=True)
+    model = _build("ppo", "paper", kwargs)
+    model.save(tmp_path / "m.zip")
+    record = json.loads(zipfile.ZipFile(tmp_path / "m.zip").read("data"))
+    policy = record["policy_class"]
+    policy[":serialized:"] = _class_pickle("dgac.pretraining.policies", type(model.policy).__name__)
+    policy_kwargs = {
+        key: value.replace("dgac.algorithms.policies", "dgac.pretraining.policies") if isinstance(value, str) else value
+        for key, value in record["policy_kwargs"].items()
+    }
+    assert "dgac.pretraining.policies" in json.dumps(policy_kwargs)
+    earlier = rewrite(tmp_path / "m.zip", tmp_path / "earlier.zip", data={"policy_class": policy, "policy_kwargs": policy_kwargs})
+    assert_same_model(load_model(earlier), model, same_class=False)
 
 
 # ------------------------------------------------------------------ attacks

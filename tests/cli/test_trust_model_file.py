@@ -7,9 +7,8 @@ from pathlib import Path
 import gymnasium as gym
 import pytest
 
-from dgac.algorithms import get_adapter
+from dgac.algorithms import get_adapter, get_preset
 from dgac.cli.main import main
-from dgac.pretraining import get_preset
 from tests.algorithms.test_model_files import plant_payload
 
 PRESET = "sb3:n_steps=64,batch_size=64"

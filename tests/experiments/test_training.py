@@ -8,10 +8,10 @@ import pytest
 import torch
 from stable_baselines3 import PPO
 
+from dgac.algorithms.value_fit import PPOWithValueFit
 from dgac.errors import DgacError
 from dgac.experiments import training
 from dgac.experiments.training import TrainSettings, read_progress, train
-from dgac.pretraining.value_fit import PPOWithValueFit
 
 SETTINGS = TrainSettings(env_id="Pendulum-v1", steps=4096, eval_every=1024, eval_episodes=1, preset="sb3", seed=2)
 

@@ -11,18 +11,18 @@ import pytest
 import torch
 from stable_baselines3 import PPO
 
+from dgac.algorithms import get_preset
+from dgac.algorithms.value_fit import PPOWithValueFit
 from dgac.data import Demonstrations
 from dgac.errors import DgacError, DgacWarning
 from dgac.pretraining import (
     ActorPretrainSettings,
     CriticPretrainSettings,
     PretrainSettings,
-    get_preset,
     policy_kwargs_for,
     pretrain,
 )
 from dgac.pretraining.actor import build_actor_model, make_actor_env
-from dgac.pretraining.value_fit import PPOWithValueFit
 from tests.conftest import OBS_SPACE, three_step_episode
 
 

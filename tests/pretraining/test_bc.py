@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
+from dgac.algorithms import get_preset
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
-from dgac.pretraining import get_preset
 from dgac.pretraining.bc import BCSettings, actor_parameters, clone_actor, deterministic_action, mean_action
 
 

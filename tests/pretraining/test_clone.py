@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 import torch
 
+from dgac.algorithms import get_preset
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
-from dgac.pretraining import CriticPretrainSettings, PretrainSettings, build_policy, get_preset, pretrain
+from dgac.pretraining import CriticPretrainSettings, PretrainSettings, build_policy, pretrain
 from dgac.pretraining.bc import actor_parameters, mean_action
 from dgac.pretraining.clone import (
     ACTION_SCALES,

@@ -3,9 +3,10 @@ from __future__ import annotations
 import pytest
 import torch
 
+from dgac.algorithms import get_preset
 from dgac.data import Demonstrations
 from dgac.envs import DemoCriticEnv
-from dgac.pretraining import CriticPretrainSettings, build_policy, get_preset, policy_kwargs_for
+from dgac.pretraining import CriticPretrainSettings, build_policy, policy_kwargs_for
 from dgac.pretraining.critic import CriticFrameSampler, pretrain_critic, value_targets
 
 

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 import torch
 
+from dgac.algorithms import get_preset
 from dgac.data import Demonstrations
 from dgac.envs import DemoCriticEnv
 from dgac.errors import DgacError
-from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, build_policy, get_preset, policy_kwargs_for
+from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, build_policy, policy_kwargs_for
 from dgac.pretraining.critic import CriticFrameSampler
 from dgac.pretraining.off_policy import build_off_policy_actor_model, pretrain_q_critic, q_targets
 

@@ -2,47 +2,72 @@
 
 An adapter knows how to build the target algorithm's model and where that model
 keeps its actor and its critic, so that pre-trained weights can be loaded into them
-(Algorithm 1, line 10). Everything else is shared; adding an algorithm is one
-adapter class registered in :data:`ADAPTERS`, beside its hyperparameter class and
-presets in :mod:`dgac.pretraining.presets` (they live there because the actor
-phase builds the same algorithm on E_pi, and imports flow from pretraining to
-algorithms).
+(Algorithm 1, line 10). Where a model keeps them is a matter of its algorithm
+family (one SB3 ``ActorCriticPolicy``, or an actor and twin Q critics), so there is
+one adapter class per family, registered with :func:`register_adapter`, and every
+algorithm of that family in :data:`~dgac.algorithms.presets.ALGORITHM_PRESETS` is
+served by it. Adding an algorithm is its hyperparameter class and presets in
+:mod:`dgac.algorithms.presets`; a new adapter only for a new family.
 """
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import gymnasium as gym
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.policies import BasePolicy
 
-from dgac.data import Demonstrations
+from dgac.algorithms.presets import ALGORITHM_PRESETS, Hyperparams, default_preset, get_preset
 from dgac.errors import DgacError
-from dgac.pretraining import Hyperparams, PretrainedNets, default_preset, get_preset
+
+if TYPE_CHECKING:  # data builds on algorithms; only the type is named here
+    from dgac.data import Demonstrations
+
+
+class PretrainedWeights(Protocol):
+    """What :meth:`AlgorithmAdapter.transfer` reads (``dgac.pretraining.PretrainedNets`` has it)."""
+
+    @property
+    def actor(self) -> BasePolicy:
+        """A policy of the target model's class holding pi'."""
+        ...
+
+    @property
+    def critic(self) -> BasePolicy:
+        """A policy of the target model's class holding v' (or Q')."""
+        ...
+
+    @property
+    def hyperparams(self) -> Hyperparams:
+        """The preset both were built with."""
+        ...
 
 
 class AlgorithmAdapter:
-    """Builds a target model and loads pre-trained weights into it.
+    """Builds a target model of one algorithm and loads pre-trained weights into it.
 
-    Subclasses set :attr:`name` (which is also the key of the algorithm's presets)
-    and implement :meth:`_transfer`; :meth:`_seed_replay_buffer` where the
-    algorithm has a replay buffer.
+    Subclasses (one per algorithm family) set :attr:`family` and implement
+    :meth:`_transfer`; :meth:`_seed_replay_buffer` where the family has a replay
+    buffer.
+
+    Args:
+        name: The algorithm (a key of :data:`~dgac.algorithms.presets.ALGORITHM_PRESETS`).
     """
 
-    name: ClassVar[str] = ""
+    family: ClassVar[str] = ""
+    """``on_policy`` or ``off_policy``: the family of the algorithms served (as their hyperparameter classes declare)."""
 
-    @property
-    def family(self) -> str:
-        """``on_policy`` or ``off_policy``: which pre-trainer the algorithm's presets use."""
-        return get_preset(None, self.name).family
+    def __init__(self, name: str) -> None:
+        self.name = name
 
     @property
     def algorithm_class(self) -> type[BaseAlgorithm]:
         """The stock SB3 / sb3-contrib class of this adapter's models (what they load as).
 
         A preset may build a subclass of it (PPO's ``paper`` builds
-        :class:`~dgac.pretraining.value_fit.PPOWithValueFit`); saved, its models are
+        :class:`~dgac.algorithms.value_fit.PPOWithValueFit`); saved, its models are
         still this class's.
         """
         built = get_preset(None, self.name).algorithm_class()
@@ -89,7 +114,7 @@ class AlgorithmAdapter:
             )
         return hyperparams.build_model(env, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
 
-    def transfer(self, model: BaseAlgorithm, nets: PretrainedNets) -> BaseAlgorithm:
+    def transfer(self, model: BaseAlgorithm, nets: PretrainedWeights) -> BaseAlgorithm:
         """Load the pre-trained actor and critic into ``model`` (in place) and return it."""
         if nets.hyperparams.algo != self.name:
             raise DgacError(
@@ -100,7 +125,7 @@ class AlgorithmAdapter:
             self._transfer(model, nets)
         return model
 
-    def _transfer(self, model: BaseAlgorithm, nets: PretrainedNets) -> None:
+    def _transfer(self, model: BaseAlgorithm, nets: PretrainedWeights) -> None:
         raise NotImplementedError
 
     def seed_replay_buffer(self, model: BaseAlgorithm, demos: Demonstrations) -> int:
@@ -149,18 +174,20 @@ def merge_state_dicts(
 
 
 ADAPTERS: dict[str, type[AlgorithmAdapter]] = {}
-"""Adapters by algorithm name (filled in by the modules that define them)."""
+"""Adapter classes by algorithm name (filled in by :func:`register_adapter`)."""
 
 
 def register_adapter(cls: type[AlgorithmAdapter]) -> type[AlgorithmAdapter]:
-    """Class decorator: make ``cls`` available as ``--algo cls.name``."""
-    ADAPTERS[cls.name] = cls
+    """Class decorator: serve every algorithm of ``cls.family`` with ``cls`` (``--algo NAME``)."""
+    for name, presets in ALGORITHM_PRESETS.items():
+        if next(iter(presets.values())).family == cls.family:
+            ADAPTERS[name] = cls
     return cls
 
 
 def get_adapter(name: str) -> AlgorithmAdapter:
     """Return an adapter instance for ``name`` or raise a one-line error listing the choices."""
     try:
-        return ADAPTERS[name]()
+        return ADAPTERS[name](name)
     except KeyError:
         raise DgacError(f"unknown algorithm {name!r}; choose one of {', '.join(sorted(ADAPTERS))}") from None

@@ -354,7 +354,7 @@ def _allowed_policies() -> dict[tuple[str, str], type]:
     import sb3_contrib
     import stable_baselines3
 
-    from dgac.pretraining.policies import AnchoredTD3Policy, SplitLrActorCriticPolicy
+    from dgac.algorithms.policies import AnchoredTD3Policy, SplitLrActorCriticPolicy
 
     classes: set[type] = {AnchoredTD3Policy, SplitLrActorCriticPolicy}
     for package in (stable_baselines3, sb3_contrib):
@@ -370,7 +370,7 @@ def _allowed_kwarg_classes() -> dict[str, dict[tuple[str, str], type]]:
     """Classes ``policy_kwargs`` may name, by key: element-wise activations, optimizers, feature extractors."""
     from stable_baselines3.common.torch_layers import CombinedExtractor, FlattenExtractor, NatureCNN
 
-    from dgac.pretraining.policies import FixedObservationNormalizer, GroupScaledAdam, GroupScaledRMSprop
+    from dgac.algorithms.policies import FixedObservationNormalizer, GroupScaledAdam, GroupScaledRMSprop
 
     nn, optim = torch.nn, torch.optim
     activations = {
@@ -390,8 +390,17 @@ def _allowed_kwarg_classes() -> dict[str, dict[tuple[str, str], type]]:
     }
 
 
+SAVED_MODULES: dict[str, tuple[str, ...]] = {"dgac.algorithms.policies": ("dgac.pretraining.policies",)}
+"""Earlier modules of dgac's policy classes, by their module: zips saved then name the class by that path."""
+
+
 def _by_reference(classes: set[type]) -> dict[tuple[str, str], type]:
-    return {(c.__module__, c.__qualname__): c for c in classes}
+    """Each class by ``(module, qualname)``, and dgac's also by the modules zips saved earlier name (:data:`SAVED_MODULES`)."""
+    references: dict[tuple[str, str], type] = {}
+    for c in classes:
+        for module in (c.__module__, *SAVED_MODULES.get(c.__module__, ())):
+            references[(module, c.__qualname__)] = c
+    return references
 
 
 # ------------------------------------------------------------------ rebuilders

@@ -10,23 +10,30 @@ lives on the model, not in the policy, and stays at its initial value.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
-from dgac.algorithms.base import AlgorithmAdapter, merge_state_dicts, register_adapter
-from dgac.data import Demonstrations
+from dgac.algorithms.base import AlgorithmAdapter, PretrainedWeights, merge_state_dicts, register_adapter
+from dgac.algorithms.presets import OFF_POLICY
 from dgac.errors import DgacError
-from dgac.pretraining import PretrainedNets
+
+if TYPE_CHECKING:  # data builds on algorithms; only the type is named here
+    from dgac.data import Demonstrations
 
 ACTOR_PREFIXES = ("actor.", "actor_target.")
 CRITIC_PREFIXES = ("critic.", "critic_target.")
 
 
+@register_adapter
 class OffPolicyAdapter(AlgorithmAdapter):
-    """An algorithm with a replay buffer, an actor and twin Q critics with targets."""
+    """SAC, TD3: a replay buffer, an actor (and TD3's actor target) and twin Q critics with targets."""
 
-    def _transfer(self, model: BaseAlgorithm, nets: PretrainedNets) -> None:
+    family = OFF_POLICY
+
+    def _transfer(self, model: BaseAlgorithm, nets: PretrainedWeights) -> None:
         merge_state_dicts(model.policy, [(nets.actor, ACTOR_PREFIXES), (nets.critic, CRITIC_PREFIXES)])
 
     def _seed_replay_buffer(self, model: BaseAlgorithm, demos: Demonstrations) -> int:
@@ -59,16 +66,3 @@ class OffPolicyAdapter(AlgorithmAdapter):
                 count += 1
         return count
 
-
-@register_adapter
-class SACAdapter(OffPolicyAdapter):
-    """SB3 ``SAC``: actor = squashed Gaussian (``actor.*``); critic = twin Q and target."""
-
-    name = "sac"
-
-
-@register_adapter
-class TD3Adapter(OffPolicyAdapter):
-    """SB3 ``TD3``: actor and actor target = deterministic actor; critic = twin Q and target."""
-
-    name = "td3"

@@ -42,10 +42,11 @@ from pathlib import Path
 from typing import Any
 
 from dgac import _io
+from dgac.algorithms import get_preset
 from dgac.data.minari_io import dataset_digest
 from dgac.errors import DgacError
 from dgac.experiments.training import TrainSettings, read_progress, train
-from dgac.pretraining import PretrainSettings, actor_learner_hyperparams, get_preset
+from dgac.pretraining import PretrainSettings, actor_learner_hyperparams
 from dgac.pretraining.bc import BCSettings
 from dgac.pretraining.settings import PAPER_EPOCHS
 

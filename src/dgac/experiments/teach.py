@@ -12,14 +12,14 @@ from typing import Any
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from dgac import _io
-from dgac.algorithms import get_adapter
+from dgac.algorithms import default_preset, get_adapter, get_preset
 from dgac.data import Demonstrations, load_demonstrations
 from dgac.data.minari_io import dataset_digest, dataset_on_disk, resolve_dataset_path
 from dgac.data.recording import load_sb3_model
 from dgac.errors import DgacError
 from dgac.experiments.evaluation import EvaluationResult, evaluate, make_env
 from dgac.experiments.training import EVAL_SEED_OFFSET, TrainResult, TrainSettings, latest_checkpoint, train
-from dgac.pretraining import PretrainedNets, PretrainSettings, default_preset, get_preset, pretrain
+from dgac.pretraining import PretrainedNets, PretrainSettings, pretrain
 
 
 def load_for_env(

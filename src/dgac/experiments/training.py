@@ -41,14 +41,13 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from dgac import _io
-from dgac.algorithms import ADAPTERS, get_adapter, model_files
+from dgac.algorithms import ADAPTERS, default_preset, get_adapter, get_preset, model_files
 from dgac.data import load_demonstrations
 from dgac.data.minari_io import dataset_on_disk
 from dgac.errors import DgacError
 from dgac.experiments import resume
 from dgac.experiments.evaluation import evaluate, make_env
 from dgac.finetuning.anchors import AnchorContext, build_anchors, parse_anchor
-from dgac.pretraining import default_preset, get_preset
 
 PROGRESS_FIELDS = ("timesteps", "eval_mean_return", "eval_std_return", "eval_episodes", "wall_time_s")
 SUCCESS_FIELD = "eval_success_rate"

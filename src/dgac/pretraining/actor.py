@@ -18,10 +18,10 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from dgac.algorithms.presets import OnPolicyHyperparams, PPOHyperparams
 from dgac.data import Demonstrations
 from dgac.envs import SIMILARITIES, DemoActorEnv
 from dgac.errors import DgacError, DgacWarning
-from dgac.pretraining.presets import OnPolicyHyperparams, PPOHyperparams
 from dgac.pretraining.settings import PAPER_EPOCHS, ActorPretrainSettings
 
 

@@ -37,12 +37,12 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from dgac.algorithms.presets import OffPolicyHyperparams, SACHyperparams
 from dgac.data import Demonstrations
 from dgac.envs import SIMILARITIES, DemoCriticEnv
 from dgac.errors import DgacError
 from dgac.pretraining.actor import make_actor_env
 from dgac.pretraining.critic import CriticBatch, CriticFrameSampler, regression_steps
-from dgac.pretraining.presets import OffPolicyHyperparams, SACHyperparams
 from dgac.pretraining.settings import ActorPretrainSettings, CriticPretrainSettings
 
 

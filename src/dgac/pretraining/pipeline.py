@@ -20,6 +20,15 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 
+from dgac.algorithms.policies import FixedObservationNormalizer
+from dgac.algorithms.presets import (
+    OFF_POLICY,
+    ON_POLICY,
+    Hyperparams,
+    OffPolicyHyperparams,
+    OnPolicyHyperparams,
+    get_preset,
+)
 from dgac.data import Demonstrations
 from dgac.envs import DemoCriticEnv
 from dgac.errors import DgacError
@@ -28,15 +37,6 @@ from dgac.pretraining.bc import BCSettings, clone_actor
 from dgac.pretraining.clone import CloneReport, CloneSettings, clone_policy
 from dgac.pretraining.critic import pretrain_critic
 from dgac.pretraining.off_policy import build_off_policy_actor_model, pretrain_off_policy_actor, pretrain_q_critic
-from dgac.pretraining.policies import FixedObservationNormalizer
-from dgac.pretraining.presets import (
-    OFF_POLICY,
-    ON_POLICY,
-    Hyperparams,
-    OffPolicyHyperparams,
-    OnPolicyHyperparams,
-    get_preset,
-)
 from dgac.pretraining.settings import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings
 
 _NETWORK_KWARGS = ("features_extractor_class", "features_extractor_kwargs")

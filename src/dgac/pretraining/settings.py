@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+from dgac.algorithms.presets import OFF_POLICY, check_ent_coef, default_preset, get_preset
 from dgac.errors import DgacError
 from dgac.pretraining.bc import BCSettings
 from dgac.pretraining.clone import CloneSettings
-from dgac.pretraining.presets import OFF_POLICY, check_ent_coef, default_preset, get_preset
 
 LEARNERS = ("ppo", "target", "bc", "clone")
 """Values of :attr:`ActorPretrainSettings.learner`."""

@@ -4,10 +4,11 @@ import pytest
 import torch
 from stable_baselines3.common.utils import update_learning_rate
 
+from dgac.algorithms import get_preset
+from dgac.algorithms.policies import GroupScaledAdam
 from dgac.data import Demonstrations
-from dgac.pretraining import get_preset, policy_kwargs_for
+from dgac.pretraining import policy_kwargs_for
 from dgac.pretraining.pipeline import build_policy
-from dgac.pretraining.policies import GroupScaledAdam
 
 
 def test_group_scale_survives_sb3_learning_rate_updates() -> None:
@@ -54,7 +55,7 @@ def _td3(preset: str, seed: int = 0):
 
 
 def test_the_anchored_q1_forward_is_td3_plus_bc_with_the_prior_in_place_of_the_data() -> None:
-    from dgac.pretraining.policies import AnchoredTD3Policy
+    from dgac.algorithms.policies import AnchoredTD3Policy
 
     model = _td3("sb3:actor_anchor_alpha=0.5")
     policy = model.policy

@@ -13,7 +13,7 @@ separate policy and value nets.
   the early stop at KL > 1.5 x target KL (SB3 and Spinning Up use the same rule),
   then 80 full-batch value passes that the KL stop does not cut short, as the
   reference's two loops (``vf_coef=0`` keeps the value out of SB3's joint step,
-  ``value_epochs=80`` adds the value loop: :mod:`dgac.pretraining.value_fit`, which
+  ``value_epochs=80`` adds the value loop: :mod:`dgac.algorithms.value_fit`, which
   says what SB3's joint step did to fine-tuning). Departure: SB3 clips the gradient
   norm at 0.5, in both loops. For A2C and TRPO, ``paper`` sets the parameters of
   Table A.1 that those algorithms have (4,000-step rollouts, gamma 0.99, lambda
@@ -46,9 +46,9 @@ from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.sac.policies import SACPolicy
 from stable_baselines3.td3.policies import TD3Policy
 
+from dgac.algorithms.policies import AnchoredTD3Policy, SplitLrActorCriticPolicy
+from dgac.algorithms.value_fit import PPOWithValueFit
 from dgac.errors import DgacError
-from dgac.pretraining.policies import AnchoredTD3Policy, SplitLrActorCriticPolicy
-from dgac.pretraining.value_fit import PPOWithValueFit
 
 _ACTIVATIONS: dict[str, type[torch.nn.Module]] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 
@@ -217,7 +217,7 @@ class PPOHyperparams(OnPolicyHyperparams):
     value_epochs: int = 0
     """Value-only passes over each rollout after PPO's update, which the KL stop does not cut short.
 
-    The reference PPO's ``train_v_iters`` (:class:`~dgac.pretraining.value_fit.PPOWithValueFit`);
+    The reference PPO's ``train_v_iters`` (:class:`~dgac.algorithms.value_fit.PPOWithValueFit`);
     0: none, SB3's PPO as it is."""
 
     def __post_init__(self) -> None:
@@ -482,7 +482,7 @@ class TD3Hyperparams(OffPolicyHyperparams):
     """Fine-tuning only: TD3+BC's alpha anchoring the actor to its start (smaller holds it closer); None: TD3's own loss.
 
     Needs a pre-trained start; pre-training ignores it
-    (:class:`~dgac.pretraining.policies.AnchoredTD3Policy`; docs/presets.md)."""
+    (:class:`~dgac.algorithms.policies.AnchoredTD3Policy`; docs/presets.md)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -9,9 +9,10 @@ import gymnasium as gym
 import pytest
 import torch
 
+from dgac.algorithms import get_preset
+from dgac.algorithms.policies import GroupScaledRMSprop
 from dgac.errors import DgacError
-from dgac.pretraining import PretrainSettings, get_preset
-from dgac.pretraining.policies import GroupScaledRMSprop
+from dgac.pretraining import PretrainSettings
 
 
 @pytest.mark.parametrize(("algo", "preset"), [("ppo", "paper"), ("a2c", "paper"), ("trpo", "paper"), ("sac", "sb3"), ("td3", "sb3")])
@@ -118,7 +119,7 @@ def test_bad_preset_changes_are_one_line_errors(name: str, message: str) -> None
 def test_td3s_actor_anchor_is_a_fine_tuning_setting_that_needs_a_start() -> None:
     from stable_baselines3.td3.policies import TD3Policy
 
-    from dgac.pretraining.policies import AnchoredTD3Policy
+    from dgac.algorithms.policies import AnchoredTD3Policy
 
     anchored, plain = get_preset("sb3:actor_anchor_alpha=0.5", "td3"), get_preset("sb3", "td3")
     assert anchored.policy_class() is AnchoredTD3Policy and plain.policy_class() is TD3Policy

@@ -10,10 +10,10 @@ import pytest
 import torch
 from stable_baselines3 import PPO
 
+from dgac.algorithms import get_preset
+from dgac.algorithms.presets import PPOHyperparams
+from dgac.algorithms.value_fit import PPOWithValueFit
 from dgac.errors import DgacError
-from dgac.pretraining import get_preset
-from dgac.pretraining.presets import PPOHyperparams
-from dgac.pretraining.value_fit import PPOWithValueFit
 
 HP = PPOHyperparams(n_steps=64, batch_size=64, n_epochs=3, target_kl=None, value_learning_rate=1e-3)
 
