@@ -8,7 +8,8 @@ Usage (the README's Hopper figures):
 
 A variant is a preset, optionally followed by ``@`` and the anchors of
 ``dgac train --anchors`` joined by ``+`` (``paper@critic-first+demo-bc:weight=0.5``);
-anchored variants get ``--demos``.
+anchored variants get ``--demos``, and a preset alone fine-tunes with no anchor
+(``--anchors none``), so that it is the plain algorithm whatever dgac's default.
 
 Per seed, ``dgac pretrain`` (with ``--pretrain-preset`` and any option this
 script does not know, e.g. ``--actor-value-loop``) makes one pre-trained model; then each ``--variants`` preset fine-tunes a copy of it with ``dgac train
@@ -42,6 +43,8 @@ def train_options(variant: str, demos: str) -> list[str]:
     options = ["--preset", preset]
     if anchors:
         options += ["--anchors", *anchors.split("+"), "--demos", demos]
+    else:
+        options += ["--anchors", "none"]
     return options
 
 

@@ -63,7 +63,7 @@ def test_the_papers_method_pretrains_with_algorithm_1_whatever_the_grids_pretrai
     assert paper.pretrain.method == "paper" and paper.pretrain.actor.learner is None  # type: ignore[union-attr]
     assert paper.pretrain.actor.epochs == 50 and paper.pretrain.normalize_observations is False  # type: ignore[union-attr]
     # Anchors belong to the dgac method's fine-tuning only.
-    assert dgac.train.anchors == ("critic-first",) and paper.train.anchors is None
+    assert dgac.train.anchors == ("critic-first",) and paper.train.anchors == ()
     assert paper.config["pretrain"]["method"] == "paper" and "demos" in paper.config
 
 

@@ -271,3 +271,40 @@ def test_the_papers_method_gets_its_column_only_where_the_grid_has_its_runs(resu
     row = next(line for line in lines[lines.index(header):] if line.startswith("| Hopper-v5 |"))
     assert row.split(" | ")[4] == "40.0 ± 0.0 (n=2)"
     assert "| task | runs (PPO/bc/dgac/paper) |" in text and "| Hopper-v5 | 2/2/2/2 |" in text
+
+
+def test_report_names_each_methods_pre_training_and_anchors_where_the_runs_record_them(
+    results: Path, tmp_path: Path
+) -> None:
+    write_report(results, tmp_path / "before.md", tmp_path / "figures")
+    assert "Methods, as the runs record them" not in (tmp_path / "before.md").read_text()
+    for seed in (0, 1):
+        dgac = _result("Hopper-v5", "dgac", seed, [50.0, 70.0, 90.0, 100.0])
+        dgac["config"]["pretrain"]["method"] = "teach"
+        dgac["config"]["train"]["anchors"] = ["critic-first"]
+        write_result(results / "Hopper-v5" / f"ppo-dgac-seed{seed}.json", dgac)
+        paper = _result("Hopper-v5", "paper", seed, [40.0, 50.0, 60.0, 70.0])
+        paper["config"]["pretrain"]["method"] = "paper"
+        write_result(results / "Hopper-v5" / f"ppo-paper-ep50-seed{seed}.json", paper)
+    write_report(results, tmp_path / "after.md", tmp_path / "figures")
+    text = (tmp_path / "after.md").read_text()
+    assert (
+        "Methods, as the runs record them:\n\n"
+        "- from scratch: no pre-training; fine-tuning anchors none (2 runs).\n"
+        "- bc: behaviour cloning (`bc`); fine-tuning anchors none (2 runs).\n"
+        "- dgac: pre-training `--method teach`; fine-tuning anchors `critic-first` (2 runs).\n"
+        "- paper's method: pre-training `--method paper`; fine-tuning anchors none (2 runs).\n"
+    ) in text
+    lines = text.splitlines()
+    table = lines[lines.index("## Keep and improve") + 5:]
+    # Mean curves at steps 0-30, after 1-4 s of training each: scratch [0, 10, 50, 100] (80 % of its maximum
+    # first at step 30, 4 s), bc [0, 0, 40, 90] (step 30, 4 s + 2 s of pre-training), dgac [50, 70, 90, 100]
+    # (step 20, 3 + 2 s), the paper's method [40, 50, 60, 70] (never); the demonstrator's mean is 200.
+    assert table[:6] == [
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| Hopper-v5 | from scratch | 2 | 0.0 | n/a | 0.50 | 40.0 | 4 | 1.00 |",
+        "| Hopper-v5 | bc | 2 | 0.0 | n/a | 0.45 | 32.5 | 6 | 1.50 |",
+        "| Hopper-v5 | dgac | 2 | 50.0 | 1.40 | 0.50 | 77.5 | 5 | 1.25 |",
+        "| Hopper-v5 | paper's method | 2 | 40.0 | 1.25 | 0.35 | 55.0 | not reached | not reached |",
+        "",
+    ]

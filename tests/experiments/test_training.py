@@ -42,7 +42,9 @@ def test_a_one_rollout_run_trains_on_its_rollout(tmp_path: Path) -> None:
     from dgac.experiments.teach import scratch_model
 
     scratch_model("Pendulum-v1", algo="ppo", preset="sb3", seed=2).save(tmp_path / "start.zip")
-    one = TrainSettings(env_id="Pendulum-v1", steps=2048, eval_every=2048, eval_episodes=1, preset="sb3", seed=2)
+    one = TrainSettings(
+        env_id="Pendulum-v1", steps=2048, eval_every=2048, eval_episodes=1, preset="sb3", seed=2, anchors=("none",)
+    )
     result = train(one, tmp_path / "run", init=tmp_path / "start.zip")
     assert [int(r["timesteps"]) for r in result.progress] == [0, 2048]
     start, final = _weights(tmp_path / "start.zip"), _weights(result.model_path)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -155,3 +156,35 @@ def test_an_anchored_run_resumes_exactly(
     expected, got = PPO.load(whole.model_path).policy.state_dict(), PPO.load(resumed.model_path).policy.state_dict()
     assert all(torch.equal(expected[k], got[k]) for k in expected)
     assert np.isfinite(whole.progress[-1]["eval_mean_return"])
+
+
+def test_a_taught_on_policy_start_fine_tunes_with_critic_first_unless_told_otherwise(tmp_path: Path) -> None:
+    from dgac.experiments.training import TrainSettings, train
+    from dgac.finetuning import default_anchors, needs_demos
+
+    assert default_anchors(on_policy=True, taught=True) == ("critic-first",)
+    assert default_anchors(on_policy=True, taught=False) == default_anchors(on_policy=False, taught=True) == ()
+    assert needs_demos(("critic-first",)) is False and needs_demos(("critic-first", "demo-bc:steps=1")) is True
+    base = {"env_id": "Pendulum-v1", "steps": 256, "eval_every": 256, "eval_episodes": 1, "preset": PRESET}
+    assert TrainSettings(**base).with_anchors_for(taught=True).anchors == ("critic-first",)
+    assert TrainSettings(**base).with_anchors_for(taught=False).anchors == ()
+    assert TrainSettings(**{**base, "preset": None}, algo="sac").with_anchors_for(taught=True).anchors == ()
+    assert TrainSettings(**base, anchors=("none",)).with_anchors_for(taught=True).anchors == ()
+    assert TrainSettings(**base, anchors=("demo-bc",)).with_anchors_for(taught=True).anchors == ("demo-bc",)
+    with pytest.raises(DgacError, match=r"^anchors: 'none' names no anchor, so it stands alone; got \('none', 'demo-bc'\)$"):
+        TrainSettings(**base, anchors=("none", "demo-bc"))
+    _model(seed=5).save(tmp_path / "start.zip")
+    taught = train(TrainSettings(**base), tmp_path / "taught", init=tmp_path / "start.zip")
+    plain = train(TrainSettings(**base, anchors=("none",)), tmp_path / "plain", init=tmp_path / "start.zip")
+    train(TrainSettings(**base), tmp_path / "scratch")
+
+    def recorded(run: Path) -> object:
+        return json.loads((run / "run.json").read_text())["settings"].get("anchors")
+
+    assert recorded(tmp_path / "taught") == ["critic-first"]
+    # No anchors is recorded as it was before anchors existed.
+    assert recorded(tmp_path / "plain") is None and recorded(tmp_path / "scratch") is None
+    start = _actor(PPO.load(tmp_path / "start.zip"))
+    # One 256-step update: critic-first keeps the taught actor through it, plain fine-tuning moves it.
+    assert all(torch.equal(a, b) for a, b in zip(start, _actor(PPO.load(taught.model_path)), strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(start, _actor(PPO.load(plain.model_path)), strict=True))

@@ -46,6 +46,7 @@ from dgac.algorithms import get_preset
 from dgac.data.minari_io import dataset_digest
 from dgac.errors import DgacError
 from dgac.experiments.training import TrainSettings, read_progress, train
+from dgac.finetuning import needs_demos
 from dgac.pretraining import PretrainSettings, actor_learner_hyperparams
 from dgac.pretraining.bc import BCSettings
 from dgac.pretraining.settings import PAPER_EPOCHS
@@ -79,7 +80,7 @@ class BenchSettings:
     envs: tuple[str, ...] = ("Ant-v5", "HalfCheetah-v5", "Hopper-v5", "Humanoid-v5", "Swimmer-v5", "Walker2d-v5")
     """Gymnasium ids of the tasks (the paper's six MuJoCo tasks, section 4.1)."""
     methods: tuple[str, ...] = ("scratch", "bc", "dgac")
-    """Methods: scratch (alias ppo), bc, dgac."""
+    """Methods: scratch (alias ppo), bc, dgac, paper (the paper's method)."""
     algos: tuple[str, ...] = ("ppo",)
     """Target algorithms (each is part of the run key)."""
     seeds: tuple[int, ...] = (0, 1, 2)
@@ -104,7 +105,7 @@ class BenchSettings:
     bc: BCSettings = field(default_factory=BCSettings)
     """Behaviour cloning of the bc runs."""
     anchors: tuple[str, ...] | None = None
-    """Anchors of the dgac runs' fine-tuning (``TrainSettings.anchors``); None: none."""
+    """Anchors of the dgac runs' fine-tuning (``TrainSettings.anchors``); None: the default for a taught start."""
 
     def __post_init__(self) -> None:
         for name in ("envs", "methods", "algos", "seeds"):
@@ -246,8 +247,9 @@ def _spec(
         preset=settings.preset,
         eval_every=settings.eval_every,
         eval_episodes=settings.eval_episodes,
-        anchors=settings.anchors if method == "dgac" else None,
-    )
+        # The baselines fine-tune as they are defined: bc then the algorithm, the paper's Algorithm 1.
+        anchors=settings.anchors if method == "dgac" else (),
+    ).with_anchors_for(taught=method in PRETRAINED)
     clones = method == "dgac" and settings.pretrain.actor.learner == "bc"
     # K_pi does not apply to a behaviour-cloned actor, so such runs are named by their learner;
     # the clone learner's unset epochs are chosen in the run, so those runs name none.
@@ -343,6 +345,9 @@ def _identity(config: dict[str, Any]) -> dict[str, Any]:
     """
     if "demos" in config:
         config = {**config, "demos": {k: v for k, v in config["demos"].items() if k != "path"}}
+    if isinstance(config.get("train"), dict) and config["train"].get("anchors") == []:
+        # No anchors: as a run recorded before anchors existed.
+        config = {**config, "train": {k: v for k, v in config["train"].items() if k != "anchors"}}
     if "pretrain" in config and "method" not in config["pretrain"]:
         # Recorded before pre-training had methods: every such run is the paper's.
         config = {**config, "pretrain": {**config["pretrain"], "method": "paper"}}
@@ -388,7 +393,7 @@ def run_one(spec: RunSpec, *, threads: int = 1) -> dict[str, Any]:
             return read_result(spec.result_path)  # type: ignore[return-value]
         try:
             init = _initial_model(spec, run_dir)
-            train(spec.train, run_dir, init=init, demos=spec.demos if spec.train.anchors else None)
+            train(spec.train, run_dir, init=init, demos=spec.demos if needs_demos(spec.train.anchors or ()) else None)
             result = {**collect(spec, run_dir), "threads": max(1, threads)}
         except BaseException:
             _io.write_text(run_dir / "error.log", traceback.format_exc())

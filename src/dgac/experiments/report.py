@@ -97,6 +97,11 @@ class Run:
         pretrain_changes: A dgac run's other actor- and critic-phase settings that
             differ from dgac's defaults, as ``"actor.sigma=0.5"``, sorted; empty for
             the other methods. K_pi, K_v and the learner are the fields above.
+        pretrain_method: The pre-training method a pre-trained run recorded (``teach``,
+            ``paper``); ``None`` for runs that recorded none and for the other methods.
+        anchors: The fine-tuning anchors the run recorded; empty for none.
+        eval_wall_time_s: Training wall-clock time at each evaluation (pre-training
+            not included), shape ``(len(timesteps),)``, float64; empty if not recorded.
     """
 
     env_id: str
@@ -119,6 +124,9 @@ class Run:
     critic_epochs: int | None = None
     actor_learner: str | None = None
     pretrain_changes: tuple[str, ...] = ()
+    pretrain_method: str | None = None
+    anchors: tuple[str, ...] = ()
+    eval_wall_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.float64))
 
 
 _NAMED_SETTINGS = {"actor.epochs", "actor.learner", "critic.epochs"}
@@ -168,9 +176,13 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
         past = np.flatnonzero(timesteps >= budget)
         success = data["eval"].get("eval_success_rate")
         success = None if success is None else np.asarray(success, dtype=np.float64)
+        eval_wall = np.asarray(data["eval"].get("wall_time_s", []), dtype=np.float64)
+        if eval_wall.shape != timesteps.shape:
+            eval_wall = np.zeros(0, dtype=np.float64)
         if past.size:
             timesteps, returns = timesteps[: past[0] + 1], returns[: past[0] + 1]
             success = None if success is None else success[: past[0] + 1]
+            eval_wall = eval_wall[: past[0] + 1]
         episodes = data.get("train_episodes") or {}
         end_steps = np.asarray(episodes.get("end_step", []), dtype=np.int64)
         train_returns = np.asarray(episodes.get("return", []), dtype=np.float64)
@@ -199,6 +211,9 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
                 critic_epochs=int(config["pretrain"]["critic"]["epochs"]) if pipeline else None,
                 actor_learner=config["pretrain"]["actor"].get("learner") if pipeline else None,
                 pretrain_changes=_pretrain_changes(config["pretrain"]) if pipeline else (),
+                pretrain_method=config["pretrain"].get("method") if pipeline else None,
+                anchors=tuple(config["train"].get("anchors") or ()),
+                eval_wall_time_s=eval_wall,
             )
         )
     return sorted(runs, key=_run_order)
@@ -376,6 +391,54 @@ def _summary(grid: _Grid) -> list[str]:
     if not rows:
         return [*lines, f"{NOT_RUN}: no task has PPO and pre-trained runs.", ""]
     return [*lines, *_table(header, rows)]
+
+
+def _seconds_to(runs: Sequence[Run], steps: int) -> float | None:
+    """Mean over runs of the wall-clock seconds, pre-training included, until the evaluation at ``steps``."""
+    times = []
+    for run in runs:
+        at = np.flatnonzero(run.timesteps == steps)
+        if not at.size or not run.eval_wall_time_s.size:
+            return None
+        times.append(float(run.eval_wall_time_s[at[0]]) + (run.pretrain_time_s or 0.0))
+    return float(np.mean(times))
+
+
+def _keep_and_improve(grid: _Grid) -> list[str]:
+    """Per task and method: does fine-tuning keep what was taught, pass the demonstrator, and at what wall-clock cost."""
+    intro = (
+        "Per task (PPO as the target algorithm), over each method's mean curve: its value at step 0 (before any "
+        "target-env step), its lowest value after step 0 as a share of that (no forgetting: >= 0.9), the final "
+        "return as a share of the demonstrator's mean over its recorded episodes, the curve mean, and the "
+        "wall-clock seconds (pre-training included) until the mean curve first reaches 80 % of the maximum of "
+        "PPO-from-scratch's, with their ratio to PPO from scratch's."
+    )
+    rows = []
+    for env_id in grid.envs:
+        scratch = grid.group(env_id, "scratch")
+        why, scratch_steps = _steps_at(grid, env_id, "scratch", 0.8)
+        scratch_time = _seconds_to(scratch, scratch_steps) if scratch_steps is not None else None
+        for method in grid.methods:
+            runs = grid.group(env_id, method)
+            if not runs:
+                continue
+            steps, curve, _ = mean_curve(runs)
+            start = float(curve[0]) if steps[0] == 0 else None
+            lowest = (float(curve[1:].min()) / start) if start and start > 0 and len(curve) > 1 else None
+            expert = runs[0].expert_return if runs[0].expert_return is not None else grid.expert_return(env_id)
+            final = float(np.mean([r.returns[-1] for r in runs]))
+            why, reached = _steps_at(grid, env_id, method, 0.8)
+            seconds = _seconds_to(runs, reached) if reached is not None else None
+            ratio = seconds / scratch_time if seconds is not None and scratch_time else None
+            rows.append([
+                env_id, METHOD_LABELS[method], str(len(runs)), _num(start), _num(lowest, 2),
+                _num(final / expert if expert else None, 2), f"{curve.mean():.1f}",
+                why or _num(seconds, 0), why or _num(ratio, 2),
+            ])  # fmt: skip
+    header = ["task", "method", "runs", "start", "lowest / start", "final / demonstrator", "curve mean",
+              "seconds to 80 %", "ratio to scratch"]  # fmt: skip
+    align = ["---", "---", *["---:"] * 7]
+    return ["## Keep and improve", "", intro, "", *_table(header, rows or [["—"] * len(header)], align)]
 
 
 def _table1(grid: _Grid) -> list[str]:
@@ -888,6 +951,8 @@ def build_report(
         *_settings_lines(runs),
     ]
     lines += _summary(grid)
+    if _records_methods(runs):
+        lines += _keep_and_improve(grid)
     written: list[Path] = []
     curves = figures / "learning_curves.png"
     if _plot_curves(grid, curves):
@@ -943,7 +1008,39 @@ def _settings_lines(runs: Sequence[Run]) -> list[str]:
         text += " dgac's other settings that differ from its defaults, as the runs name them: " + ", ".join(
             f"`{change}`" for change in changes
         ) + "."
-    return [text, ""]
+    return [text, "", *_method_lines(runs)]
+
+
+def _records_methods(runs: Sequence[Run]) -> bool:
+    """Whether any run records its pre-training method or anchors (grids recorded before they existed do not)."""
+    return any(r.pretrain_method is not None or r.anchors for r in runs)
+
+
+def _method_lines(runs: Sequence[Run]) -> list[str]:
+    """Per method, the pre-training method and fine-tuning anchors its runs recorded.
+
+    Only for grids whose runs record either: a grid recorded before they existed
+    used the paper's pre-training and no anchor, as its settings line says.
+    """
+    if not _records_methods(runs):
+        return []
+    lines = ["Methods, as the runs record them:", ""]
+    for method in METHODS:
+        group = [r for r in runs if r.method == method]
+        if not group:
+            continue
+        parts = []
+        if method in PIPELINE_METHODS:
+            pretraining = sorted({r.pretrain_method or "paper" for r in group})
+            parts.append("pre-training " + ", ".join(f"`--method {m}`" for m in pretraining))
+        elif method == "bc":
+            parts.append("behaviour cloning (`bc`)")
+        else:
+            parts.append("no pre-training")
+        anchors = sorted({" + ".join(r.anchors) if r.anchors else "none" for r in group})
+        parts.append("fine-tuning anchors " + ", ".join("none" if a == "none" else f"`{a}`" for a in anchors))
+        lines.append(f"- {METHOD_LABELS[method]}: " + "; ".join(parts) + f" ({len(group)} runs).")
+    return [*lines, ""]
 
 
 def write_report(

@@ -19,6 +19,7 @@ from dgac.data.recording import load_sb3_model
 from dgac.errors import DgacError
 from dgac.experiments.evaluation import EvaluationResult, evaluate, make_env
 from dgac.experiments.training import EVAL_SEED_OFFSET, TrainResult, TrainSettings, latest_checkpoint, train
+from dgac.finetuning import needs_demos
 from dgac.pretraining import PretrainedNets, PretrainSettings, pretrain
 
 
@@ -252,7 +253,7 @@ def _teach(
     allow_env_mismatch: bool,
     trust_model_file: bool = False,
 ) -> TeachResult:
-    ts = settings.train
+    ts = settings.train.with_anchors_for(taught=True)
     pretrained_path = out / PRETRAINED
     pretrain_settings = replace(settings.pretrain, algo=ts.algo, preset=ts.preset, seed=ts.seed)
     record = pretrain_record(pretrain_settings, ts.env_id, demos_source)
@@ -275,7 +276,7 @@ def _teach(
         _io.save_zip(pretrained_path, model.save)
     replay = dataset_on_disk(demos_source) if settings.seed_replay_buffer else None
     # Anchors that clone the demonstrations take the ones the policy was taught from.
-    anchor_demos = dataset_on_disk(demos_source) if ts.anchors else None
+    anchor_demos = dataset_on_disk(demos_source) if needs_demos(ts.anchors or ()) else None
     result = train(
         ts, out, init=pretrained_path, progress_bar=progress_bar, replay_demos=replay, demos=anchor_demos,
         trust_model_file=trust_model_file, allow_env_mismatch=allow_env_mismatch,

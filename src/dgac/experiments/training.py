@@ -31,7 +31,7 @@ import json
 import os
 import shutil
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -47,7 +47,7 @@ from dgac.data.minari_io import dataset_on_disk
 from dgac.errors import DgacError
 from dgac.experiments import resume
 from dgac.experiments.evaluation import evaluate, make_env
-from dgac.finetuning.anchors import AnchorContext, build_anchors, parse_anchor
+from dgac.finetuning.anchors import NO_ANCHORS, AnchorContext, build_anchors, default_anchors, parse_anchor
 
 PROGRESS_FIELDS = ("timesteps", "eval_mean_return", "eval_std_return", "eval_episodes", "wall_time_s")
 SUCCESS_FIELD = "eval_success_rate"
@@ -77,7 +77,9 @@ class TrainSettings:
     eval_episodes: int = 5
     """Episodes per evaluation."""
     anchors: tuple[str, ...] | None = None
-    """Anchors that hold the taught policy while it fine-tunes: ``demo-bc``, ``critic-first`` (``name:field=value``)."""
+    """Anchors that hold the taught policy while it fine-tunes: ``demo-bc``, ``critic-first`` (``name:field=value``), or ``none``.
+
+    None: ``critic-first`` for ppo, a2c and trpo started from a taught policy, none otherwise."""
 
     def __post_init__(self) -> None:
         for name in ("steps", "eval_every", "eval_episodes"):
@@ -89,9 +91,21 @@ class TrainSettings:
             object.__setattr__(self, "preset", default_preset(self.algo))
         get_preset(self.preset, self.algo)
         if self.anchors is not None:
-            object.__setattr__(self, "anchors", tuple(self.anchors))
-            for spec in self.anchors:
+            anchors = tuple(self.anchors)
+            if NO_ANCHORS in anchors:
+                if len(anchors) > 1:
+                    raise DgacError(f"anchors: {NO_ANCHORS!r} names no anchor, so it stands alone; got {anchors}")
+                anchors = ()
+            object.__setattr__(self, "anchors", anchors)
+            for spec in anchors:
                 parse_anchor(spec)
+
+    def with_anchors_for(self, *, taught: bool) -> TrainSettings:
+        """These settings with the anchors resolved (None: the default for a start that is ``taught`` or not)."""
+        if self.anchors is not None:
+            return self
+        on_policy = get_adapter(self.algo).family == "on_policy"
+        return replace(self, anchors=default_anchors(on_policy=on_policy, taught=taught))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -222,7 +236,11 @@ def _log_evaluation(model: BaseAlgorithm, mean_return: float, success_rate: floa
 def _state(
     settings: TrainSettings, init: str | None, replay_demos: str | None = None, demos: str | None = None
 ) -> dict[str, Any]:
-    state: dict[str, Any] = {"settings": _without_none(asdict(settings)), "init": init}
+    recorded = _without_none(asdict(settings))
+    if not recorded.get("anchors"):
+        # No anchors is recorded as the run.json of a run from before anchors existed.
+        recorded.pop("anchors", None)
+    state: dict[str, Any] = {"settings": recorded, "init": init}
     # Only when used, so the run.json of every other run stays as it was.
     if replay_demos is not None:
         state["replay_demos"] = replay_demos
@@ -397,6 +415,7 @@ def train(
             loader, which runs code the files hold (``--trust-model-file``).
     """
     started = time.perf_counter()
+    settings = settings.with_anchors_for(taught=init is not None)
     out = Path(out_dir)
     init_str = os.fspath(init) if init is not None else None
     replay_str = dataset_on_disk(replay_demos) if replay_demos is not None else None
