@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+from dgac.pretraining.bc import BCSettings
+from dgac.pretraining.clone import CloneReport, CloneSettings
+from dgac.pretraining.metrics import action_mse
 from dgac.pretraining.pipeline import (
     PRETRAINERS,
+    PhaseCost,
     PretrainedNets,
     Pretrainer,
     actor_learner_hyperparams,
@@ -17,10 +21,15 @@ from dgac.pretraining.settings import ActorPretrainSettings, CriticPretrainSetti
 __all__ = [
     "PRETRAINERS",
     "ActorPretrainSettings",
+    "BCSettings",
+    "CloneReport",
+    "CloneSettings",
     "CriticPretrainSettings",
+    "PhaseCost",
     "PretrainSettings",
     "PretrainedNets",
     "Pretrainer",
+    "action_mse",
     "actor_learner_hyperparams",
     "build_policy",
     "get_pretrainer",

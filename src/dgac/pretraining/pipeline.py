@@ -9,6 +9,7 @@ is shared.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
@@ -43,6 +44,41 @@ _NETWORK_KWARGS = ("features_extractor_class", "features_extractor_kwargs")
 """``policy_kwargs`` of the target preset that shape the network beyond what :meth:`Hyperparams.policy_kwargs` gives."""
 
 
+@dataclass(frozen=True, kw_only=True)
+class PhaseCost:
+    """What one pre-training phase cost.
+
+    Attributes:
+        wall_s: Wall-clock seconds.
+        cpu_s: CPU seconds of this process over the phase, all threads together
+            (on a shared machine wall time overstates the cost; with several
+            torch threads this can exceed ``wall_s``).
+        steps: The actor phase's E_pi steps (0 when a supervised learner, ``bc`` or
+            ``clone``, fitted pi' without E_pi); the critic phase's E_v frames
+            regressed on (every round's batch).
+    """
+
+    wall_s: float
+    cpu_s: float
+    steps: int
+
+    def __post_init__(self) -> None:
+        for name in ("wall_s", "cpu_s", "steps"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"PhaseCost.{name} must be 0 or more, got {getattr(self, name)}")
+
+
+def _clock() -> tuple[float, float]:
+    """Now, as wall-clock and process CPU seconds, for :func:`_cost_since`."""
+    return time.perf_counter(), time.process_time()
+
+
+def _cost_since(start: tuple[float, float], steps: int) -> PhaseCost:
+    """The cost of a phase that began at ``start`` (a :func:`_clock` reading) and took ``steps``."""
+    wall, cpu = _clock()
+    return PhaseCost(wall_s=wall - start[0], cpu_s=cpu - start[1], steps=steps)
+
+
 @dataclass(frozen=True, kw_only=True, eq=False)
 class PretrainedNets:
     """The result of pre-training, ready to be loaded into a target model.
@@ -64,6 +100,8 @@ class PretrainedNets:
         clone_report: With the ``clone`` actor learner, what it did (epochs chosen,
             held-out errors, steps); None otherwise.
         settings: The settings used (``settings.algo`` names the target algorithm).
+        actor_cost: Wall and CPU time and E_pi steps of the actor phase.
+        critic_cost: Wall and CPU time and E_v frames of the critic phase.
     """
 
     actor: BasePolicy
@@ -71,6 +109,8 @@ class PretrainedNets:
     hyperparams: Hyperparams
     policy_kwargs: dict[str, Any]
     settings: PretrainSettings
+    actor_cost: PhaseCost
+    critic_cost: PhaseCost
     critic_losses: list[tuple[float, float]] = field(default_factory=list)
     actor_losses: list[float] = field(default_factory=list)
     clone_report: CloneReport | None = None
@@ -125,8 +165,8 @@ class Pretrainer:
         *,
         progress_bar: bool,
         tensorboard_log: str | None,
-    ) -> tuple[BasePolicy, list[float], CloneReport | None]:
-        """The actor phase: pi', the per-epoch losses of a supervised learner (empty for E_pi's), the clone report."""
+    ) -> tuple[BasePolicy, list[float], CloneReport | None, int]:
+        """The actor phase: pi', the per-epoch losses of a supervised learner (empty for E_pi's), the clone report, the E_pi steps."""
         if settings.actor.learner == "clone":
             policy, report = clone_policy(
                 lambda: build_policy(demos, hyperparams, policy_kwargs, seed=settings.seed),
@@ -135,15 +175,15 @@ class Pretrainer:
                 epochs=settings.actor.epochs,
                 seed=settings.seed,
             )
-            return policy, report.train_losses, report
+            return policy, report.train_losses, report, 0
         cloned = self._clone_actor(demos, settings, hyperparams, policy_kwargs)
         if cloned is not None:
-            return (*cloned, None)
+            return (*cloned, None, 0)
         model = self.build_actor_model(
             demos, settings.actor, hyperparams, policy_kwargs, seed=settings.seed, tensorboard_log=tensorboard_log
         )
         self.train_actor(model, settings.actor, progress_bar=progress_bar)
-        return model.policy, [], None
+        return model.policy, [], None, model.num_timesteps
 
     def _clone_actor(
         self, demos: Demonstrations, settings: PretrainSettings, hyperparams: Hyperparams, policy_kwargs: dict[str, Any]
@@ -343,14 +383,19 @@ def pretrain(
         # Resolved here, so the returned settings name the learner that ran.
         settings = replace(settings, actor=replace(settings.actor, learner=pretrainer.default_learner))
     policy_kwargs = policy_kwargs_for(demos, hyperparams, normalize_observations=settings.normalize_observations)
-    actor, actor_losses, clone_report = pretrainer.learn_actor(
+    start = _clock()
+    actor, actor_losses, clone_report, actor_steps = pretrainer.learn_actor(
         demos, settings, hyperparams, policy_kwargs, progress_bar=progress_bar, tensorboard_log=tensorboard_log
     )
+    actor_cost = _cost_since(start, actor_steps)
+    start = _clock()
     critic = build_policy(demos, hyperparams, policy_kwargs, seed=settings.seed + 1)
     critic_env = DemoCriticEnv(demos, gamma=hyperparams.gamma, order=settings.critic.order)
     losses = pretrainer.train_critic(
         critic, actor, critic_env, settings.critic, seed=settings.seed, on_epoch=on_critic_epoch
     )
+    # Every round regresses on a batch of exactly steps_per_epoch frames.
+    critic_cost = _cost_since(start, settings.critic.epochs * settings.critic.steps_per_epoch)
     actor.set_training_mode(False)
     return PretrainedNets(
         actor=actor,
@@ -358,6 +403,8 @@ def pretrain(
         hyperparams=hyperparams,
         policy_kwargs=policy_kwargs,
         settings=settings,
+        actor_cost=actor_cost,
+        critic_cost=critic_cost,
         critic_losses=losses,
         actor_losses=actor_losses,
         clone_report=clone_report,
