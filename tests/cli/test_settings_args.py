@@ -8,7 +8,7 @@ import dataclasses
 import pytest
 
 from dgac.cli.settings_args import DataclassArguments, field_docs
-from dgac.experiments.training import TrainSettings
+from dgac.experiments.runs.training import TrainSettings
 from dgac.pretraining import ActorPretrainSettings, PretrainSettings
 from dgac.pretraining.bc import BCSettings
 
@@ -78,3 +78,19 @@ def test_help_is_the_first_paragraph_and_tuples_show_as_typed() -> None:
     assert "--width WIDTH Kernel width. (default: 0.5)" in text
     assert "Seeds. (default: 0 1 2)" in text
     assert "Notes for readers" not in text
+
+
+@dataclasses.dataclass(frozen=True)
+class _Unset:
+    level: float | None = None
+    """Level; None: the preset's."""
+    other: int | None = None
+    """Other."""
+
+
+def test_an_unset_default_the_help_explains_is_not_shown_as_none() -> None:
+    parser = argparse.ArgumentParser()
+    DataclassArguments(_Unset).add_to(parser)
+    text = " ".join(parser.format_help().split())
+    assert "--level LEVEL Level; None: the preset's. --other" in text
+    assert "--other OTHER Other. (default: None)" in text

@@ -135,7 +135,9 @@ class DataclassArguments:
                 kwargs["default"] = default
                 # A tuple is shown as it is typed (``--seeds 0 1 2``), not as Python's repr.
                 shown = " ".join(map(str, default)).replace("%", "%%") if isinstance(default, tuple) else "%(default)s"
-                kwargs["help"] += f" (default: {shown})"
+                # An unset default is named by the help itself ("None: the preset's"), not as "None".
+                if not (default is None and "None:" in kwargs["help"]):
+                    kwargs["help"] += f" (default: {shown})"
             else:
                 kwargs["required"] = True
             if annotation is bool:
