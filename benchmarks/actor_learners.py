@@ -26,8 +26,8 @@ import sys
 import numpy as np
 from imitation import actor_phase_curve, mean_std, start, write_rows
 
-from dgac import _io
 from dgac.algorithms import get_preset
+from dgac.io import write_text
 from dgac.pretraining import ActorPretrainSettings
 
 # name -> (algorithm, rollout steps per copy of E_pi, preset fields replaced)
@@ -87,7 +87,7 @@ def main() -> None:
     command = "OMP_NUM_THREADS=1 PYTHONPATH=src python benchmarks/actor_learners.py " + shlex.join(sys.argv[1:])
     if todo and command not in commands:
         commands.append(command)
-        _io.write_text(commands_file, "\n".join(commands) + "\n")
+        write_text(commands_file, "\n".join(commands) + "\n")
     for variant, seed in todo:
         rows += run(demos, args.env, variant, seed, args.epochs, args.every)
         write_rows(raw, rows, FIELDS)
@@ -121,7 +121,8 @@ def main() -> None:
         for epoch in sorted({int(r["epoch"]) for r in rows if r["variant"] == variant}):
             group = [r for r in rows if r["variant"] == variant and int(r["epoch"]) == epoch]
             lines.append(f"| {variant} | {epoch} | {len(group)} | {_cells(group)} |")
-    _io.write_text(out / "REPORT.md", "\n".join(lines) + "\n")
+    # Made from results.csv alone: an interrupted write is remade by the next run.
+    (out / "REPORT.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

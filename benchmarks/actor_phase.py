@@ -21,7 +21,6 @@ import sys
 import numpy as np
 from imitation import actor_phase_curve, mean_std, start, write_rows
 
-from dgac import _io
 from dgac.algorithms import get_preset
 from dgac.pretraining import ActorPretrainSettings
 
@@ -72,7 +71,8 @@ def main() -> None:
         std = np.mean([r["policy_std"] for r in group])
         lines.append(f"| {gamma:g} | {sigma:g} | {int(epoch)} | {mean_std((r['action_mse'] for r in group), 3)} | "
                      f"{std:.3f} | {mean_std((r['return'] for r in group), 0)} |")
-    _io.write_text(out / "REPORT.md", "\n".join(lines) + "\n")
+    # Made from results.csv alone: an interrupted write is remade by the next run.
+    (out / "REPORT.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

@@ -36,9 +36,9 @@ import numpy as np
 import torch
 from imitation import start, write_rows
 
-from dgac import _io
 from dgac.data.recording import load_sb3_model
-from dgac.experiments.training import EVAL_SEED_OFFSET
+from dgac.experiments.runs.training import EVAL_SEED_OFFSET
+from dgac.pretraining import action_mse
 
 FIELDS = ["label", "model", "demo_saturated", "demo_pre_tanh", "demo_mse", "own_saturated", "own_pre_tanh",
           "own_return"]
@@ -60,7 +60,6 @@ def measure(model, demos, env_id: str, *, seed: int) -> dict:
     """The row's figures for one model (see the module docstring)."""
     x = pre_tanh(model, demos.all_observations())
     squashed = torch.tanh(x)
-    expert = model.policy.scale_action(demos.all_actions())
     env = gym.make(env_id)
     obs, _ = env.reset(seed=EVAL_SEED_OFFSET + seed)
     own, total, done = [], 0.0, False
@@ -75,7 +74,7 @@ def measure(model, demos, env_id: str, *, seed: int) -> dict:
     return {
         "demo_saturated": float((squashed.abs() > SATURATED).float().mean()),
         "demo_pre_tanh": float(x.abs().mean()),
-        "demo_mse": float(np.mean((squashed.numpy() - expert) ** 2)),
+        "demo_mse": action_mse(model.policy, demos, scaled=True),
         "own_saturated": float((torch.tanh(own_x).abs() > SATURATED).float().mean()),
         "own_pre_tanh": float(own_x.abs().mean()),
         "own_return": total,
@@ -102,7 +101,8 @@ def write_report(out, rows: list[dict], args: argparse.Namespace, demos) -> None
                      f"{float(r['demo_pre_tanh']):.2f} | {float(r['demo_mse']):.3f} | "
                      f"{float(r['own_saturated']):.3f} | {float(r['own_pre_tanh']):.2f} | "
                      f"{float(r['own_return']):.1f} |")
-    _io.write_text(out / "REPORT.md", "\n".join(lines) + "\n")
+    # Made from results.csv alone: an interrupted write is remade by the next run.
+    (out / "REPORT.md").write_text("\n".join(lines) + "\n")
 
 
 def main() -> None:

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from seed_runs import command_line, dgac_command, run_logged, run_seeds, seed_parser, write_report
 
-from dgac.experiments.bench import git_state
+from dgac.experiments.bench.results import git_state
 
 
 def tag(variant: str) -> str:

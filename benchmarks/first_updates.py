@@ -41,11 +41,10 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
-from dgac._io import write_text
+import dgac
 from dgac.algorithms import get_adapter
-from dgac.experiments.evaluation import evaluate, make_env
-from dgac.experiments.training import EVAL_SEED_OFFSET, TrainSettings, build_model
-from dgac.pretraining.bc import action_scale, deterministic_action
+from dgac.experiments.runs.training import EVAL_SEED_OFFSET, build_model
+from dgac.pretraining import action_mse, action_scale, deterministic_action
 
 FIELDS = ["preset", "seed", "check", "timesteps", "weight_change", "action_mse", "ent_coef", "return"]
 
@@ -128,14 +127,12 @@ def preset_curve(preset: str, args, demos) -> list[dict]:
     """Rows for one preset: check 0 (the pre-trained actor as loaded), then one every ``args.every`` steps."""
     # The rows keep the preset's name as given; --anchor-alpha is reported in the setup.
     train_preset = anchored(preset, args.anchor_alpha) if args.anchor_alpha > 0 else preset
-    settings = TrainSettings(env_id=args.env, algo=args.algo, preset=train_preset, seed=args.seed, steps=1)
-    env = Monitor(make_env(args.env))
+    settings = dgac.TrainSettings(env_id=args.env, algo=args.algo, preset=train_preset, seed=args.seed, steps=1)
+    env = Monitor(gym.make(args.env))
     model = build_model(settings, env, init=args.init, tensorboard_log=None)
     if args.replay_demos:
         get_adapter(args.algo).seed_replay_buffer(model, demos)
     start_weights = [p.detach().clone() for p in actor_parameters(model)]
-    obs, act = demos.all_observations(), demos.all_actions()
-    eval_env = gym.make(args.env)
     rows = []
     # --freeze-actor-steps: the actor gets no gradient until then (the critic and,
     # for SAC, the entropy coefficient still learn); checked between chunks of --every.
@@ -149,13 +146,12 @@ def preset_curve(preset: str, args, demos) -> list[dict]:
             model.learn(args.every, reset_num_timesteps=False, callback=cloning)
         with torch.no_grad():
             change = torch.cat([(p - p0).abs().flatten() for p, p0 in zip(actor_parameters(model), start_weights, strict=True)])
-        predicted, _ = model.predict(obs, deterministic=True)
-        ret = evaluate(model, eval_env, episodes=3, seed=EVAL_SEED_OFFSET + args.seed).mean
+        mse = action_mse(model.policy, demos)
+        ret = dgac.evaluate(model, args.env, episodes=3, seed=EVAL_SEED_OFFSET + args.seed).mean
         rows.append({"preset": preset, "seed": args.seed, "check": check, "timesteps": model.num_timesteps,
-                     "weight_change": float(change.mean()), "action_mse": float(np.mean((predicted - act) ** 2)),
+                     "weight_change": float(change.mean()), "action_mse": mse,
                      "ent_coef": entropy_coefficient(model), "return": ret})
         print(rows[-1], flush=True)
-    eval_env.close()
     env.close()
     return rows
 
@@ -207,7 +203,8 @@ def write_report(out: Path, rows: list[dict], args: argparse.Namespace) -> None:
                                 for key, digits in (("weight_change", 5), ("action_mse", 4), ("return", 1)))
             coef = f" {mean_std((r['ent_coef'] for r in at), 3)} |" if with_coef else ""
             lines.append(f"| `{preset}` | {int(at[0]['timesteps']):,} | {len(at)} | {change} | {mse} |{coef} {ret} |")
-    write_text(out / "REPORT.md", "\n".join(lines) + "\n")
+    # Made from results.csv alone: an interrupted write is remade by the next run.
+    (out / "REPORT.md").write_text("\n".join(lines) + "\n")
 
 
 def main() -> None:

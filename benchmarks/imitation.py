@@ -10,25 +10,29 @@ from __future__ import annotations
 import csv
 import time
 from collections.abc import Iterable
+from dataclasses import replace
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import torch
 
-from dgac import _io
-from dgac.algorithms.presets import OnPolicyHyperparams
-from dgac.data import Demonstrations, load_demonstrations
-from dgac.experiments.evaluation import evaluate
-from dgac.pretraining import ActorPretrainSettings, policy_kwargs_for
-from dgac.pretraining.actor import build_actor_model
+import dgac
+from dgac.algorithms import OnPolicyHyperparams
+from dgac.data import Demonstrations
+from dgac.io import atomic_path
+from dgac.pretraining import ActorPretrainSettings, action_mse, get_pretrainer, policy_kwargs_for
 
 
 def actor_phase_curve(demos: Demonstrations, env_id: str, settings: ActorPretrainSettings,
                       hyperparams: OnPolicyHyperparams, *, seed: int, every: int) -> list[dict]:
-    """Build the actor-phase model (observations not normalised) and record its :func:`imitation_curve`."""
+    """Build the actor phase's E_pi learner (``hyperparams``' algorithm itself, observations not normalised) and
+    record its :func:`imitation_curve`."""
     kwargs = policy_kwargs_for(demos, hyperparams, normalize_observations=False)
-    model = build_actor_model(demos, settings, hyperparams, kwargs, seed=seed)
+    # learner "target": the algorithm of ``hyperparams`` learns in E_pi, A2C and TRPO included.
+    settings = replace(settings, learner="target")
+    model = get_pretrainer(hyperparams.family).build_actor_model(
+        demos, settings, hyperparams, kwargs, seed=seed, tensorboard_log=None
+    )
     return imitation_curve(model, demos, env_id, seed=seed, epochs=settings.epochs, every=every,
                            steps_per_epoch=settings.steps_per_epoch)
 
@@ -43,21 +47,15 @@ def imitation_curve(model, demos: Demonstrations, env_id: str, *, seed: int, epo
     ``seconds`` since the start.
     """
     obs = torch.as_tensor(demos.all_observations(), dtype=torch.float32)
-    act = torch.as_tensor(demos.all_actions(), dtype=torch.float32)
-    low, high = torch.as_tensor(demos.action_space.low), torch.as_tensor(demos.action_space.high)
-    env = gym.make(env_id)
     rows, started = [], time.perf_counter()
     for done in range(every, epochs + 1, every):
         model.learn(every * steps_per_epoch, reset_num_timesteps=False)
         with torch.no_grad():
-            dist = model.policy.get_distribution(obs).distribution
-            mse = float(((torch.clamp(dist.mean, low, high) - act) ** 2).mean())
-            std = float(dist.stddev.mean())
-        ret = evaluate(model, env, episodes=3, seed=1_000_000 + seed).mean
-        rows.append({"epoch": done, "action_mse": mse, "policy_std": std, "return": ret,
+            std = float(model.policy.get_distribution(obs).distribution.stddev.mean())
+        ret = dgac.evaluate(model, env_id, episodes=3, seed=1_000_000 + seed).mean
+        rows.append({"epoch": done, "action_mse": action_mse(model.policy, demos), "policy_std": std, "return": ret,
                      "seconds": time.perf_counter() - started})
         print(rows[-1], flush=True)
-    env.close()
     return rows
 
 
@@ -67,7 +65,7 @@ def start(args, name: str, text_fields: Iterable[str] = ()) -> tuple[Path, Path,
     out = Path(args.out or f"benchmarks/results/{name}-{args.env}")
     out.mkdir(parents=True, exist_ok=True)
     raw = out / "results.csv"
-    return out, raw, read_rows(raw, text_fields), load_demonstrations(args.demos)
+    return out, raw, read_rows(raw, text_fields), dgac.load_demonstrations(args.demos)
 
 
 def read_rows(path: Path, text_fields: Iterable[str] = ()) -> list[dict]:
@@ -81,7 +79,7 @@ def read_rows(path: Path, text_fields: Iterable[str] = ()) -> list[dict]:
 
 def write_rows(path: Path, rows: list[dict], fields: Iterable[str]) -> None:
     """Write a results CSV atomically (temp file, then rename)."""
-    with _io.atomic_path(path) as tmp, tmp.open("w", newline="") as handle:
+    with atomic_path(path) as tmp, tmp.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(fields), lineterminator="\n")
         writer.writeheader()
         writer.writerows(rows)

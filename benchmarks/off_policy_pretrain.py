@@ -19,21 +19,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from dataclasses import replace
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import torch
 
-from dgac import _io
+import dgac
 from dgac.algorithms import get_adapter
-from dgac.data import load_demonstrations
 from dgac.envs import GaussianKernel
-from dgac.experiments.evaluation import evaluate, make_env
-from dgac.experiments.teach import load_for_env
-from dgac.experiments.training import EVAL_SEED_OFFSET
-from dgac.pretraining import PretrainSettings, pipeline
+from dgac.experiments.runs.training import EVAL_SEED_OFFSET
+from dgac.io import write_text
+from dgac.pretraining import PretrainSettings, action_mse, pretrain
 
 
 def main() -> None:
@@ -48,7 +46,7 @@ def main() -> None:
     parser.add_argument("--sigma", type=float, default=None, help="E_pi's kernel width, off_policy_sigma (default: the settings' default)")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    demos = load_for_env(args.demos, args.env)
+    demos = dgac.load_demonstrations(args.demos, env=args.env)
     settings = PretrainSettings(algo=args.algo, seed=args.seed)
     if args.critic_epochs is not None:
         # The returns measured depend only on the actor; a shorter critic phase saves time.
@@ -57,34 +55,15 @@ def main() -> None:
         settings = replace(settings, actor=replace(settings.actor, off_policy_sigma=args.sigma))
     if args.ent_coef is not None:
         settings = replace(settings, actor=replace(settings.actor, off_policy_ent_coef=args.ent_coef))
-    times: dict[str, float] = {}
-    # Time each phase by wrapping the pre-trainer's two steps.
-    pretrainer_cls = pipeline.PRETRAINERS[pipeline.get_preset(settings.preset, settings.algo).family]
-    train_actor, train_critic = pretrainer_cls.train_actor, pretrainer_cls.train_critic
-
-    def timed(name, fn):
-        def run(*a, **k):
-            start, cpu = time.perf_counter(), time.process_time()
-            out = fn(*a, **k)
-            times[name] = time.perf_counter() - start
-            # CPU time too: the machine is shared, so wall time overstates the cost.
-            times[name.replace("_s", "_cpu_s")] = time.process_time() - cpu
-            return out
-
-        return run
-
-    pretrainer_cls.train_actor = timed("actor_s", train_actor)  # type: ignore[method-assign]
-    pretrainer_cls.train_critic = timed("critic_s", train_critic)  # type: ignore[method-assign]
-    nets = pipeline.pretrain(demos, settings)
-    obs = torch.as_tensor(demos.all_observations(), dtype=torch.float32)
-    with torch.no_grad():
-        scaled = nets.actor(obs, deterministic=True).numpy()
-    actions = nets.actor.unscale_action(scaled)
-    mse = float(np.mean((actions - demos.all_actions()) ** 2))
+    nets = pretrain(demos, settings)
+    # CPU time too: the machine is shared, so wall time overstates the cost.
+    times = {"actor_s": nets.actor_cost.wall_s, "actor_cpu_s": nets.actor_cost.cpu_s,
+             "critic_s": nets.critic_cost.wall_s, "critic_cpu_s": nets.critic_cost.cpu_s}
+    mse = action_mse(nets.actor, demos)
     adapter = get_adapter(args.algo)
-    model = adapter.build(make_env(args.env), nets.hyperparams, nets.policy_kwargs, seed=args.seed)
+    model = adapter.build(gym.make(args.env), nets.hyperparams, nets.policy_kwargs, seed=args.seed)
     adapter.transfer(model, nets)
-    result = evaluate(model, make_env(args.env), episodes=5, seed=args.seed + EVAL_SEED_OFFSET)
+    result = dgac.evaluate(model, args.env, episodes=5, seed=args.seed + EVAL_SEED_OFFSET)
     row = {
         "algo": args.algo, "env": args.env, "demos": args.demos, "seed": args.seed,
         "sigma": settings.actor.resolved_off_policy_sigma(),
@@ -99,7 +78,7 @@ def main() -> None:
         out = Path(args.out)
         raw = out / "results.jsonl"
         lines = raw.read_text().splitlines() if raw.exists() else []
-        _io.write_text(raw, "\n".join([*lines, json.dumps(row)]) + "\n")
+        write_text(raw, "\n".join([*lines, json.dumps(row)]) + "\n")
         write_report(out)
 
 
@@ -124,7 +103,7 @@ def write_report(out: Path) -> None:
         "| env | algo | sigma | SAC's entropy coef. | seed | action MSE | acting 0 | return before any step | actor phase (s) |",
         "|---|---|---:|---|---:|---:|---:|---:|---:|",
     ]
-    demos = {path: load_demonstrations(path) for path in sorted({r["demos"] for r in rows})}
+    demos = {path: dgac.load_demonstrations(path) for path in sorted({r["demos"] for r in rows})}
     zero = {path: float(np.mean(d.all_actions() ** 2)) for path, d in demos.items()}
     for r in rows:
         coef = f"`{r['ent_coef']}`" if r["ent_coef"] else "—"
@@ -142,7 +121,8 @@ def write_report(out: Path) -> None:
     for env_id, path in sorted({(r["env"], r["demos"]) for r in rows}):
         scores = [random_action_score(demos[path], sigma) for sigma in RANDOM_ACTION_SIGMAS]
         lines.append(f"| {env_id} | " + " | ".join(f"{x:.4f}" for x in scores) + " |")
-    _io.write_text(out / "REPORT.md", "\n".join(lines) + "\n")
+    # Made from results.jsonl alone: an interrupted write is remade by the next run.
+    (out / "REPORT.md").write_text("\n".join(lines) + "\n")
 
 
 RANDOM_ACTION_SIGMAS = (0.2, 0.5)

@@ -28,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 import dgac.envs  # noqa: F401  (registers the robot envs)
-from dgac import _io
+from dgac.io import write_json, write_text
 from dgac.robot.teacher import IKReachTeacher
 
 ENVS = ("dgac/InMoovReach-v0", "dgac/InMoovReachMoving-v0")
@@ -81,7 +81,7 @@ def main() -> None:
         "load_average_at_end": os.getloadavg(),
         "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
     }
-    _io.write_json(out / "results.json", {"machine": machine, "command": " ".join(sys.argv), "rows": rows})
+    write_json(out / "results.json", {"machine": machine, "command": " ".join(sys.argv), "rows": rows})
     lines = [
         "# Robot environment speed (one core)",
         "",
@@ -112,7 +112,7 @@ def main() -> None:
                 cells.append(f"{statistics.median(rates):.0f} [{min(rates):.0f}-{max(rates):.0f}]")
             lines.append(f"| `{env_id}` | " + " | ".join(cells) + " |")
         lines.append("")
-    _io.write_text(out / "REPORT.md", "\n".join(lines))
+    write_text(out / "REPORT.md", "\n".join(lines))
 
 
 if __name__ == "__main__":

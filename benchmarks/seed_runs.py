@@ -12,7 +12,7 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from dgac import _io
+from dgac.io import write_text
 
 
 def dgac_command() -> str:
@@ -49,7 +49,7 @@ def run_seeds(seeds: Iterable[int], jobs: int, run_seed: Callable[[int], None]) 
 
 def write_report(out: str | Path, text: str) -> None:
     """Write ``out/REPORT.md`` atomically (temp file, then rename) and print it."""
-    _io.write_text(Path(out) / "REPORT.md", text)
+    write_text(Path(out) / "REPORT.md", text)
     print(text)
 
 

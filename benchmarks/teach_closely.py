@@ -5,7 +5,7 @@ Usage (the committed grid, results under benchmarks/results/teach-closely):
     nice -n 10 .venv/bin/python benchmarks/teach_closely.py --seeds 0 1 2 3 4 --commit
 
 Each run pre-trains one seed with one method, exactly as ``dgac pretrain`` does
-(:func:`dgac.experiments.teach.pretrain_model`), and evaluates the pre-trained
+(:func:`dgac.experiments.runs.teach.pretrain_model`), and evaluates the pre-trained
 model deterministically on ``--episodes`` reset seeds ``seed + 1,000,000 + i``
 (the first five are those of the bench grids' step-0 evaluation; the
 demonstrations were recorded from seeds 0-19). Methods (:data:`METHODS`):
@@ -49,14 +49,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from dgac import _io
+import dgac
 from dgac.data import Demonstrations
-from dgac.experiments.bench import git_state
-from dgac.experiments.evaluation import evaluate, make_env
-from dgac.experiments.teach import load_for_env, pretrain_model
-from dgac.experiments.training import EVAL_SEED_OFFSET
-from dgac.pretraining import CriticPretrainSettings, PretrainSettings
-from dgac.pretraining.clone import CloneSettings, passes_for
+from dgac.experiments.bench.results import git_state
+from dgac.experiments.runs.teach import pretrain_model
+from dgac.experiments.runs.training import EVAL_SEED_OFFSET
+from dgac.io import write_text
+from dgac.pretraining import BCSettings, CloneSettings, CriticPretrainSettings, PretrainSettings
 
 SCHEMA = "dgac-teach-closely/1"
 ENVS = ("Ant-v5", "HalfCheetah-v5", "Hopper-v5", "Humanoid-v5", "Swimmer-v5", "Walker2d-v5")
@@ -69,7 +68,9 @@ def _bc(demos: Demonstrations, seed: int, preset: str | None = None) -> Pretrain
     settings = PretrainSettings(
         seed=seed, preset=preset, clone=CloneSettings(action_scale="bounds"), critic=CriticPretrainSettings(epochs=0)
     )
-    epochs = passes_for(BC_STEPS, demos.num_transitions, settings.clone.batch_size)  # type: ignore[union-attr]
+    # The fewest whole passes that make BC_STEPS minibatches.
+    passes = BCSettings(steps=BC_STEPS, batch_size=settings.clone.batch_size)  # type: ignore[union-attr]
+    epochs = passes.passes(demos.num_transitions)
     return replace(settings, actor=replace(settings.actor, epochs=epochs))
 
 
@@ -89,14 +90,13 @@ METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
 
 def run_one(env_id: str, method: str, seed: int, episodes: int, demos_root: Path, git: dict[str, Any]) -> dict[str, Any]:
     """Pre-train, evaluate, and return the result record."""
-    demos = load_for_env(demos_root / env_id / "dataset", env_id)
+    demos = dgac.load_demonstrations(demos_root / env_id / "dataset", env=env_id)
     settings = METHODS[method](demos, seed)
     wall, cpu = time.perf_counter(), time.process_time()
     model, nets = pretrain_model(demos, env_id, settings)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    result = evaluate(model, make_env(env_id), episodes=episodes, seed=seed + EVAL_SEED_OFFSET)
+    result = dgac.evaluate(model, env_id, episodes=episodes, seed=seed + EVAL_SEED_OFFSET)
     critic = nets.settings.critic
-    frames = critic.epochs * critic.steps_per_epoch
     report = nets.clone_report
     return {
         "schema": SCHEMA,
@@ -112,8 +112,8 @@ def run_one(env_id: str, method: str, seed: int, episodes: int, demos_root: Path
         "success_rate": result.success_rate,
         "pretrain_wall_s": wall,
         "pretrain_cpu_s": cpu,
-        "e_pi_steps": 0 if nets.settings.actor.learner in ("clone", "bc") else None,
-        "e_v_frames": frames,
+        "e_pi_steps": nets.actor_cost.steps,
+        "e_v_frames": nets.critic_cost.steps,
         "critic_adam_steps": critic.epochs * critic.iterations * -(-critic.steps_per_epoch // (critic.batch_size or critic.steps_per_epoch)),
         "clone": None if report is None else asdict(report),
         "critic_final_mse": nets.critic_losses[-1][1] if nets.critic_losses else None,
@@ -125,7 +125,7 @@ def run_one(env_id: str, method: str, seed: int, episodes: int, demos_root: Path
 def check_finished(path: Path, env_id: str, method: str, seed: int, demos_root: Path) -> None:
     """Raise unless the result file at ``path`` records the settings this run would use."""
     data = json.loads(path.read_text())
-    demos = load_for_env(demos_root / env_id / "dataset", env_id)
+    demos = dgac.load_demonstrations(demos_root / env_id / "dataset", env=env_id)
     want = json.loads(json.dumps(asdict(METHODS[method](demos, seed))))
     got = data.get("settings", {})
     # The recorded settings are those after pre-training resolved them (the learner, the preset).
@@ -135,7 +135,7 @@ def check_finished(path: Path, env_id: str, method: str, seed: int, demos_root: 
 
 def write_result(path: Path, record: dict[str, Any]) -> None:
     lines = [f"  {json.dumps(k)}: {json.dumps(record[k], sort_keys=True)}" for k in sorted(record)]
-    _io.write_text(path, "{\n" + ",\n".join(lines) + "\n}\n")
+    write_text(path, "{\n" + ",\n".join(lines) + "\n}\n")
 
 
 # ------------------------------------------------------------------ report
@@ -279,10 +279,10 @@ def main(argv: list[str] | None = None) -> int:
                     write_result(path, record)
                     print(f"{env_id} {method} seed {seed}: return {record['mean_return']:.1f}, "
                           f"{record['pretrain_wall_s']:.0f} s", flush=True)
-                    _io.write_text(report_path, make_report(out, baseline, command))
+                    write_text(report_path, make_report(out, baseline, command))
                     if args.commit:
                         commit([path, report_path], f"Grid teach-closely: {env_id} {method} seed {seed} finished; report regenerated")
-    _io.write_text(report_path, make_report(out, baseline, command))
+    write_text(report_path, make_report(out, baseline, command))
     print(f"wrote {report_path}")
     return 0
 

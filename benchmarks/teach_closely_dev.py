@@ -23,10 +23,9 @@ from dataclasses import replace
 
 import torch
 
-from dgac.experiments.evaluation import evaluate, make_env
-from dgac.experiments.teach import load_for_env, pretrain_model
-from dgac.pretraining import CriticPretrainSettings, PretrainSettings
-from dgac.pretraining.clone import CloneSettings, passes_for
+import dgac
+from dgac.experiments.runs.teach import pretrain_model
+from dgac.pretraining import BCSettings, CloneSettings, CriticPretrainSettings, PretrainSettings
 
 WIDE = "paper:net_arch=256x256,activation=relu"
 
@@ -43,7 +42,7 @@ def settings_for(variant: str, demos, seed: int) -> PretrainSettings:  # noqa: A
     }[base]
     s = PretrainSettings(seed=seed, critic=crit, clone=clone, preset=preset)
     if base == "bc":
-        s = replace(s, actor=replace(s.actor, epochs=passes_for(10_000, demos.num_transitions, 256)))
+        s = replace(s, actor=replace(s.actor, epochs=BCSettings(steps=10_000, batch_size=256).passes(demos.num_transitions)))
     return s
 
 
@@ -51,12 +50,12 @@ def main() -> None:
     torch.set_num_threads(1)
     env_id, variant, seed = sys.argv[1], sys.argv[2], int(sys.argv[3])
     episodes = int(sys.argv[4]) if len(sys.argv) > 4 else 10
-    demos = load_for_env(f"data/demos/{env_id}/dataset", env_id)
+    demos = dgac.load_demonstrations(f"data/demos/{env_id}/dataset", env=env_id)
     settings = settings_for(variant, demos, seed)
     started = time.perf_counter()
     model, nets = pretrain_model(demos, env_id, settings)
     seconds = time.perf_counter() - started
-    result = evaluate(model, make_env(env_id), episodes=episodes, seed=seed + 1_000_000)
+    result = dgac.evaluate(model, env_id, episodes=episodes, seed=seed + 1_000_000)
     report = nets.clone_report
     print(json.dumps({
         "env": env_id, "variant": variant, "seed": seed, "ret": result.mean, "success": result.success_rate,

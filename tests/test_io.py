@@ -148,3 +148,18 @@ def test_a_directory_without_write_permission_is_refused(tmp_path: Path) -> None
     locked.mkdir(mode=0o555)
     with pytest.raises(DgacError, match=r"Permission denied; pass another --out$"):
         check_out_dir(locked / "run")
+
+
+def test_the_public_writers_replace_a_file_whole_or_not_at_all(tmp_path: Path) -> None:
+    from dgac.io import atomic_path, write_json, write_text
+
+    target = tmp_path / "results" / "seed0.json"
+    write_json(target, {"seed": 0, "env_id": "Hopper-v5"})
+    assert target.read_text() == '{\n  "env_id": "Hopper-v5",\n  "seed": 0\n}\n'
+    with pytest.raises(RuntimeError), atomic_path(target) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("killed mid-write")
+    assert json.loads(target.read_text()) == {"env_id": "Hopper-v5", "seed": 0}
+    write_text(target, "done\n")
+    assert target.read_text() == "done\n"
+    assert sorted(p.name for p in target.parent.iterdir()) == ["seed0.json"]

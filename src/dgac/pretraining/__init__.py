@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dgac.pretraining.bc import BCSettings
+from dgac.pretraining.bc import BCSettings, action_scale, deterministic_action
 from dgac.pretraining.clone import CloneReport, CloneSettings
 from dgac.pretraining.metrics import action_mse
 from dgac.pretraining.pipeline import (
@@ -30,8 +30,10 @@ __all__ = [
     "PretrainedNets",
     "Pretrainer",
     "action_mse",
+    "action_scale",
     "actor_learner_hyperparams",
     "build_policy",
+    "deterministic_action",
     "get_pretrainer",
     "policy_kwargs_for",
     "pretrain",
