@@ -50,10 +50,10 @@ from teach_closely import NO_CRITIC, _bc, write_result  # noqa: E402
 from dgac import _io  # noqa: E402
 from dgac.data import Demonstrations  # noqa: E402
 from dgac.data.recording import load_sb3_model  # noqa: E402
-from dgac.experiments.bench import git_state  # noqa: E402
-from dgac.experiments.evaluation import evaluate, make_env  # noqa: E402
-from dgac.experiments.teach import load_for_env, pretrain_model, scratch_model  # noqa: E402
-from dgac.experiments.training import EVAL_SEED_OFFSET  # noqa: E402
+from dgac.experiments.bench.results import git_state  # noqa: E402
+from dgac.experiments.runs.evaluation import evaluate, make_env  # noqa: E402
+from dgac.experiments.runs.teach import load_for_env, pretrain_model, scratch_model  # noqa: E402
+from dgac.experiments.runs.training import EVAL_SEED_OFFSET  # noqa: E402
 from dgac.pretraining import PretrainSettings  # noqa: E402
 
 SCHEMA = "dgac-unseen-tasks/1"

@@ -16,7 +16,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from dgac.algorithms import get_adapter, get_preset
 from dgac.algorithms.model_files import load_model
-from dgac.experiments.training import TrainSettings, _load_checkpoint, latest_checkpoint, train
+from dgac.experiments.runs.training import TrainSettings, _load_checkpoint, latest_checkpoint, train
 from tests.algorithms.test_algorithms import same_dgac_env
 
 PRESET = "sb3:n_steps=64,batch_size=64"
@@ -124,7 +124,7 @@ from pathlib import Path
 from dgac import _io
 import torch
 from tests.test_io_faults import _run_settings
-from dgac.experiments.training import train
+from dgac.experiments.runs.training import train
 
 torch.set_num_threads(1)  # as this test process: float sums, and so the runs, depend on the thread count
 

@@ -14,7 +14,7 @@ The notebook API, at the top level (docs/api.md)::
 
 Its names are imported on first use, so ``import dgac`` stays light. Packages, in
 the one direction imports flow (docs/architecture.md):
-``data`` -> ``envs`` -> ``pretraining`` -> ``algorithms`` -> ``experiments`` -> ``cli``.
+``algorithms`` -> ``data`` -> ``envs`` -> ``pretraining`` -> ``finetuning`` -> ``experiments`` -> ``cli``.
 """
 
 from __future__ import annotations
@@ -30,9 +30,9 @@ if TYPE_CHECKING:
     from dgac.api import evaluate, load_demonstrations, pretrain, teach
     from dgac.data import Demonstrations, Episode
     from dgac.envs import DemoActorEnv, DemoCriticEnv
-    from dgac.experiments.evaluation import EvaluationResult
-    from dgac.experiments.teach import TeachResult, TeachSettings
-    from dgac.experiments.training import TrainSettings
+    from dgac.experiments.runs.evaluation import EvaluationResult
+    from dgac.experiments.runs.teach import TeachResult, TeachSettings
+    from dgac.experiments.runs.training import TrainSettings
     from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings
     from dgac.pretraining.bc import BCSettings
 
@@ -49,10 +49,10 @@ _LAZY = {
     "ActorPretrainSettings": "dgac.pretraining",
     "CriticPretrainSettings": "dgac.pretraining",
     "BCSettings": "dgac.pretraining.bc",
-    "TrainSettings": "dgac.experiments.training",
-    "TeachSettings": "dgac.experiments.teach",
-    "TeachResult": "dgac.experiments.teach",
-    "EvaluationResult": "dgac.experiments.evaluation",
+    "TrainSettings": "dgac.experiments.runs.training",
+    "TeachSettings": "dgac.experiments.runs.teach",
+    "TeachResult": "dgac.experiments.runs.teach",
+    "EvaluationResult": "dgac.experiments.runs.evaluation",
 }
 """Top-level name -> the module it lives in (imported when the name is first used)."""
 

@@ -27,9 +27,9 @@ if TYPE_CHECKING:
     import minari
     from stable_baselines3.common.base_class import BaseAlgorithm
 
-    from dgac.experiments.evaluation import EvaluationResult
-    from dgac.experiments.teach import TeachResult
-    from dgac.experiments.training import TrainSettings
+    from dgac.experiments.runs.evaluation import EvaluationResult
+    from dgac.experiments.runs.teach import TeachResult
+    from dgac.experiments.runs.training import TrainSettings
     from dgac.pretraining import PretrainSettings
 
 def load_demonstrations(
@@ -49,7 +49,7 @@ def load_demonstrations(
         DgacError: The dataset is missing, unreadable, invalid or does not fit ``env``.
     """
     if isinstance(env, str):
-        from dgac.experiments.evaluation import make_env
+        from dgac.experiments.runs.evaluation import make_env
 
         made = make_env(env)
         try:
@@ -78,7 +78,7 @@ def pretrain(
         A stock SB3 / sb3-contrib model on ``env_id`` holding pi' and v', ready for
         ``model.learn`` or ``model.save``; no step of ``env_id`` has been taken.
     """
-    from dgac.experiments.teach import pretrain_model
+    from dgac.experiments.runs.teach import pretrain_model
     from dgac.pretraining import PretrainSettings
 
     model, _ = pretrain_model(
@@ -118,9 +118,9 @@ def teach(
     ``minari.MinariDataset``) are first saved in ``out_dir/demonstrations``;
     calling again with other demonstrations is a one-line error.
     """
-    from dgac.experiments.teach import TeachSettings
-    from dgac.experiments.teach import teach as _teach
-    from dgac.experiments.training import TrainSettings
+    from dgac.experiments.runs.teach import TeachSettings
+    from dgac.experiments.runs.teach import teach as _teach
+    from dgac.experiments.runs.training import TrainSettings
     from dgac.pretraining import PretrainSettings
 
     train = train if train is not None else TrainSettings(env_id=env_id)
@@ -143,8 +143,8 @@ def evaluate(model: BaseAlgorithm | str | os.PathLike[str], env_id: str, *, epis
         episodes: Episodes to run; episode ``i`` resets with seed ``seed + i``.
         seed: Seed of the first episode.
     """
-    from dgac.experiments.evaluation import evaluate as _evaluate
-    from dgac.experiments.evaluation import make_env
+    from dgac.experiments.runs.evaluation import evaluate as _evaluate
+    from dgac.experiments.runs.evaluation import make_env
 
     env = make_env(env_id)
     try:

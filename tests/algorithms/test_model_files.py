@@ -155,7 +155,7 @@ def test_a_trained_model_keeps_its_counters_hyperparameters_and_optimizer_states
 def test_every_expert_algorithm_loads_with_its_weights_and_predictions(algo: str, tmp_path: Path) -> None:
     from stable_baselines3.common.noise import NormalActionNoise
 
-    from dgac.experiments.experts import _algorithm_classes
+    from dgac.experiments.runs.experts import _algorithm_classes
 
     cls = _algorithm_classes()[algo]
     noise = {"action_noise": NormalActionNoise(np.zeros(1), 0.1 * np.ones(1))} if algo == "td3" else {}

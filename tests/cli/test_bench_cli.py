@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from dgac.cli.main import main
-from dgac.experiments.bench import RESULT_SCHEMA, write_result
+from dgac.experiments.bench.results import RESULT_SCHEMA, write_result
 
 
 def _one_line_error(capsys: pytest.CaptureFixture[str]) -> str:

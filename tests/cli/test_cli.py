@@ -141,9 +141,9 @@ def test_algorithm_choices_are_the_registered_adapters(capsys: pytest.CaptureFix
 @pytest.mark.parametrize(
     ("argv", "target", "message"),
     [
-        (["train", "--env", "Pendulum-v1", "--out", "run"], "dgac.experiments.training.train",
+        (["train", "--env", "Pendulum-v1", "--out", "run"], "dgac.experiments.runs.training.train",
          "dgac: interrupted; run the same command again to resume\n"),
-        (["pretrain", "--demos", "d", "--env", "Pendulum-v1", "--out", "m.zip"], "dgac.experiments.teach.load_for_env",
+        (["pretrain", "--demos", "d", "--env", "Pendulum-v1", "--out", "m.zip"], "dgac.experiments.runs.teach.load_for_env",
          "dgac: interrupted before it finished; run it again to start over\n"),
     ],
 )  # fmt: skip
@@ -196,8 +196,8 @@ def test_a_bad_out_is_refused_before_any_work(
         (tmp_path / "m.zip").write_text("keep")
     else:
         (tmp_path / "m_tb").write_text("keep")
-    for work in ("dgac.experiments.teach.load_for_env", "dgac.experiments.teach.pretrain_model",
-                 "dgac.experiments.training.make_env"):
+    for work in ("dgac.experiments.runs.teach.load_for_env", "dgac.experiments.runs.teach.pretrain_model",
+                 "dgac.experiments.runs.training.make_env"):
         monkeypatch.setattr(work, _no_work)
     argv = {
         "pretrain": ["pretrain", "--demos", "d", "--env", "Pendulum-v1"],
@@ -262,8 +262,8 @@ def test_demos_recorded_in_another_env_are_refused_unless_allowed(
 
         raise DgacError("reached pre-training")
 
-    monkeypatch.setattr("dgac.experiments.teach.pretrain_model", reached)
-    from dgac.experiments import training
+    monkeypatch.setattr("dgac.experiments.runs.teach.pretrain_model", reached)
+    from dgac.experiments.runs import training
 
     real_load = training.load_demonstrations
 

@@ -88,7 +88,7 @@ def test_robot_render_gif_is_deterministic_and_png_is_a_still(tmp_path: Path) ->
 
 
 def test_keyboard_teacher_through_the_registry(tmp_path: Path) -> None:
-    from dgac.experiments.teachers import TEACHERS, record_demonstrations
+    from dgac.experiments.demos.teachers import TEACHERS, record_demonstrations
     from dgac.robot.teleop import ScriptedKeys, TeleopSettings
 
     assert sorted(TEACHERS) == ["ik", "keyboard"]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dgac.data import load_demonstrations
-from dgac.experiments.evaluation import make_env
+from dgac.experiments.runs.evaluation import make_env
 
 DEMOS = Path(__file__).resolve().parents[2] / "data" / "demos"
 # Issue 3's bar on the expert's mean return over its 20 recorded episodes.

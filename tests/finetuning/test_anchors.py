@@ -13,7 +13,7 @@ from stable_baselines3.common.callbacks import CallbackList
 
 from dgac.data import Demonstrations, save_demonstrations
 from dgac.errors import DgacError
-from dgac.experiments.teach import scratch_model
+from dgac.experiments.runs.teach import scratch_model
 from dgac.finetuning import AnchorContext, DemoCloning, FrozenActorWarmup, build_anchors, parse_anchor
 from dgac.pretraining.bc import actor_parameters, deterministic_action
 
@@ -132,8 +132,8 @@ def test_demo_cloning_needs_demonstrations_and_anchors_need_an_on_policy_algorit
 def test_an_anchored_run_resumes_exactly(
     tmp_path: Path, pendulum_demos: Demonstrations, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from dgac.experiments import training
-    from dgac.experiments.training import TrainSettings, train
+    from dgac.experiments.runs import training
+    from dgac.experiments.runs.training import TrainSettings, train
 
     save_demonstrations(pendulum_demos, tmp_path / "demos")
     settings = TrainSettings(env_id="Pendulum-v1", steps=1024, eval_every=256, eval_episodes=1, seed=4, preset=PRESET,
@@ -159,7 +159,7 @@ def test_an_anchored_run_resumes_exactly(
 
 
 def test_a_taught_on_policy_start_fine_tunes_with_critic_first_unless_told_otherwise(tmp_path: Path) -> None:
-    from dgac.experiments.training import TrainSettings, train
+    from dgac.experiments.runs.training import TrainSettings, train
     from dgac.finetuning import default_anchors, needs_demos
 
     assert default_anchors(on_policy=True, taught=True) == ("critic-first",)

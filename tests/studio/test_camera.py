@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dgac.errors import DgacError
-from dgac.experiments.evaluation import make_env
+from dgac.experiments.runs.evaluation import make_env
 from dgac.studio.camera import MOVES, ViewCamera
 
 

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from dgac.experiments.evaluation import evaluate, make_env
-from dgac.experiments.teach import scratch_model
-from dgac.experiments.training import EVAL_SEED_OFFSET
+from dgac.experiments.runs.evaluation import evaluate, make_env
+from dgac.experiments.runs.teach import scratch_model
+from dgac.experiments.runs.training import EVAL_SEED_OFFSET
 from dgac.studio.compare import compare, main
 
 

@@ -187,7 +187,7 @@ def test_serve_warns_off_loopback_and_prints_the_url(
 
 
 def test_play_runs_a_saved_policy_in_the_live_view_on_its_own_task(client: TestClient, studio: Studio) -> None:
-    from dgac.experiments.teach import scratch_model
+    from dgac.experiments.runs.teach import scratch_model
     from dgac.studio.jobs import RUN_FILE
 
     run_dir = studio.workspace.run_dir("r1")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dgac.errors import DgacError
-from dgac.experiments.evaluation import make_env
+from dgac.experiments.runs.evaluation import make_env
 from dgac.studio.session import LiveSession
 from dgac.studio.workspace import Conflict, Workspace
 from tests.studio.conftest import wait_for, wait_idle

@@ -9,8 +9,8 @@ import pytest
 
 from dgac.data import load_demonstrations
 from dgac.errors import DgacError
-from dgac.experiments.evaluation import make_env
-from dgac.experiments.packaging import sha256
+from dgac.experiments.demos.packaging import sha256
+from dgac.experiments.runs.evaluation import make_env
 from dgac.studio.workspace import NotFound, Workspace, check_name, save_dataset
 
 

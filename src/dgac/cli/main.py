@@ -86,7 +86,7 @@ def _record(args: argparse.Namespace) -> int:
     from rich.progress import Progress
 
     from dgac.data.minari_io import dataset_location
-    from dgac.experiments.teachers import record_demonstrations
+    from dgac.experiments.demos.teachers import record_demonstrations
 
     teleop = args.teleop_spec.build(args)
     out, dataset_id = dataset_location(args.out, args.dataset_id)
@@ -154,9 +154,9 @@ def _add_pretrain(sub: argparse._SubParsersAction) -> None:
 
 def _pretrain(args: argparse.Namespace) -> int:
     from dgac import _io
-    from dgac.experiments.evaluation import evaluate, make_env
-    from dgac.experiments.teach import load_for_env, pretrain_model
-    from dgac.experiments.training import EVAL_SEED_OFFSET
+    from dgac.experiments.runs.evaluation import evaluate, make_env
+    from dgac.experiments.runs.teach import load_for_env, pretrain_model
+    from dgac.experiments.runs.training import EVAL_SEED_OFFSET
 
     settings = args.pretrain_spec.build(args)
     out = Path(args.out)
@@ -201,7 +201,7 @@ def _pretrain(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------- train
 def _train_arguments() -> DataclassArguments:
-    from dgac.experiments.training import TrainSettings
+    from dgac.experiments.runs.training import TrainSettings
 
     return DataclassArguments(TrainSettings, renames={"env_id": "env"}, choices=_algo_choices())
 
@@ -243,7 +243,7 @@ def _print_progress(rows: list[dict[str, float]], title: str) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from dgac.experiments.training import train
+    from dgac.experiments.runs.training import train
 
     settings = args.train_spec.build(args)
     result = train(
@@ -284,7 +284,7 @@ def _add_teach(sub: argparse._SubParsersAction) -> None:
 def _teach(args: argparse.Namespace) -> int:
     from rich.table import Table
 
-    from dgac.experiments.teach import TeachSettings, teach
+    from dgac.experiments.runs.teach import TeachSettings, teach
 
     settings = TeachSettings(
         train=args.train_spec.build(args),
@@ -326,7 +326,7 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from dgac.data.recording import load_sb3_model
-    from dgac.experiments.evaluation import evaluate, make_env
+    from dgac.experiments.runs.evaluation import evaluate, make_env
 
     env = make_env(args.env)
     model = load_sb3_model(args.model, env=env, trust=args.trust_model_file)
@@ -352,7 +352,7 @@ def _add_play(sub: argparse._SubParsersAction) -> None:
 
 
 def _play(args: argparse.Namespace) -> int:
-    from dgac.experiments.play import play
+    from dgac.experiments.runs.play import play
 
     result = play(
         args.model,
@@ -371,7 +371,7 @@ def _play(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------- expert
 def _expert_arguments() -> DataclassArguments:
-    from dgac.experiments.experts import ExpertSettings
+    from dgac.experiments.runs.experts import ExpertSettings
 
     return DataclassArguments(ExpertSettings, renames={"env_id": "env"})
 
@@ -385,7 +385,7 @@ def _add_expert(sub: argparse._SubParsersAction) -> None:
 
 
 def _expert(args: argparse.Namespace) -> int:
-    from dgac.experiments.experts import train_expert
+    from dgac.experiments.runs.experts import train_expert
 
     path = train_expert(args.expert_spec.build(args), args.out, progress_bar=True)
     _console().print(f"expert: {path}")
@@ -410,7 +410,7 @@ def _add_package(sub: argparse._SubParsersAction) -> None:
 
 
 def _package(args: argparse.Namespace) -> int:
-    from dgac.experiments.packaging import package_demos, package_teacher_demos
+    from dgac.experiments.demos.packaging import package_demos, package_teacher_demos
 
     common = {"env_id": args.env, "out_dir": args.out, "episodes": args.episodes, "seed": args.seed}
     if args.teacher is not None:
@@ -435,7 +435,7 @@ def _package(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------- bench
 def _add_bench(sub: argparse._SubParsersAction) -> None:
-    from dgac.experiments.bench import BenchSettings
+    from dgac.experiments.bench.grid import BenchSettings
 
     p = sub.add_parser("bench", help="run a benchmark grid (envs x methods x algos x seeds) on Ray; resumable")
     p.add_argument("--name", default="mujoco", help="grid name: results go to RESULTS_ROOT/NAME (default: %(default)s)")
@@ -451,7 +451,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from dgac.experiments.bench import run_bench
+    from dgac.experiments.bench.dispatch import run_bench
 
     settings = args.bench_spec.build(args)
     console = _console()
@@ -500,7 +500,7 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from dgac.experiments.report import write_report
+    from dgac.experiments.report.document import write_report
 
     out = Path(args.out)
     figures = Path(args.figures) if args.figures else out.parent / "figures"
@@ -544,7 +544,7 @@ def _robot_urdf(args: argparse.Namespace) -> int:
 
 
 def _robot_render(args: argparse.Namespace) -> int:
-    from dgac.experiments.teachers import render_robot
+    from dgac.experiments.demos.teachers import render_robot
 
     path = render_robot(
         args.env,

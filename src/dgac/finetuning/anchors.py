@@ -7,7 +7,7 @@ work happens right after each of the algorithm's updates: SB3 calls
 update as far as the next rollout and any evaluation are concerned. Anchors keep
 no state of their own: what they do at an update depends on its index, which is
 derived from ``num_timesteps``, and on the global random generators, so a resumed
-run (see :mod:`dgac.experiments.resume`) anchors exactly as the uninterrupted one.
+run (see :mod:`dgac.experiments.runs.resume`) anchors exactly as the uninterrupted one.
 
 Written ``name`` or ``name:field=value,...`` (e.g. ``demo-bc:weight=0.5``) in
 ``TrainSettings.anchors``.

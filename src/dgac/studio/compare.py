@@ -3,7 +3,7 @@
 The last step of a studio run. Every model plays the same ``--episodes`` episodes
 (reset seeds ``EVAL_SEED_OFFSET + i``, the seeds of ``dgac train``'s evaluations,
 apart from the seeds the person records at), deterministically, through
-:func:`dgac.experiments.evaluation.evaluate`; a model whose file is missing is
+:func:`dgac.experiments.runs.evaluation.evaluate`; a model whose file is missing is
 left out. The JSON written (atomically) maps each label to its success rate,
 returns and final-step successes.
 """
@@ -32,8 +32,8 @@ def compare(env_id: str, models: dict[str, Path], *, episodes: int) -> dict[str,
         ``{"env_id", "episodes", "seeds": [first, last], "models": {label: {...}}}``.
     """
     from dgac.data.recording import load_sb3_model
-    from dgac.experiments.evaluation import evaluate, make_env
-    from dgac.experiments.training import EVAL_SEED_OFFSET
+    from dgac.experiments.runs.evaluation import evaluate, make_env
+    from dgac.experiments.runs.training import EVAL_SEED_OFFSET
 
     if episodes < 1:
         raise DgacError(f"episodes must be positive, got {episodes}")

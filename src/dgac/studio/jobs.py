@@ -342,7 +342,7 @@ class Jobs:
 
     def run_status(self, name: str) -> dict[str, Any]:
         """Run ``name``'s state, phase, steps, curves and comparison."""
-        from dgac.experiments.training import read_progress
+        from dgac.experiments.runs.training import read_progress
 
         record = self._record(name)
         run_dir = self.workspace.run_dir(name)

@@ -313,7 +313,7 @@ class LiveSession:
         self._env = self._hand = self._teacher = None
 
     def _open(self, task: str, seed: int) -> None:
-        from dgac.experiments.evaluation import make_env
+        from dgac.experiments.runs.evaluation import make_env
 
         if self._env is None or task != self.task:
             self._close_env()

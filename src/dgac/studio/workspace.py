@@ -294,8 +294,8 @@ def save_dataset(workspace: Workspace, *, name: str, task: str, numbers: list[in
     import time
 
     from dgac.data import Demonstrations, Episode, save_demonstrations
-    from dgac.experiments.evaluation import make_env
-    from dgac.experiments.packaging import sha256
+    from dgac.experiments.demos.packaging import sha256
+    from dgac.experiments.runs.evaluation import make_env
 
     check_name("dataset", name)
     env_id = check_task(task)

@@ -12,14 +12,14 @@ from pathlib import Path
 
 import pytest
 
-from dgac.experiments.ray_local import DRIVER_MARK, marked, reap
+from dgac.experiments.bench.ray_local import DRIVER_MARK, marked, reap
 
 # A driver: a local instance running one long task; prints "ready" once the task runs.
 _DRIVER = """
 import sys, time
 from pathlib import Path
 import ray
-from dgac.experiments.ray_local import ray_session
+from dgac.experiments.bench.ray_local import ray_session
 
 flag = Path(sys.argv[1])
 

@@ -10,8 +10,8 @@ from stable_baselines3 import PPO
 
 from dgac.algorithms.value_fit import PPOWithValueFit
 from dgac.errors import DgacError
-from dgac.experiments import training
-from dgac.experiments.training import TrainSettings, read_progress, train
+from dgac.experiments.runs import training
+from dgac.experiments.runs.training import TrainSettings, read_progress, train
 
 SETTINGS = TrainSettings(env_id="Pendulum-v1", steps=4096, eval_every=1024, eval_episodes=1, preset="sb3", seed=2)
 
@@ -39,7 +39,7 @@ def _weights(path: Path) -> dict[str, torch.Tensor]:
 
 
 def test_a_one_rollout_run_trains_on_its_rollout(tmp_path: Path) -> None:
-    from dgac.experiments.teach import scratch_model
+    from dgac.experiments.runs.teach import scratch_model
 
     scratch_model("Pendulum-v1", algo="ppo", preset="sb3", seed=2).save(tmp_path / "start.zip")
     one = TrainSettings(
@@ -257,7 +257,7 @@ def test_an_anchored_td3_run_keeps_its_starts_actor_as_the_anchor_across_a_resum
     import torch
     from stable_baselines3 import TD3
 
-    from dgac.experiments.teach import scratch_model
+    from dgac.experiments.runs.teach import scratch_model
 
     start = scratch_model("Pendulum-v1", algo="td3", preset="sb3", seed=7)
     start.save(tmp_path / "start.zip")

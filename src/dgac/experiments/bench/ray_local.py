@@ -157,7 +157,7 @@ def _reaper(driver_pid: int) -> Iterator[None]:
     driver does not stop it before it has swept.
     """
     reaper = subprocess.Popen(
-        [sys.executable, "-m", "dgac.experiments.ray_local", str(driver_pid)],
+        [sys.executable, "-m", "dgac.experiments.bench.ray_local", str(driver_pid)],
         stdin=subprocess.PIPE,
         start_new_session=True,
     )

@@ -22,7 +22,7 @@ from dgac.data import Demonstrations, save_demonstrations
 from dgac.data.minari_io import dataset_location
 from dgac.data.recording import record_episodes, sb3_policy
 from dgac.errors import DgacError
-from dgac.experiments.evaluation import make_env
+from dgac.experiments.runs.evaluation import make_env
 from dgac.robot.teacher import IKReachTeacher, IKTeacher, reach_env
 from dgac.robot.teleop import Teleoperator, TeleopSettings
 

@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from dgac.experiments.evaluation import evaluate
+from dgac.experiments.runs.evaluation import evaluate
 
 
 class _CountingEnv(gym.Env[np.ndarray, np.ndarray]):

@@ -1,99 +1,17 @@
-"""The report: exact metrics on hand-made curves, "not run yet", byte-identical re-runs."""
+"""The report: exact tables on hand-made curves, "not run yet", byte-identical re-runs."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
 
-import numpy as np
 import pytest
 
 from dgac.errors import DgacError
-from dgac.experiments.bench import RESULT_SCHEMA, write_result
-from dgac.experiments.report import iqm, load_runs, steps_to_threshold, stratified_bootstrap_ci, write_report
-
-STEPS = [0, 10, 20, 30]
-
-
-def _result(
-    env: str, method: str, seed: int, returns: list[float], *, algo: str = "ppo", k_pi: int = 50, k_v: int = 20,
-    preset: str | None = "paper", learner: str | None = None,
-) -> dict[str, Any]:
-    config: dict[str, Any] = {
-        "env_id": env, "method": method, "algo": algo, "seed": seed,
-        "train": {"env_id": env, "steps": STEPS[-1], "seed": seed, "algo": algo, "preset": preset,
-                  "eval_every": 10, "eval_episodes": 5},
-    }  # fmt: skip
-    if method != "scratch":
-        config["demos"] = {"path": "d", "sha256": "0", "episodes": 20, "transitions": 1, "expert_mean_return": 200.0}
-    if method in ("dgac", "paper"):
-        config["pretrain"] = {"actor": {"epochs": k_pi, "learner": learner}, "critic": {"epochs": k_v}}
-    return {
-        "schema": RESULT_SCHEMA,
-        "name": f"{algo}-{method}-seed{seed}",
-        "config": config,
-        "eval": {"timesteps": STEPS, "eval_mean_return": returns, "eval_std_return": [0.0] * 4,
-                 "eval_episodes": [5] * 4, "wall_time_s": [1.0, 2.0, 3.0, 4.0], "eval_success_rate": [0.0] * 4},
-        "train_episodes": {"end_step": [30], "return": [1.0], "length": [30]},
-        "wall_time_s": 4.0, "env_steps": 30, "env_steps_per_s": 7.5,
-        "pretrain_time_s": None if method == "scratch" else 2.0, "pretrain": {}, "versions": {},
-    }  # fmt: skip
-
-
-@pytest.fixture
-def results(tmp_path: Path) -> Path:
-    root = tmp_path / "benchmarks" / "results" / "grid"
-    curves = {
-        # PPO's mean curve [0, 10, 50, 100] (maximum 100); dgac's [60, 80, 90, 100]; bc's [0, 0, 40, 90].
-        "scratch": ([0, 0, 40, 90], [0, 20, 60, 110]),
-        "dgac": ([50, 70, 90, 100], [70, 90, 90, 100]),
-        "bc": ([0, 0, 30, 80], [0, 0, 50, 100]),
-    }
-    for method, per_seed in curves.items():
-        for seed, returns in enumerate(per_seed):
-            write_result(root / "Hopper-v5" / f"ppo-{method}-seed{seed}.json", _result("Hopper-v5", method, seed, list(map(float, returns))))
-    (root / "notes.json").write_text('{"not": "a result"}\n')
-    return root
-
-
-def test_steps_to_threshold_is_the_first_evaluation_at_or_above() -> None:
-    assert steps_to_threshold(STEPS, [0, 10, 50, 100], 50) == 20
-    assert steps_to_threshold(STEPS, [0, 10, 50, 100], 100) == 30
-    assert steps_to_threshold(STEPS, [60, 10, 50, 100], 30) == 0
-    assert steps_to_threshold(STEPS, [0, 10, 50, 100], 100.5) is None
-
-
-def test_iqm_of_known_numbers() -> None:
-    assert iqm(np.arange(1.0, 9.0)) == 4.5  # mean of 3, 4, 5, 6
-    assert iqm(np.array([[1.0, 100.0], [2.0, 3.0]])) == 2.5
-
-
-def test_iqm_matches_rliable() -> None:
-    metrics = pytest.importorskip("rliable.metrics")
-    scores = np.random.default_rng(3).normal(size=(7, 4))
-    assert iqm(scores) == pytest.approx(float(metrics.aggregate_iqm(scores)))
-
-
-def test_stratified_bootstrap_is_seeded_and_brackets_the_iqm() -> None:
-    tasks = [np.array([0.1, 0.5, 0.9]), np.array([1.0, 2.0, 3.0, 4.0])]
-    first = stratified_bootstrap_ci(tasks, reps=500, seed=1)
-    assert first == stratified_bootstrap_ci(tasks, reps=500, seed=1)
-    point, low, high = first
-    assert point == iqm(np.concatenate(tasks)) and low <= point <= high and low < high
-    assert stratified_bootstrap_ci([np.array([2.0, 2.0])], reps=50) == (2.0, 2.0, 2.0)
-
-
-def test_load_runs_reads_only_result_files_and_cuts_curves_at_the_budget(results: Path) -> None:
-    late = _result("Walker2d-v5", "scratch", 7, [1.0, 2.0, 3.0, 4.0])
-    late["eval"]["timesteps"] = [0, 10, 25, 35]
-    late["config"]["train"]["steps"] = 20
-    write_result(results / "Walker2d-v5" / "ppo-scratch-seed7.json", late)
-    (last,) = [r for r in load_runs(results) if r.env_id == "Walker2d-v5"]
-    assert last.timesteps.tolist() == [0, 10, 25] and last.returns.tolist() == [1.0, 2.0, 3.0] and last.steps == 25
-    runs = [r for r in load_runs(results) if r.env_id == "Hopper-v5"]
-    assert [(r.method, r.seed) for r in runs] == [(m, s) for m in ("scratch", "bc", "dgac") for s in (0, 1)]
-    assert runs[0].returns.tolist() == [0.0, 0.0, 40.0, 90.0] and runs[-1].k_pi == 50
+from dgac.experiments.bench.results import write_result
+from dgac.experiments.report.document import write_report
+from dgac.experiments.report.load import load_runs
+from tests.experiments.report.conftest import make_result
 
 
 def test_report_tables_are_exact_and_rerun_byte_identical(results: Path, tmp_path: Path) -> None:
@@ -130,7 +48,7 @@ def test_exploration_table_averages_training_episodes_at_both_ends_of_the_budget
     # Budget 30: the first tenth is steps 0-3, the last 27-30; the episode ending at 40 is past the budget.
     for seed, episodes in enumerate(([(2, 5.0), (3, 7.0), (10, 100.0), (28, 20.0), (30, 30.0), (40, 999.0)],
                                      [(1, 9.0), (29, 40.0)])):
-        data = _result("Hopper-v5", "bc", seed, [0.0, 0.0, 30.0, 80.0])
+        data = make_result("Hopper-v5", "bc", seed, [0.0, 0.0, 30.0, 80.0])
         steps, rets = zip(*episodes, strict=True)
         data["train_episodes"] = {"end_step": list(steps), "return": list(rets), "length": [1] * len(steps)}
         write_result(results / "Hopper-v5" / f"ppo-bc-seed{seed}.json", data)
@@ -150,7 +68,7 @@ def test_per_algorithm_section_appears_with_other_algorithms(results: Path, tmp_
     # SAC with a smaller budget (20 steps) than PPO's (30), as off-policy runs in issue 4's grid:
     # its curves stop at step 20, so scratch's maximum is 80 and its final return 80.
     for method, returns in (("scratch", [0.0, 50.0, 80.0, 100.0]), ("dgac", [60.0, 90.0, 100.0, 120.0])):
-        data = _result("Hopper-v5", method, 0, returns, algo="sac")
+        data = make_result("Hopper-v5", method, 0, returns, algo="sac")
         data["config"]["train"]["steps"] = 20
         write_result(results / "Hopper-v5" / f"sac-{method}-seed0.json", data)
     out = tmp_path / "REPORT.md"
@@ -170,10 +88,10 @@ def test_a_grid_of_variants_reads_against_a_baseline_grid(results: Path, tmp_pat
     """The variant grid's dgac against the baseline's PPO and bc, on its own tasks only."""
     variants = tmp_path / "variants"
     for seed, returns in enumerate(([10.0, 20.0, 30.0, 40.0], [30.0, 40.0, 50.0, 60.0])):
-        data = _result("Hopper-v5", "dgac", seed, returns, learner="bc")
+        data = make_result("Hopper-v5", "dgac", seed, returns, learner="bc")
         data["config"]["pretrain"]["actor"].update(sigma=0.5, gamma=0.0, initial_std=None)
         write_result(variants / "Hopper-v5" / f"ppo-dgac-seed{seed}.json", data)
-    write_result(results / "Walker2d-v5" / "ppo-scratch-seed0.json", _result("Walker2d-v5", "scratch", 0, [1.0] * 4))
+    write_result(results / "Walker2d-v5" / "ppo-scratch-seed0.json", make_result("Walker2d-v5", "scratch", 0, [1.0] * 4))
     assert len(load_runs(variants)) == 2
     out = tmp_path / "REPORT.md"
     write_report(variants, out, tmp_path / "figures", baseline_results=results)
@@ -192,7 +110,7 @@ def test_a_grid_of_variants_reads_against_a_baseline_grid(results: Path, tmp_pat
 
 def test_ablation_table_uses_each_k_pi(results: Path, tmp_path: Path) -> None:
     for k, returns in ((20, [5.0, 6.0, 7.0, 8.0]), (500, [9.0, 9.0, 9.0, 3.0])):
-        write_result(results / "Ant-v5" / f"ppo-dgac-ep{k}-seed0.json", _result("Ant-v5", "dgac", 0, returns, k_pi=k))
+        write_result(results / "Ant-v5" / f"ppo-dgac-ep{k}-seed0.json", make_result("Ant-v5", "dgac", 0, returns, k_pi=k))
     out = tmp_path / "REPORT.md"
     write_report(results, out, tmp_path / "figures")
     text = out.read_text()
@@ -209,7 +127,7 @@ def test_robot_section_reports_returns_and_success_rates(
     env = "dgac/InMoovReach-v0"
     for method, per_seed in {"scratch": ([-100, -90, -80, -70], [-110, -90, -80, -60]), "dgac": ([-40, -30, -20, -10], [-30, -30, -20, -20])}.items():
         for seed, returns in enumerate(per_seed):
-            data = _result(env, method, seed, list(map(float, returns)))
+            data = make_result(env, method, seed, list(map(float, returns)))
             data["eval"]["eval_success_rate"] = [0.0, 0.0, 0.5, 1.0 if method == "dgac" else 0.0]
             write_result(robot / env / f"ppo-{method}-seed{seed}.json", data)
     out = tmp_path / "benchmarks" / "REPORT.md"
@@ -231,14 +149,14 @@ def test_robot_section_reports_returns_and_success_rates(
 def test_report_names_the_presets_and_a_skipped_critic_phase(tmp_path: Path) -> None:
     """A grid run with other settings (an ablation) says so at the top of its report."""
     root = tmp_path / "results"
-    write_result(root / "Hopper-v5" / "ppo-dgac-seed0.json", _result("Hopper-v5", "dgac", 0, [1.0, 2.0, 3.0, 4.0], k_v=0))
+    write_result(root / "Hopper-v5" / "ppo-dgac-seed0.json", make_result("Hopper-v5", "dgac", 0, [1.0, 2.0, 3.0, 4.0], k_v=0))
     write_result(root / "Hopper-v5" / "ppo-scratch-seed0.json",
-                 _result("Hopper-v5", "scratch", 0, [0.0, 1.0, 2.0, 3.0], preset=None))
+                 make_result("Hopper-v5", "scratch", 0, [0.0, 1.0, 2.0, 3.0], preset=None))
     write_report(root, tmp_path / "REPORT.md", tmp_path / "figures")
     text = (tmp_path / "REPORT.md").read_text()
     assert ("Presets named by the runs: `paper`, the algorithm's default. dgac's critic phase: skipped "
             "(K_v = 0: v' left at its initialisation, an ablation, not the paper's method).") in text
-    write_result(root / "Hopper-v5" / "ppo-dgac-seed0.json", _result("Hopper-v5", "dgac", 0, [1.0, 2.0, 3.0, 4.0]))
+    write_result(root / "Hopper-v5" / "ppo-dgac-seed0.json", make_result("Hopper-v5", "dgac", 0, [1.0, 2.0, 3.0, 4.0]))
     write_report(root, tmp_path / "REPORT.md", tmp_path / "figures")
     assert "dgac's critic phase: K_v = 20 rounds." in (tmp_path / "REPORT.md").read_text()
 
@@ -246,12 +164,12 @@ def test_report_names_the_presets_and_a_skipped_critic_phase(tmp_path: Path) -> 
 def test_report_names_a_behaviour_cloned_actor_and_only_then_a_learner(tmp_path: Path) -> None:
     root = tmp_path / "results"
     write_result(root / "Hopper-v5" / "ppo-dgac-bc-seed0.json",
-                 _result("Hopper-v5", "dgac", 0, [1.0, 2.0, 3.0, 4.0], learner="bc"))
+                 make_result("Hopper-v5", "dgac", 0, [1.0, 2.0, 3.0, 4.0], learner="bc"))
     write_report(root, tmp_path / "REPORT.md", tmp_path / "figures")
     assert ("dgac's critic phase: K_v = 20 rounds. dgac's actor learner, as the runs name it: `bc` (the actor "
             "behaviour-cloned as bc's is, then the critic phase: not the paper's E_pi actor phase).\n"
             ) in (tmp_path / "REPORT.md").read_text()
-    write_result(root / "Hopper-v5" / "ppo-dgac-bc-seed0.json", _result("Hopper-v5", "dgac", 0, [1.0, 2.0, 3.0, 4.0]))
+    write_result(root / "Hopper-v5" / "ppo-dgac-bc-seed0.json", make_result("Hopper-v5", "dgac", 0, [1.0, 2.0, 3.0, 4.0]))
     write_report(root, tmp_path / "REPORT.md", tmp_path / "figures")
     assert "dgac's critic phase: K_v = 20 rounds.\n" in (tmp_path / "REPORT.md").read_text()
 
@@ -261,7 +179,7 @@ def test_the_papers_method_gets_its_column_only_where_the_grid_has_its_runs(resu
     assert "paper's method" not in (tmp_path / "without.md").read_text()
     for seed, returns in enumerate(([40, 50, 60, 70], [40, 60, 70, 90])):
         write_result(results / "Hopper-v5" / f"ppo-paper-ep50-seed{seed}.json",
-                     _result("Hopper-v5", "paper", seed, list(map(float, returns))))
+                     make_result("Hopper-v5", "paper", seed, list(map(float, returns))))
     write_report(results, tmp_path / "with.md", tmp_path / "figures")
     text = (tmp_path / "with.md").read_text()
     # Table 2 (initial returns): one more column, the paper's method's mean ± std over its two seeds.
@@ -279,11 +197,11 @@ def test_report_names_each_methods_pre_training_and_anchors_where_the_runs_recor
     write_report(results, tmp_path / "before.md", tmp_path / "figures")
     assert "Methods, as the runs record them" not in (tmp_path / "before.md").read_text()
     for seed in (0, 1):
-        dgac = _result("Hopper-v5", "dgac", seed, [50.0, 70.0, 90.0, 100.0])
+        dgac = make_result("Hopper-v5", "dgac", seed, [50.0, 70.0, 90.0, 100.0])
         dgac["config"]["pretrain"]["method"] = "teach"
         dgac["config"]["train"]["anchors"] = ["critic-first"]
         write_result(results / "Hopper-v5" / f"ppo-dgac-seed{seed}.json", dgac)
-        paper = _result("Hopper-v5", "paper", seed, [40.0, 50.0, 60.0, 70.0])
+        paper = make_result("Hopper-v5", "paper", seed, [40.0, 50.0, 60.0, 70.0])
         paper["config"]["pretrain"]["method"] = "paper"
         write_result(results / "Hopper-v5" / f"ppo-paper-ep50-seed{seed}.json", paper)
     write_report(results, tmp_path / "after.md", tmp_path / "figures")

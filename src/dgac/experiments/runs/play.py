@@ -22,7 +22,7 @@ import numpy as np
 
 from dgac import _io
 from dgac.errors import DgacError
-from dgac.experiments.evaluation import make_env
+from dgac.experiments.runs.evaluation import make_env
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
 """The file types :func:`play` writes, chosen by the output path's suffix."""

@@ -13,8 +13,8 @@ import pytest
 
 from dgac.data import Demonstrations, save_demonstrations
 from dgac.errors import DgacError
-from dgac.experiments.teach import PRETRAINED, PRETRAINED_RECORD, TeachSettings, teach
-from dgac.experiments.training import TrainSettings
+from dgac.experiments.runs.teach import PRETRAINED, PRETRAINED_RECORD, TeachSettings, teach
+from dgac.experiments.runs.training import TrainSettings
 from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings
 from tests.conftest import release
 

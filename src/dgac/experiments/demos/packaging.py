@@ -23,8 +23,8 @@ from dgac.data import Demonstrations, save_demonstrations
 from dgac.data.minari_io import dataset_location
 from dgac.data.recording import record_episodes, sb3_policy
 from dgac.errors import DgacError
-from dgac.experiments.experts import BEST, BEST_STATE, EXPERT, STATE, read_best
-from dgac.experiments.teachers import record_demonstrations
+from dgac.experiments.demos.teachers import record_demonstrations
+from dgac.experiments.runs.experts import BEST, BEST_STATE, EXPERT, STATE, read_best
 
 
 def sha256(path: Path) -> str:
@@ -143,7 +143,7 @@ def package_teacher_demos(
     The package is ``dataset/`` and ``manifest.json`` (no model: the teacher is code).
 
     Args:
-        teacher: A name in :data:`dgac.experiments.teachers.TEACHERS`.
+        teacher: A name in :data:`dgac.experiments.demos.teachers.TEACHERS`.
         env_id: The environment.
         out_dir: Package directory to (re)write.
         episodes: Episodes to record.

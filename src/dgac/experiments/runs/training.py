@@ -45,8 +45,8 @@ from dgac.algorithms import ADAPTERS, default_preset, get_adapter, get_preset, m
 from dgac.data import load_demonstrations
 from dgac.data.minari_io import dataset_on_disk
 from dgac.errors import DgacError
-from dgac.experiments import resume
-from dgac.experiments.evaluation import evaluate, make_env
+from dgac.experiments.runs import resume
+from dgac.experiments.runs.evaluation import evaluate, make_env
 from dgac.finetuning.anchors import NO_ANCHORS, AnchorContext, build_anchors, default_anchors, parse_anchor
 
 PROGRESS_FIELDS = ("timesteps", "eval_mean_return", "eval_std_return", "eval_episodes", "wall_time_s")
@@ -69,17 +69,13 @@ class TrainSettings:
     algo: str = "ppo"
     """Target algorithm: ppo, a2c (A3C's synchronous form), trpo (sb3-contrib), sac or td3."""
     preset: str | None = None
-    """Hyperparameter preset, ``paper`` (Table A.1) or ``sb3``; fields change after a colon (``sb3:tau=0.01``).
-
-    None: the algorithm's default, ``paper`` for ppo, a2c and trpo, ``sb3`` for sac and td3."""
+    """Hyperparameter preset, ``paper`` (Table A.1) or ``sb3``, fields changed after a colon (``sb3:tau=0.01``); None: ``paper`` for ppo, a2c, trpo, ``sb3`` for sac, td3."""
     eval_every: int = 10_000
     """Evaluate (deterministically, on a separate env) and checkpoint after the first update past each multiple."""
     eval_episodes: int = 5
     """Episodes per evaluation."""
     anchors: tuple[str, ...] | None = None
-    """Anchors that hold the taught policy while it fine-tunes: ``demo-bc``, ``critic-first`` (``name:field=value``), or ``none``.
-
-    None: ``critic-first`` for ppo, a2c and trpo started from a taught policy, none otherwise."""
+    """Anchors holding the taught policy in fine-tuning, ``critic-first``, ``demo-bc`` (``name:field=value``) or ``none``; None: ``critic-first`` for a taught ppo, a2c, trpo start."""
 
     def __post_init__(self) -> None:
         for name in ("steps", "eval_every", "eval_episodes"):

@@ -15,7 +15,7 @@ from stable_baselines3 import PPO
 
 from dgac.cli.main import main
 from dgac.errors import DgacError
-from dgac.experiments.play import play
+from dgac.experiments.runs.play import play
 
 TINY_ID = "dgac-test/Paint-v0"
 EPISODE_STEPS = 7

@@ -17,8 +17,8 @@ from dgac.data import Demonstrations, load_demonstrations
 from dgac.data.minari_io import dataset_digest, dataset_on_disk, resolve_dataset_path
 from dgac.data.recording import load_sb3_model
 from dgac.errors import DgacError
-from dgac.experiments.evaluation import EvaluationResult, evaluate, make_env
-from dgac.experiments.training import EVAL_SEED_OFFSET, TrainResult, TrainSettings, latest_checkpoint, train
+from dgac.experiments.runs.evaluation import EvaluationResult, evaluate, make_env
+from dgac.experiments.runs.training import EVAL_SEED_OFFSET, TrainResult, TrainSettings, latest_checkpoint, train
 from dgac.finetuning import needs_demos
 from dgac.pretraining import PretrainedNets, PretrainSettings, pretrain
 

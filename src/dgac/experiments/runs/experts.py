@@ -30,8 +30,8 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from dgac import _io
 from dgac.algorithms.model_files import load_model
 from dgac.errors import DgacError
-from dgac.experiments import resume
-from dgac.experiments.evaluation import evaluate, make_env
+from dgac.experiments.runs import resume
+from dgac.experiments.runs.evaluation import evaluate, make_env
 
 BEST = "best.zip"
 BEST_STATE = "best.json"

@@ -1,0 +1,1 @@
+"""Demonstrations: packaging an expert's or a teacher's episodes as a Minari dataset, and the teacher registry."""

@@ -1,0 +1,21 @@
+"""Loading result files: only bench results are read, curves are cut at the budget, runs sorted."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from dgac.experiments.bench.results import write_result
+from dgac.experiments.report.load import load_runs
+from tests.experiments.report.conftest import make_result
+
+
+def test_load_runs_reads_only_result_files_and_cuts_curves_at_the_budget(results: Path) -> None:
+    late = make_result("Walker2d-v5", "scratch", 7, [1.0, 2.0, 3.0, 4.0])
+    late["eval"]["timesteps"] = [0, 10, 25, 35]
+    late["config"]["train"]["steps"] = 20
+    write_result(results / "Walker2d-v5" / "ppo-scratch-seed7.json", late)
+    (last,) = [r for r in load_runs(results) if r.env_id == "Walker2d-v5"]
+    assert last.timesteps.tolist() == [0, 10, 25] and last.returns.tolist() == [1.0, 2.0, 3.0] and last.steps == 25
+    runs = [r for r in load_runs(results) if r.env_id == "Hopper-v5"]
+    assert [(r.method, r.seed) for r in runs] == [(m, s) for m in ("scratch", "bc", "dgac") for s in (0, 1)]
+    assert runs[0].returns.tolist() == [0.0, 0.0, 40.0, 90.0] and runs[-1].k_pi == 50
