@@ -17,7 +17,7 @@ def _one_line_error(capsys: pytest.CaptureFixture[str]) -> str:
 
 
 def test_bench_names_the_missing_dataset(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    argv = ["bench", "--envs", "Ant-v5", "--methods", "ppo", "dgac", "--demos-root", str(tmp_path / "demos"),
+    argv = ["bench", "--envs", "Ant-v5", "--methods", "scratch", "dgac", "--demos-root", str(tmp_path / "demos"),
             "--results-root", str(tmp_path / "res"), "--runs-root", str(tmp_path / "runs")]  # fmt: skip
     assert main(argv) == 2
     err = _one_line_error(capsys)
@@ -35,7 +35,7 @@ def test_bench_names_the_missing_dataset(tmp_path: Path, capsys: pytest.CaptureF
     ],
 )
 def test_bench_user_errors(extra: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    argv = ["bench", "--envs", "Pendulum-v1", "--methods", "ppo", "--results-root", str(tmp_path), *extra]
+    argv = ["bench", "--envs", "Pendulum-v1", "--methods", "scratch", "--results-root", str(tmp_path), *extra]
     assert main(argv) == 2
     assert _one_line_error(capsys).startswith(message)
 

@@ -26,7 +26,7 @@ def test_importing_dgac_does_not_import_ray() -> None:
 
 def test_grid_on_ray_end_to_end(tmp_path: Path, demos_root: Path) -> None:
     pytest.importorskip("ray")
-    settings = make_settings(methods=("ppo", "bc", "dgac"), demos_root=str(demos_root))
+    settings = make_settings(methods=("scratch", "bc", "dgac"), demos_root=str(demos_root))
     events: list[str] = []
     kwargs = {"results_dir": tmp_path / "res", "runs_dir": tmp_path / "runs", "cpus": 1}
     outcome = run_bench(settings, on_event=events.append, **kwargs)  # type: ignore[arg-type]

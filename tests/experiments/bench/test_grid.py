@@ -31,7 +31,7 @@ def test_the_papers_method_pretrains_with_algorithm_1_whatever_the_grids_pretrai
 
 def test_plan_names_every_run_once_in_a_fixed_order(tmp_path: Path, demos_root: Path) -> None:
     settings = make_settings(
-        methods=("ppo", "bc", "dgac", "scratch"), seeds=(1, 0, 1), actor_epochs=(20, 5), demos_root=str(demos_root)
+        methods=("scratch", "bc", "dgac", "scratch"), seeds=(1, 0, 1), actor_epochs=(20, 5), demos_root=str(demos_root)
     )
     specs = plan(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")
     assert [s.name for s in specs] == [
@@ -60,7 +60,8 @@ def test_missing_demos_is_one_line_naming_the_dataset_and_the_command(tmp_path: 
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"methods": ("ppo", "sarsa")}, "unknown method 'sarsa'"),
+        ({"methods": ("scratch", "sarsa")}, "unknown method 'sarsa'; choose from scratch, bc, dgac, paper$"),
+        ({"methods": ("ppo",)}, r"unknown method 'ppo'; choose from scratch, bc, dgac, paper \(ppo is an algorithm, --algos; from scratch is the method scratch\)"),
         ({"algos": ("nope",)}, "unknown algorithm 'nope'"),
         ({"seeds": ()}, "seeds must not be empty"),
         ({"steps": 0}, "steps must be positive, got 0"),

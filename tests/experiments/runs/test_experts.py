@@ -15,9 +15,9 @@ from stable_baselines3 import SAC
 
 from dgac.data import load_demonstrations
 from dgac.errors import DgacError
+from dgac.experiments.demos.packaging import package_demos, package_teacher_demos, sha256
 from dgac.experiments.runs import experts
 from dgac.experiments.runs.experts import ExpertSettings, train_expert
-from dgac.experiments.demos.packaging import package_demos, package_teacher_demos, sha256
 from tests.conftest import release
 
 SETTINGS = ExpertSettings(

@@ -15,10 +15,10 @@ Files:
   the same config; finished runs are skipped, and a file with another config is an
   error rather than silently replaced (nothing recorded is ever lost).
 
-Methods (identical preset and seeds): ``scratch`` (the algorithm from scratch; the
-issue calls it ``ppo``, accepted as an alias), ``bc`` (actor behaviour-cloned, value
-net at its initialisation, :mod:`dgac.pretraining.bc`) and ``dgac`` (E_pi + E_v
-pre-training, Algorithm 1).
+Methods (identical preset and seeds): ``scratch`` (the algorithm from scratch),
+``bc`` (actor behaviour-cloned, value net at its initialisation,
+:mod:`dgac.pretraining.bc`), ``dgac`` (E_pi + E_v pre-training) and ``paper``
+(the paper's method, Algorithm 1).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from dgac.algorithms import get_preset
+from dgac.algorithms import ALGORITHM_PRESETS, get_preset
 from dgac.data.minari_io import dataset_digest
 from dgac.errors import DgacError
 from dgac.experiments.runs.training import TrainSettings
@@ -42,19 +42,16 @@ METHODS = ("scratch", "bc", "dgac", "paper")
 PIPELINE_METHODS = ("dgac", "paper")
 """Methods pre-trained by ``dgac pretrain``: ``dgac`` with the grid's pre-training settings, ``paper`` with the
 paper's method (Algorithm 1) whatever they say."""
-METHOD_ALIASES = {"ppo": "scratch"}
-"""Other names accepted for a method (the issue's ``ppo`` is PPO from scratch)."""
 PRETRAINED = ("bc", "dgac", "paper")
 """Methods that need demonstrations."""
 
 
-def canonical_method(name: str) -> str:
-    """``name`` or the method it is an alias of; a one-line error if unknown."""
-    method = METHOD_ALIASES.get(name, name)
-    if method not in METHODS:
-        choices = ", ".join([*METHODS, *METHOD_ALIASES])
-        raise DgacError(f"unknown method {name!r}; choose from {choices}")
-    return method
+def check_method(name: str) -> str:
+    """``name`` if it is a method; a one-line error if not."""
+    if name not in METHODS:
+        hint = f" ({name} is an algorithm, --algos; from scratch is the method scratch)" if name in ALGORITHM_PRESETS else ""
+        raise DgacError(f"unknown method {name!r}; choose from {', '.join(METHODS)}{hint}")
+    return name
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -64,7 +61,7 @@ class BenchSettings:
     envs: tuple[str, ...] = ("Ant-v5", "HalfCheetah-v5", "Hopper-v5", "Humanoid-v5", "Swimmer-v5", "Walker2d-v5")
     """Gymnasium ids of the tasks (the paper's six MuJoCo tasks, section 4.1)."""
     methods: tuple[str, ...] = ("scratch", "bc", "dgac")
-    """Methods: scratch (alias ppo), bc, dgac, paper (the paper's method)."""
+    """Methods: scratch (the algorithm from scratch), bc, dgac, paper (the paper's method)."""
     algos: tuple[str, ...] = ("ppo",)
     """Target algorithms (each is part of the run key)."""
     seeds: tuple[int, ...] = (0, 1, 2)
@@ -96,14 +93,14 @@ class BenchSettings:
             if not getattr(self, name):
                 raise DgacError(f"{name} must not be empty")
         for method in self.methods:
-            canonical_method(method)
+            check_method(method)
         if self.actor_epochs is not None and any(e <= 0 for e in self.actor_epochs):
             raise DgacError(f"actor_epochs must be positive, got {self.actor_epochs}")
         # Validates steps, eval_every, eval_episodes, preset and every algo.
         for algo in self.algos:
             TrainSettings(env_id=self.envs[0], steps=self.steps, algo=algo, preset=self.preset,
                           eval_every=self.eval_every, eval_episodes=self.eval_episodes)
-            if "scratch" in map(canonical_method, self.methods) and get_preset(self.preset, algo).needs_start():
+            if "scratch" in self.methods and get_preset(self.preset, algo).needs_start():
                 raise DgacError(
                     f"preset {self.preset!r} anchors the actor to a pre-trained start, which scratch runs lack; "
                     "run --methods bc dgac and compare with another grid's scratch runs (dgac report --baseline-results)"
@@ -196,7 +193,7 @@ def plan(
     runs = Path(runs_dir).absolute()
     cache: dict[str, dict[str, Any]] = {}
     specs: dict[str, RunSpec] = {}
-    methods = list(dict.fromkeys(canonical_method(m) for m in settings.methods))
+    methods = list(dict.fromkeys(settings.methods))
     epochs = settings.actor_epochs or (settings.pretrain.actor.epochs,)
     paper_epochs = settings.actor_epochs or (settings.pretrain.actor.epochs or PAPER_EPOCHS,)
     for env_id in dict.fromkeys(settings.envs):
