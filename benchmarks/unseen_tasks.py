@@ -47,7 +47,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from teach_closely import NO_CRITIC, _bc, write_result  # noqa: E402
 
-from dgac import _io  # noqa: E402
+from dgac import io as _io  # noqa: E402  (dgac.io: the atomic writers)
 from dgac.data import Demonstrations  # noqa: E402
 from dgac.data.recording import load_sb3_model  # noqa: E402
 from dgac.experiments.bench.results import git_state  # noqa: E402

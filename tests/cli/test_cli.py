@@ -110,7 +110,11 @@ def test_pretrain_and_train_every_algorithm(
     preset = ["--preset", "sb3"] if algo in ("a2c", "trpo") else []
     args = ["pretrain", "--demos", str(demos), "--env", "Pendulum-v1", "--algo", algo, "--out", str(model), *preset]
     assert main([*args, *TINY_PRETRAIN, *TINY_OFF_POLICY]) == 0
-    assert f"pre-trained {algo} on 1 demonstrations" in capsys.readouterr().out
+    printed = " ".join(capsys.readouterr().out.split())  # rich wraps long lines
+    assert f"pre-trained {algo} on 1 demonstrations" in printed
+    # The default actor learner (clone) never builds E_pi; one critic round of 256 frames.
+    assert "action MSE on the demonstrations" in printed and "E_pi steps" not in printed
+    assert "critic phase" in printed and "(256 E_v frames)" in printed
     run = tmp_path / "run"
     # sac / td3 have only sb3 presets, their default; a2c / trpo take the sb3 one for shorter rollouts.
     preset = ["--preset", "sb3"] if algo in ("a2c", "trpo") else []
@@ -125,7 +129,7 @@ def test_teach_sac_with_a_seeded_replay_buffer(tmp_path: Path, expert: Path, cap
     demos = tmp_path / "demos"
     main(["record", "--expert", str(expert), "--env", "Pendulum-v1", "--episodes", "1", "--out", str(demos)])
     out = tmp_path / "teach"
-    argv = ["teach", "--demos", str(demos), "--env", "Pendulum-v1", "--algo", "sac", "--out", str(out), "--seed-replay-buffer",
+    argv = ["teach", "--demos", str(demos), "--env", "Pendulum-v1", "--algo", "sac", "--out", str(out), "--replay-demos",
             "--steps", "128", "--eval-every", "128", "--eval-episodes", "1", *TINY_PRETRAIN, *TINY_OFF_POLICY]
     assert main(argv) == 0
     assert "sac from scratch" in capsys.readouterr().out

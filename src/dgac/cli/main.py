@@ -157,6 +157,7 @@ def _pretrain(args: argparse.Namespace) -> int:
     from dgac.experiments.runs.evaluation import evaluate, make_env
     from dgac.experiments.runs.teach import load_for_env, pretrain_model
     from dgac.experiments.runs.training import EVAL_SEED_OFFSET
+    from dgac.pretraining import action_mse
 
     settings = args.pretrain_spec.build(args)
     out = Path(args.out)
@@ -172,11 +173,14 @@ def _pretrain(args: argparse.Namespace) -> int:
         model, nets = pretrain_model(demos, args.env, settings, progress_bar=True, tensorboard_log=str(tb))
         _io.save_zip(out, model.save)
     result = evaluate(model, make_env(args.env), episodes=5, seed=settings.seed + EVAL_SEED_OFFSET)
+    actor, critic = nets.actor_cost, nets.critic_cost
     _console().print(
         f"pre-trained {settings.algo} on {demos.num_episodes} demonstrations ({demos.num_transitions} steps); saved {out}; "
         f"return before any {args.env} step: {_fmt(result.mean, result.std)} (5 episodes); "
+        f"actor phase {actor.wall_s:.0f} s" + (f" ({actor.steps:,} E_pi steps)" if actor.steps else "")
+        + f", action MSE on the demonstrations {action_mse(nets.actor, demos):.4g}; "
         + (
-            f"actor behaviour-cloned, action MSE {nets.actor_losses[0]:.4g} -> {nets.actor_losses[-1]:.4g}; "
+            f"actor behaviour-cloned, loss {nets.actor_losses[0]:.4g} -> {nets.actor_losses[-1]:.4g}; "
             if nets.actor_losses
             else ""
         )
@@ -191,6 +195,7 @@ def _pretrain(args: argparse.Namespace) -> int:
             else ""
         )
         + (
+            f"critic phase {critic.wall_s:.0f} s ({critic.steps:,} E_v frames), "
             f"critic MSE {nets.critic_losses[0][0]:.4g} -> {nets.critic_losses[-1][1]:.4g}"
             if nets.critic_losses
             else "critic not pre-trained (--critic-epochs 0)"
@@ -271,7 +276,7 @@ def _add_teach(sub: argparse._SubParsersAction) -> None:
     pretrain_spec = _pretrain_arguments(exclude=("algo", "preset", "seed"))
     pretrain_spec.add_to(p)
     p.add_argument(
-        "--seed-replay-buffer",
+        "--replay-demos",
         action=argparse.BooleanOptionalAction,
         default=False,
         help="add the demonstrations' transitions to the replay buffer before training (sac, td3; default: %(default)s)",
@@ -289,7 +294,7 @@ def _teach(args: argparse.Namespace) -> int:
     settings = TeachSettings(
         train=args.train_spec.build(args),
         pretrain=args.pretrain_spec.build(args),
-        seed_replay_buffer=args.seed_replay_buffer,
+        replay_demos=args.replay_demos,
     )
     result = teach(
         args.demos,
