@@ -95,7 +95,7 @@ def teach(
     steps: int | None = None,
     train: TrainSettings | None = None,
     pretrain: PretrainSettings | None = None,
-    seed_replay_buffer: bool = False,
+    replay_demos: bool = False,
     progress_bar: bool = False,
 ) -> TeachResult:
     """Pre-train, then train in ``env_id``: ``dgac teach`` in Python; resumable.
@@ -110,7 +110,7 @@ def teach(
             ``env_id`` must be ``env_id``. ``None``: the defaults.
         pretrain: Pre-training settings (their algorithm, preset and seed are the
             training's). ``None``: the defaults.
-        seed_replay_buffer: Add the demonstrations to the replay buffer (sac, td3).
+        replay_demos: Add the demonstrations to the replay buffer (sac, td3).
         progress_bar: Show progress bars.
 
     A run reads its dataset from disk again when it resumes, so demonstrations
@@ -129,7 +129,7 @@ def teach(
     if steps is not None:
         train = replace(train, steps=steps)
     settings = TeachSettings(
-        train=train, pretrain=pretrain if pretrain is not None else PretrainSettings(), seed_replay_buffer=seed_replay_buffer
+        train=train, pretrain=pretrain if pretrain is not None else PretrainSettings(), replay_demos=replay_demos
     )
     return _teach(_on_disk(demos, Path(out_dir)), settings, out_dir, progress_bar=progress_bar)
 

@@ -196,7 +196,7 @@ class TeachSettings:
     """Pre-training settings (their ``algo``, ``preset`` and ``seed`` are taken from ``train``)."""
     train: TrainSettings
     """Training settings."""
-    seed_replay_buffer: bool = False
+    replay_demos: bool = False
     """Add the demonstrations' transitions to the replay buffer before training (sac, td3)."""
 
 
@@ -216,7 +216,7 @@ def teach(
     digest, and a rerun with other ones is refused), ``out_dir`` is also the run
     directory of the training phase, and
     ``out_dir/teach_summary.json`` records the returns that ``teach`` reports.
-    With ``settings.seed_replay_buffer`` the training phase starts with the
+    With ``settings.replay_demos`` the training phase starts with the
     demonstrations in its replay buffer. Demonstrations recorded in another
     environment are refused unless ``allow_env_mismatch``. One process at a time: a second one on
     ``out_dir`` gets a one-line error naming the first. The model zips in ``out_dir``
@@ -274,7 +274,7 @@ def _teach(
         # kill in between leaves no model, and a rerun pre-trains (and records) again.
         _io.write_json(out / PRETRAINED_RECORD, record)
         _io.save_zip(pretrained_path, model.save)
-    replay = dataset_on_disk(demos_source) if settings.seed_replay_buffer else None
+    replay = dataset_on_disk(demos_source) if settings.replay_demos else None
     # Anchors that clone the demonstrations take the ones the policy was taught from.
     anchor_demos = dataset_on_disk(demos_source) if needs_demos(ts.anchors or ()) else None
     result = train(
@@ -299,7 +299,7 @@ def _teach(
             "seed": ts.seed,
             "algo": ts.algo,
             "preset": ts.preset,
-            "seed_replay_buffer": settings.seed_replay_buffer,
+            "replay_demos": settings.replay_demos,
             "steps": int(final["timesteps"]),
             "pretrained_initial_returns": pretrained.returns.tolist(),
             "scratch_initial_returns": scratch.returns.tolist(),
