@@ -36,7 +36,7 @@ import numpy as np
 import torch
 from imitation import start, write_rows
 
-from dgac.data.recording import load_sb3_model
+from dgac.algorithms.model_files import load_model as load_sb3_model
 from dgac.experiments.runs.training import EVAL_SEED_OFFSET
 from dgac.pretraining import action_mse
 

@@ -48,8 +48,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from teach_closely import NO_CRITIC, _bc, write_result  # noqa: E402
 
 from dgac import io as _io  # noqa: E402  (dgac.io: the atomic writers)
+from dgac.algorithms.model_files import load_model as load_sb3_model  # noqa: E402
 from dgac.data import Demonstrations  # noqa: E402
-from dgac.data.recording import load_sb3_model  # noqa: E402
 from dgac.experiments.bench.results import git_state  # noqa: E402
 from dgac.experiments.runs.evaluation import evaluate, make_env  # noqa: E402
 from dgac.experiments.runs.teach import load_for_env, pretrain_model, scratch_model  # noqa: E402

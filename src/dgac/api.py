@@ -149,9 +149,9 @@ def evaluate(model: BaseAlgorithm | str | os.PathLike[str], env_id: str, *, epis
     env = make_env(env_id)
     try:
         if isinstance(model, (str, os.PathLike)):
-            from dgac.data.recording import load_sb3_model
+            from dgac.algorithms.model_files import load_model
 
-            model = load_sb3_model(model, env=env)
+            model = load_model(model, env=env)
         return _evaluate(model, env, episodes=episodes, seed=seed)
     finally:
         env.close()

@@ -14,8 +14,8 @@ import torch
 
 import dgac
 from dgac.algorithms import ADAPTERS, ALGORITHM_PRESETS, get_adapter
+from dgac.algorithms.model_files import load_model
 from dgac.data import Demonstrations
-from dgac.data.recording import load_sb3_model
 from dgac.errors import DgacError
 from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings, build_policy, pretrain
 from dgac.pretraining.bc import BCSettings, clone_actor
@@ -142,12 +142,12 @@ def test_saved_models_load_with_plain_load(all_pretrained, pendulum_demos: Demon
 
 
 @pytest.mark.parametrize("algo", sorted(LOADERS))
-def test_load_sb3_model_tells_every_algorithm_apart(algo: str, tmp_path: Path) -> None:
+def test_load_model_tells_every_algorithm_apart(algo: str, tmp_path: Path) -> None:
     adapter = get_adapter(algo)
     for preset in ALGORITHM_PRESETS[algo].values():
         model = adapter.build(gym.make("Pendulum-v1"), preset, preset.policy_kwargs(), seed=0)
         model.save(tmp_path / "m.zip")
-        assert type(load_sb3_model(tmp_path / "m.zip")) is adapter.algorithm_class
+        assert type(load_model(tmp_path / "m.zip")) is adapter.algorithm_class
 
 
 def test_networks_go_only_into_their_own_algorithm(pretrained) -> None:

@@ -330,11 +330,11 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from dgac.data.recording import load_sb3_model
+    from dgac.algorithms.model_files import load_model
     from dgac.experiments.runs.evaluation import evaluate, make_env
 
     env = make_env(args.env)
-    model = load_sb3_model(args.model, env=env, trust=args.trust_model_file)
+    model = load_model(args.model, env=env, trust=args.trust_model_file)
     if model.observation_space.shape != env.observation_space.shape:
         raise DgacError(
             f"{args.model} takes observations of shape {model.observation_space.shape}, {args.env} gives "

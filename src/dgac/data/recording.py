@@ -105,7 +105,9 @@ def sb3_policy(model_path: str | os.PathLike[str], env: gym.Env, *, trust_model_
         trust_model_file: Load with SB3's own loader, which runs code the file holds
             (see :func:`dgac.algorithms.model_files.load_model`).
     """
-    model = load_sb3_model(model_path, env=env, trust=trust_model_file)
+    from dgac.algorithms.model_files import load_model
+
+    model = load_model(model_path, env=env, trust=trust_model_file)
     if model.observation_space.shape != env.observation_space.shape:
         raise DgacError(
             f"the model at {model_path} takes observations of shape {model.observation_space.shape}, "
@@ -123,19 +125,3 @@ def deterministic_policy(model: Any) -> Policy:
         return np.asarray(action)
 
     return act
-
-
-# The loader lives in dgac.algorithms (it needs dgac's policy classes, which live
-# above this package); these names stay for the callers that import them from here.
-def load_sb3_model(model_path: str | os.PathLike[str], *, env: gym.Env | None = None, trust: bool = False) -> Any:
-    """:func:`dgac.algorithms.model_files.load_model`: an SB3 / sb3-contrib model, without running code from it."""
-    from dgac.algorithms.model_files import load_model
-
-    return load_model(model_path, env=env, trust=trust)
-
-
-def sb3_algorithm_of(model_path: str | os.PathLike[str]) -> type:
-    """:func:`dgac.algorithms.model_files.algorithm_of`: the stock class that saved a model zip (nothing unpickled)."""
-    from dgac.algorithms.model_files import algorithm_of
-
-    return algorithm_of(model_path)

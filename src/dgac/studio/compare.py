@@ -31,7 +31,7 @@ def compare(env_id: str, models: dict[str, Path], *, episodes: int) -> dict[str,
     Returns:
         ``{"env_id", "episodes", "seeds": [first, last], "models": {label: {...}}}``.
     """
-    from dgac.data.recording import load_sb3_model
+    from dgac.algorithms.model_files import load_model
     from dgac.experiments.runs.evaluation import evaluate, make_env
     from dgac.experiments.runs.training import EVAL_SEED_OFFSET
 
@@ -43,7 +43,7 @@ def compare(env_id: str, models: dict[str, Path], *, episodes: int) -> dict[str,
         for label, path in models.items():
             if not path.is_file():
                 continue
-            result = evaluate(load_sb3_model(path), env, episodes=episodes, seed=EVAL_SEED_OFFSET)
+            result = evaluate(load_model(path), env, episodes=episodes, seed=EVAL_SEED_OFFSET)
             results[label] = {
                 "success_rate": result.success_rate,
                 "mean_return": result.mean,

@@ -529,9 +529,9 @@ def _one_line(exc: BaseException) -> str:
 
 def policy_from_model(path: Path) -> Callable[[np.ndarray], np.ndarray]:
     """A deterministic policy from an SB3 model zip written by a studio run."""
-    from dgac.data.recording import load_sb3_model
+    from dgac.algorithms.model_files import load_model
 
-    model = load_sb3_model(path)
+    model = load_model(path)
 
     def act(observation: np.ndarray) -> np.ndarray:
         action, _ = model.predict(observation, deterministic=True)

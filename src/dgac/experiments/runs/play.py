@@ -72,7 +72,7 @@ def play(
 
     Args:
         model: An SB3 / sb3-contrib model zip (loaded with
-            :func:`dgac.data.recording.load_sb3_model`) or a loaded model.
+            :func:`dgac.algorithms.model_files.load_model`) or a loaded model.
         env_id: Gymnasium id of the environment.
         episodes: Episodes to run, one after the other in the video.
         seed: Episode ``i`` resets with seed ``seed + i``.
@@ -132,9 +132,9 @@ def _headless_mujoco() -> None:
 
 def _policy(model: Any, env: gym.Env, *, trust_model_file: bool) -> Callable[[np.ndarray], np.ndarray]:
     if isinstance(model, (str, os.PathLike)):
-        from dgac.data.recording import load_sb3_model
+        from dgac.algorithms.model_files import load_model
 
-        model = load_sb3_model(model, env=env, trust=trust_model_file)
+        model = load_model(model, env=env, trust=trust_model_file)
     if model.observation_space.shape != env.observation_space.shape:
         raise DgacError(
             f"the model takes observations of shape {model.observation_space.shape}, {env.spec.id if env.spec else 'the env'} "

@@ -13,9 +13,9 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from dgac import _io
 from dgac.algorithms import default_preset, get_adapter, get_preset
+from dgac.algorithms.model_files import load_model
 from dgac.data import Demonstrations, load_demonstrations
 from dgac.data.minari_io import dataset_digest, dataset_on_disk, resolve_dataset_path
-from dgac.data.recording import load_sb3_model
 from dgac.errors import DgacError
 from dgac.experiments.runs.evaluation import EvaluationResult, evaluate, make_env
 from dgac.experiments.runs.training import EVAL_SEED_OFFSET, TrainResult, TrainSettings, latest_checkpoint, train
@@ -289,7 +289,7 @@ def _teach(
         episodes=ts.eval_episodes,
         seed=seed,
     )
-    pretrained_model = load_sb3_model(pretrained_path, env=env, trust=trust_model_file)
+    pretrained_model = load_model(pretrained_path, env=env, trust=trust_model_file)
     pretrained = evaluate(pretrained_model, env, episodes=ts.eval_episodes, seed=seed)
     final = result.progress[-1]
     _io.write_json(
