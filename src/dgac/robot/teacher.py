@@ -1,18 +1,29 @@
 """Scripted and steered experts for the reaching task: inverse kinematics plus the env's action scaling.
 
 :class:`IKTeacher` is the one IK-following core: given a point for the fingertip,
-it solves the right arm's inverse kinematics and steers the environment's joint
-targets there as fast as the environment allows, while every other joint goes
-back to its rest target. Its variants differ only in *which* point they follow
-(the :meth:`IKTeacher._goal` hook): :class:`IKReachTeacher` follows the fruit
-read from the observation; :class:`dgac.robot.teleop.Teleoperator` follows a
-target a person moves with the keyboard.
+it solves the right arm's inverse kinematics from the observed joint angles and
+steers the joints there, while every other joint goes back to its rest pose. Its
+variants differ only in *which* point they follow (the :meth:`IKTeacher._goal`
+hook): :class:`IKReachTeacher` follows the fruit read from the observation;
+:class:`dgac.robot.teleop.Teleoperator` follows a target a person moves with the
+keyboard.
+
+:class:`IKReachTeacher` records with injected action noise
+(:class:`ActionNoise`, DART: Laskey et al. 2017, "DART: Noise Injection for
+Robust Imitation Learning"): the environment executes the teacher's action plus
+Gaussian noise while the recording keeps the teacher's own action. A noiseless
+teacher's episodes all run from the rest pose straight to the goal, so they never
+show what to do a little off that path, and a policy fitted to them has no
+reason to steer back when its own small errors put it there (measured in
+docs/teach-closely.md, "The robot").
 """
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any, Self
 
+import gymnasium as gym
 import numpy as np
 
 from dgac.errors import DgacError
@@ -21,6 +32,50 @@ from dgac.robot.urdf import NUM_JOINTS, RIGHT_ARM_CHAIN
 
 if TYPE_CHECKING:
     from dgac.envs.inmoov import InMoovReachEnv
+
+ACTION_NOISE = 0.3
+"""Std of the noise :class:`IKReachTeacher` adds to the actions it records, as a share of half the action range.
+
+Measured on the static reach (docs/teach-closely.md, "The robot"): ``dgac
+pretrain``'s defaults on 100 episodes recorded at 0.3 succeeded on 18 of 20
+unseen reset seeds, on 100 noiseless episodes on none."""
+
+NOISE_SEED_KEY = 0x0DA47
+"""Mixed into each reset seed for the noise, so the noise draws are not the env's own (the fruit's)."""
+
+
+class ActionNoise(gym.ActionWrapper):
+    """Execute each action plus Gaussian noise, clipped to the action bounds (the caller keeps its own action).
+
+    The noise of an episode reset with seed ``s`` is drawn from
+    ``numpy.random.default_rng((s, NOISE_SEED_KEY))``, so a seeded recording is
+    the same every time; a reset without a seed continues the current stream.
+
+    Args:
+        env: An environment with a bounded ``Box`` action space.
+        std: Noise std as a share of half of each dimension's range (0: none).
+    """
+
+    def __init__(self, env: gym.Env, std: float) -> None:
+        super().__init__(env)
+        space = env.action_space
+        if not isinstance(space, gym.spaces.Box) or not np.all(np.isfinite(space.low) & np.isfinite(space.high)):
+            raise DgacError(f"action noise needs a bounded Box action space, got {space}")
+        if not (isinstance(std, (int, float)) and math.isfinite(std) and std >= 0):
+            raise DgacError(f"action_noise must be a number of 0 or more, got {std!r}")
+        self.std = float(std)
+        self._half = (space.high.astype(np.float64) - space.low.astype(np.float64)) / 2
+        self._rng = np.random.default_rng()
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        if seed is not None:
+            self._rng = np.random.default_rng((seed, NOISE_SEED_KEY))
+        return super().reset(seed=seed, options=options)
+
+    def action(self, action: np.ndarray) -> np.ndarray:
+        space = self.action_space
+        noisy = np.asarray(action, dtype=np.float64) + self.std * self._half * self._rng.standard_normal(space.shape)
+        return np.clip(noisy, space.low, space.high).astype(space.dtype)
 
 
 def reach_env(env: Any, who: str) -> InMoovReachEnv:
@@ -38,18 +93,28 @@ def reach_env(env: Any, who: str) -> InMoovReachEnv:
 class IKTeacher:
     """Map an observation of the reaching env to an action that moves the fingertip to a goal point.
 
-    The goal comes from :meth:`_goal` (subclasses say which point). The teacher reads
-    the environment's current joint *targets* (``env.joint_targets``), which the
-    observation does not contain, solves PyBullet's inverse kinematics for ``chain``
-    from those targets in a private kinematic copy of the robot (so the simulation
-    is never touched), keeps every other joint at its rest target, and returns the
-    action that moves the targets toward that pose:
-    ``(desired - targets) / env.max_joint_delta``, times ``gain``, clipped to ``[-1, 1]``.
+    The goal comes from :meth:`_goal` (subclasses say which point). The teacher
+    solves PyBullet's inverse kinematics for ``chain`` from the joint angles the
+    observation holds, in a private kinematic copy of the robot (so the simulation
+    is never touched), keeps every other joint at its rest pose, and returns the
+    action that moves the joints toward that pose:
+    ``gain * (desired - angles) / env.max_joint_delta``, clipped to ``[-1, 1]``.
+
+    The action is a function of the observation alone, so that a policy that sees
+    the same observation can learn it: steering from the env's joint *targets*
+    (which the observation does not hold, and which the angles lag by up to two
+    steps of ``max_joint_delta`` while the arm moves) made the recorded action
+    depend on a state the imitating policy never sees. Because the targets
+    accumulate the actions, steering the angles is an integral controller, which
+    also removes the motors' steady sag under gravity.
 
     Args:
         env: The environment (wrappers are looked through with ``.unwrapped``).
         chain: Joints the inverse kinematics may move.
-        gain: Fraction of the remaining joint error to close per step (before clipping).
+        gain: Fraction of the remaining joint error to close per step (before
+            clipping). 0.5: the angles lag the targets, so closing all of it each
+            step overshoots (measured over reset seeds 0-19 of the static reach:
+            gain 0.5 ended all 20 episodes within 1 mm, gain 1 19 of 20 within 3 cm).
         ik_rounds: Rounds of inverse kinematics per call.
     """
 
@@ -61,7 +126,7 @@ class IKTeacher:
         env: Any,
         *,
         chain: tuple[str, ...] = RIGHT_ARM_CHAIN,
-        gain: float = 1.0,
+        gain: float = 0.5,
         ik_rounds: int = 5,
     ) -> None:
         base = reach_env(env, type(self).__name__)
@@ -76,19 +141,25 @@ class IKTeacher:
         self.kinematics = RobotKinematics(urdf_path=getattr(base, "urdf_path", None))
         self._chain_idx = self.kinematics.chain_indices(chain)
 
-    def desired_positions(self, point: np.ndarray) -> np.ndarray:
-        """The 53 joint targets the teacher heads for: rest pose, with ``chain`` solved for ``point``."""
+    def desired_positions(self, point: np.ndarray, angles: np.ndarray) -> np.ndarray:
+        """The 53 joint angles the teacher heads for: rest pose, with ``chain`` solved for ``point``.
+
+        Args:
+            point: Where the fingertip should go (world xyz, m).
+            angles: The current joint angles (the observation's first 53 values).
+        """
         start = self.env.rest.copy()
-        # Start the search from where the arm is heading, so successive solutions stay
-        # on one branch and the teacher does not dither between IK solutions.
-        start[self._chain_idx] = self.env.joint_targets[self._chain_idx]
+        # Start the search from where the arm is, so successive solutions stay on
+        # one branch and the teacher does not dither between IK solutions.
+        start[self._chain_idx] = angles[self._chain_idx]
         solution = self.kinematics.inverse_kinematics(point, start, chain=self.chain, max_rounds=self.ik_rounds)
         return solution.positions
 
-    def action_toward(self, point: np.ndarray) -> np.ndarray:
-        """The action (float32, 53 values in ``[-1, 1]``) that steers the fingertip toward ``point``."""
-        desired = self.desired_positions(np.asarray(point, dtype=np.float64))
-        step = (desired - self.env.joint_targets) / self.env.max_joint_delta
+    def action_toward(self, point: np.ndarray, angles: np.ndarray) -> np.ndarray:
+        """The action (float32, 53 values in ``[-1, 1]``) that steers the fingertip from ``angles`` toward ``point``."""
+        angles = np.asarray(angles, dtype=np.float64)
+        desired = self.desired_positions(np.asarray(point, dtype=np.float64), angles)
+        step = (desired - angles) / self.env.max_joint_delta
         return np.clip(self.gain * step, -1.0, 1.0).astype(np.float32)
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
@@ -96,7 +167,7 @@ class IKTeacher:
         observation = np.asarray(observation, dtype=np.float64)
         if observation.shape != (NUM_JOINTS + 3,):
             raise DgacError(f"expected an observation of {NUM_JOINTS + 3} values, got shape {observation.shape}")
-        return self.action_toward(self._goal(observation))
+        return self.action_toward(self._goal(observation), observation[:NUM_JOINTS])
 
     def _goal(self, observation: np.ndarray) -> np.ndarray:
         """Where the fingertip should go, given a validated observation (world xyz, m)."""
@@ -130,14 +201,32 @@ class IKTeacher:
 class IKReachTeacher(IKTeacher):
     """The scripted expert (registered as ``ik``): follow the fruit, the observation's last three values.
 
+    Recorded through :meth:`wrap`, the env executes its actions with
+    :class:`ActionNoise` of std ``action_noise``; called directly (evaluation, the
+    studio's teacher) it acts without noise.
+
     Args:
         env: The environment (wrappers are looked through with ``.unwrapped``).
-        chain: Joints the inverse kinematics may move.
-        gain: Fraction of the remaining joint error to close per step (before clipping).
-        ik_rounds: Rounds of inverse kinematics per call.
+        action_noise: Std of the noise the recording env adds (share of half the action range; 0: none).
+        **ik: ``chain``, ``gain``, ``ik_rounds`` of :class:`IKTeacher`.
     """
 
     name = "ik"
+
+    def __init__(self, env: Any, *, action_noise: float = ACTION_NOISE, **ik: Any) -> None:
+        if not (isinstance(action_noise, (int, float)) and math.isfinite(action_noise) and action_noise >= 0):
+            raise DgacError(f"action_noise must be a number of 0 or more, got {action_noise!r}")
+        super().__init__(env, **ik)
+        self.action_noise = float(action_noise)
+
+    def wrap(self, env: Any) -> Any:
+        """``env`` executing actions with :class:`ActionNoise` (``env`` itself without noise)."""
+        return ActionNoise(env, self.action_noise) if self.action_noise > 0 else env
+
+    @property
+    def metadata(self) -> dict[str, object]:
+        """``teacher: ik`` and the recording's action noise (``action_noise``)."""
+        return {**super().metadata, "action_noise": self.action_noise}
 
     def _goal(self, observation: np.ndarray) -> np.ndarray:
         return observation[NUM_JOINTS:]

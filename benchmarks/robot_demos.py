@@ -1,0 +1,74 @@
+"""Record the IK teacher's demonstrations once and save their first N episodes as separate datasets.
+
+Usage (the demonstrations of benchmarks/results/teach-closely-robot/dart):
+
+    nice -n 10 .venv/bin/python benchmarks/robot_demos.py --out /tmp/robot-demos --episodes 100 --counts 20 50 100
+
+writes ``OUT/n<N>/<env>/dataset`` for each count N and each ``--envs`` task, the
+layout ``benchmarks/teach_closely.py --demos-root OUT/n<N>`` reads. Episode ``i``
+resets with seed ``--seed + i`` and its action noise is seeded by that reset seed
+(:class:`dgac.robot.teacher.ActionNoise`), so the first N episodes of a longer
+recording are exactly the recording of N episodes: one recording serves every count.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+
+import gymnasium as gym
+import torch
+
+import dgac.envs  # noqa: F401  (registers the dgac/ environments)
+from dgac.data import save_demonstrations
+from dgac.data.recording import record_episodes
+from dgac.robot.teacher import IKReachTeacher
+
+ENVS = ("dgac/InMoovReach-v0", "dgac/InMoovReachMoving-v0")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--envs", nargs="+", default=list(ENVS))
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--counts", nargs="+", type=int, default=[20, 50, 100])
+    parser.add_argument("--seed", type=int, default=1000, help="first reset seed (evaluations use 1,000,000 and up)")
+    args = parser.parse_args(argv)
+    if any(not 0 < n <= args.episodes for n in args.counts):
+        parser.error(f"--counts must lie in 1..--episodes ({args.episodes})")
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    for env_id in args.envs:
+        # What `dgac record --teacher ik` does: the teacher's own actions, executed through its wrap().
+        env = gym.make(env_id)
+        try:
+            with IKReachTeacher(env) as teacher:
+                full = record_episodes(
+                    teacher,
+                    teacher.wrap(env),
+                    episodes=args.episodes,
+                    seed=args.seed,
+                    env_id=env_id,
+                    metadata=teacher.metadata,
+                )
+        finally:
+            env.close()
+        for n in args.counts:
+            returns = full.episode_returns()[:n]
+            facts = {
+                "episodes": n,
+                "expert_mean_return": float(returns.mean()),
+                "expert_std_return": float(returns.std()),
+            }
+            part = replace(full, episodes=full.episodes[:n], metadata={**full.metadata, **facts})
+            save_demonstrations(
+                part, out / f"n{n}" / env_id / "dataset", algorithm_name="dgac inverse-kinematics teacher"
+            )
+        print(f"{env_id}: {args.episodes} episodes from seed {args.seed}; saved the first {args.counts}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
