@@ -13,7 +13,7 @@ import pytest
 import torch
 
 import dgac
-from dgac.algorithms import ADAPTERS, ALGORITHM_PRESETS, get_adapter
+from dgac.algorithms import ADAPTERS, ALGORITHM_PRESETS, get_adapter, stock_zip
 from dgac.algorithms.model_files import load_model
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
@@ -116,7 +116,9 @@ def same_dgac_env() -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(Path(dgac.__file__).resolve().parents[1])}
 
 
-def test_saved_models_load_with_plain_load(all_pretrained, pendulum_demos: Demonstrations, tmp_path: Path) -> None:
+def test_saved_models_load_with_plain_load_without_dgac(all_pretrained, pendulum_demos: Demonstrations, tmp_path: Path) -> None:
+    from tests.algorithms.test_stock_zip import run_without_dgac
+
     obs = pendulum_demos.all_observations()[:16].astype(np.float32)
     np.save(tmp_path / "obs.npy", obs)
     # One subprocess for all of them: starting Python with torch takes seconds here.
@@ -134,11 +136,14 @@ def test_saved_models_load_with_plain_load(all_pretrained, pendulum_demos: Demon
             "        out = [a, *m.policy.critic(obs, a)]\n"
             f"np.save({str(tmp_path / f'{algo}.npy')!r}, torch.cat(out, 1).numpy())\n"
         )
-    subprocess.run([sys.executable, "-c", script], check=True, cwd=tmp_path, env=same_dgac_env())
+    run_without_dgac(script, tmp_path)
     for algo, (nets, _) in all_pretrained.items():
         want = reference(algo, nets, torch.as_tensor(obs))
         parts = [want["mean"], want["value"]] if "value" in want else [want["action"], want["q"]]
-        np.testing.assert_array_equal(np.load(tmp_path / f"{algo}.npy"), torch.cat(parts, 1).numpy(), err_msg=algo)
+        # The observation normaliser is folded into the stock policy's first layers: equal to float rounding.
+        np.testing.assert_allclose(
+            np.load(tmp_path / f"{algo}.npy"), torch.cat(parts, 1).numpy(), rtol=1e-5, atol=1e-5, err_msg=algo
+        )
 
 
 @pytest.mark.parametrize("algo", sorted(LOADERS))
@@ -147,7 +152,8 @@ def test_load_model_tells_every_algorithm_apart(algo: str, tmp_path: Path) -> No
     for preset in ALGORITHM_PRESETS[algo].values():
         model = adapter.build(gym.make("Pendulum-v1"), preset, preset.policy_kwargs(), seed=0)
         model.save(tmp_path / "m.zip")
-        assert type(load_model(tmp_path / "m.zip")) is adapter.algorithm_class
+        assert isinstance(load_model(tmp_path / "m.zip"), adapter.algorithm_class)
+        assert stock_zip.stock_policy_class(type(model.policy)).__module__.split(".")[0] != "dgac"
 
 
 def test_networks_go_only_into_their_own_algorithm(pretrained) -> None:

@@ -17,7 +17,7 @@ import torch
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from dgac.algorithms import ALGORITHM_PRESETS, get_adapter, get_preset
+from dgac.algorithms import ALGORITHM_PRESETS, get_adapter, get_preset, stock_zip
 from dgac.algorithms.model_files import MAX_DATA_BYTES, algorithm_of, load_model
 from dgac.algorithms.policies import AnchoredTD3Policy, FixedObservationNormalizer
 from dgac.data import Demonstrations
@@ -25,6 +25,11 @@ from dgac.errors import DgacError
 from dgac.pretraining.pipeline import policy_kwargs_for
 
 ENV = "Pendulum-v1"
+
+
+def stock_class(cls: type) -> type:
+    """The SB3 / sb3-contrib class ``cls`` is or extends."""
+    return next(c for c in cls.__mro__ if c.__module__.split(".")[0] in ("stable_baselines3", "sb3_contrib"))
 # Every preset of every algorithm, and TD3's anchored variant (its own policy class).
 PRESETS = [(algo, name) for algo, presets in ALGORITHM_PRESETS.items() for name in presets] + [
     ("td3", "sb3:actor_anchor_alpha=0.5")
@@ -78,13 +83,13 @@ def _observations() -> np.ndarray:
     return np.random.default_rng(0).uniform(-1, 1, size=(32, 3)).astype(np.float32)
 
 
-def assert_same_model(got: BaseAlgorithm, want: BaseAlgorithm, *, same_class: bool = True) -> None:
-    """Same class, policy class, kwargs, spaces, every weight and every prediction, to the last bit.
+def assert_same_model(got: BaseAlgorithm, want: BaseAlgorithm) -> None:
+    """Same stock class, policy class, kwargs, spaces, every weight and every prediction, to the last bit.
 
-    ``same_class=False`` for a model built as a preset's subclass (PPOWithValueFit), which saves as its stock class.
+    The classes are compared as the stock SB3 / sb3-contrib class each is or extends: dgac builds and loads
+    subclasses (PPOWithValueFit, and every model as one that saves as the stock class, stock_zip.saving_class).
     """
-    assert isinstance(got, type(want)) or not same_class
-    assert type(got) is type(want) or not same_class
+    assert stock_class(type(got)) is stock_class(type(want))
     assert type(got.policy) is type(want.policy)
     assert got.policy_kwargs == want.policy_kwargs
     assert got.observation_space == want.observation_space and got.action_space == want.action_space
@@ -98,17 +103,37 @@ def assert_same_model(got: BaseAlgorithm, want: BaseAlgorithm, *, same_class: bo
     np.testing.assert_array_equal(got.predict(obs, deterministic=True)[0], want.predict(obs, deterministic=True)[0])
 
 
+def assert_same_stock_predictions(
+    plain: BaseAlgorithm, model: BaseAlgorithm, *, exact: bool, obs: np.ndarray | None = None
+) -> None:
+    """``plain`` (SB3's load of ``model``'s zip) acts as ``model``, and its critic values (or Q) are ``model``'s."""
+    obs = _observations() if obs is None else obs.astype(np.float32)
+    close = np.testing.assert_array_equal if exact else lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5)
+    close(plain.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    with torch.no_grad():
+        tensor = torch.as_tensor(obs)
+        if hasattr(model.policy, "predict_values"):
+            close(plain.policy.predict_values(tensor).numpy(), model.policy.predict_values(tensor).numpy())
+        else:
+            actions = model.policy.actor(tensor)
+            for mine, theirs in zip(plain.policy.critic(tensor, actions), model.policy.critic(tensor, actions), strict=True):
+                close(mine.numpy(), theirs.numpy())
+
+
 @pytest.mark.parametrize(("algo", "preset"), PRESETS)
 def test_every_model_dgac_saves_loads_with_its_weights_and_predictions(algo: str, preset: str, tmp_path: Path) -> None:
     model = _build(algo, preset)
     model.save(tmp_path / "m.zip")
     for env in (None, gym.make(ENV)):
         loaded = load_model(tmp_path / "m.zip", env=env)
-        assert type(loaded) is get_adapter(algo).algorithm_class
-        assert_same_model(loaded, type(loaded).load(tmp_path / "m.zip", device="cpu"))
-        assert_same_model(loaded, model, same_class=False)
+        assert stock_class(type(loaded)) is get_adapter(algo).algorithm_class
+        assert_same_model(loaded, model)
     if "actor_anchor_alpha" in preset:
         assert type(loaded.policy) is AnchoredTD3Policy
+    # SB3's own load reads it as the stock policy dgac's extends: the same weights (less TD3's anchor prior).
+    plain = get_adapter(algo).algorithm_class.load(tmp_path / "m.zip", device="cpu")
+    assert type(plain.policy) is stock_zip.stock_policy_class(type(model.policy))
+    assert_same_stock_predictions(plain, model, exact=True)
 
 
 @pytest.mark.parametrize("algo", sorted(ALGORITHM_PRESETS))
@@ -122,8 +147,11 @@ def test_a_pretrained_model_with_the_observation_normaliser_round_trips(
     loaded = load_model(tmp_path / "m.zip", env=gym.make(ENV))
     assert loaded.policy_kwargs["features_extractor_class"] is FixedObservationNormalizer
     assert loaded.policy_kwargs["features_extractor_kwargs"] == kwargs["features_extractor_kwargs"]
-    assert_same_model(loaded, type(loaded).load(tmp_path / "m.zip", device="cpu"))
-    assert_same_model(loaded, model, same_class=False)
+    assert_same_model(loaded, model)
+    # SB3's own load: the normaliser folded into the first layers, the same outputs to float rounding.
+    plain = get_adapter(algo).algorithm_class.load(tmp_path / "m.zip", device="cpu")
+    assert "features_extractor_class" not in plain.policy_kwargs
+    assert_same_stock_predictions(plain, model, exact=False, obs=pendulum_demos.all_observations()[:64])
 
 
 @pytest.mark.parametrize(("algo", "preset"), [("ppo", "sb3:n_steps=64,batch_size=32"), ("sac", "sb3:learning_starts=16")])
@@ -189,14 +217,34 @@ def _class_pickle(module: str, name: str) -> str:
     return base64.b64encode(raw).decode()
 
 
+def _two_group_optimizer(model: BaseAlgorithm) -> bytes:
+    """The policy optimizer's state as dgac's split-rate optimizer kept it in two groups: without, then with, the value net."""
+    state = model.policy.optimizer.state_dict()
+    (group,) = state["param_groups"]
+    params = list(model.policy.parameters())
+    value = {id(p) for p in model.policy.value_parameters()}
+    order = [i for i, p in enumerate(params) if id(p) not in value] + [i for i, p in enumerate(params) if id(p) in value]
+    n_policy = len(params) - len(value)
+    groups = [
+        {**group, "params": list(range(n_policy)), "lr_scale": 1.0},
+        {**group, "params": list(range(n_policy, len(params))), "lr_scale": model.policy.value_lr_scale},
+    ]
+    buffer = io.BytesIO()
+    torch.save({"state": {k: state["state"][i] for k, i in enumerate(order) if i in state["state"]}, "param_groups": groups}, buffer)
+    return buffer.getvalue()
+
+
 def test_a_zip_naming_dgacs_policy_classes_by_their_earlier_module_loads(
     pendulum_demos: Demonstrations, tmp_path: Path
 ) -> None:
-    # dgac's policies lived in dgac.pretraining.policies; zips saved then name them by that path.
+    # dgac wrote its policy classes into the zip, from dgac.pretraining.policies, and kept the
+    # split learning rate's optimizer in two parameter groups.
     kwargs = policy_kwargs_for(pendulum_demos, get_preset("paper", "ppo"), normalize_observations=True)
     model = _build("ppo", "paper", kwargs)
-    model.save(tmp_path / "m.zip")
+    model.learn(64)  # an optimizer with state to carry
+    BaseAlgorithm.save(model, tmp_path / "m.zip")  # SB3's own save: the zip names dgac's classes
     record = json.loads(zipfile.ZipFile(tmp_path / "m.zip").read("data"))
+    assert stock_zip.EXTRAS not in record
     policy = record["policy_class"]
     policy[":serialized:"] = _class_pickle("dgac.pretraining.policies", type(model.policy).__name__)
     policy_kwargs = {
@@ -204,8 +252,13 @@ def test_a_zip_naming_dgacs_policy_classes_by_their_earlier_module_loads(
         for key, value in record["policy_kwargs"].items()
     }
     assert "dgac.pretraining.policies" in json.dumps(policy_kwargs)
-    earlier = rewrite(tmp_path / "m.zip", tmp_path / "earlier.zip", data={"policy_class": policy, "policy_kwargs": policy_kwargs})
-    assert_same_model(load_model(earlier), model, same_class=False)
+    earlier = rewrite(
+        tmp_path / "m.zip", tmp_path / "earlier.zip", data={"policy_class": policy, "policy_kwargs": policy_kwargs},
+        members={"policy.optimizer.pth": _two_group_optimizer(model)},
+    )
+    loaded = load_model(earlier)
+    assert_same_model(loaded, model)
+    assert repr(loaded.policy.optimizer.state_dict()) == repr(model.policy.optimizer.state_dict())
 
 
 # ------------------------------------------------------------------ attacks

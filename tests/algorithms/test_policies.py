@@ -5,33 +5,43 @@ import torch
 from stable_baselines3.common.utils import update_learning_rate
 
 from dgac.algorithms import get_preset
-from dgac.algorithms.policies import GroupScaledAdam
+from dgac.algorithms.policies import ValueScaledAdam
 from dgac.data import Demonstrations
 from dgac.pretraining import policy_kwargs_for
 from dgac.pretraining.pipeline import build_policy
 
 
-def test_group_scale_survives_sb3_learning_rate_updates() -> None:
+def test_the_value_scale_survives_sb3_learning_rate_updates() -> None:
     a = torch.nn.Parameter(torch.zeros(1))
     b = torch.nn.Parameter(torch.zeros(1))
-    opt = GroupScaledAdam([{"params": [a], "lr_scale": 1.0}, {"params": [b], "lr_scale": 10 / 3}], lr=1.0)
+    opt = ValueScaledAdam([a, b], value_params=[b], value_lr_scale=10 / 3, lr=1.0)
     update_learning_rate(opt, 3e-4)  # what SB3 does before every update
     (a + b).sum().backward()
     opt.step()
     # Adam's first step moves each parameter by its learning rate.
     assert a.item() == pytest.approx(-3e-4, rel=1e-4)
     assert b.item() == pytest.approx(-1e-3, rel=1e-4)
-    assert [g["lr"] for g in opt.param_groups] == [3e-4, 3e-4]
+    # One group at the schedule's rate, as SB3's own optimizer has.
+    assert [g["lr"] for g in opt.param_groups] == [3e-4]
+    assert opt.param_groups[0]["params"] == [a, b]
 
 
-def test_paper_preset_policy_has_separate_value_rate(tiny_demos: Demonstrations) -> None:
+def test_paper_preset_policy_has_separate_value_rate_in_one_group(tiny_demos: Demonstrations) -> None:
     hp = get_preset("paper")
     policy = build_policy(tiny_demos, hp, policy_kwargs_for(tiny_demos, hp, normalize_observations=False), seed=0)
-    policy_group, value_group = policy.optimizer.param_groups
-    assert value_group["lr_scale"] == pytest.approx(1e-3 / 3e-4)
-    value_ids = {id(p) for p in value_group["params"]}
-    assert value_ids == {id(p) for p in [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]}
-    assert len(policy_group["params"]) + len(value_group["params"]) == len(list(policy.parameters()))
+    assert isinstance(policy.optimizer, ValueScaledAdam)
+    assert policy.optimizer.value_lr_scale == pytest.approx(1e-3 / 3e-4)
+    (group,) = policy.optimizer.param_groups
+    assert group["params"] == list(policy.parameters())
+    value = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
+    assert {id(p) for p in policy.value_parameters()} == {id(p) for p in value}
+    # A stock Adam over the same policy takes its state.
+    policy.optimizer.zero_grad()
+    policy.predict_values(torch.zeros(2, *tiny_demos.observation_space.shape)).sum().backward()
+    policy.optimizer.step()
+    stock = torch.optim.Adam(policy.parameters(), lr=1.0)
+    stock.load_state_dict(policy.optimizer.state_dict())
+    assert stock.state_dict()["state"].keys() == policy.optimizer.state_dict()["state"].keys()
 
 
 def test_normalizer_uses_demo_statistics(pendulum_demos: Demonstrations) -> None:
@@ -127,6 +137,9 @@ def test_an_unanchored_state_anchors_to_its_own_actor_and_an_anchored_one_keeps_
 
 def test_fine_tuning_moves_the_actor_but_not_its_anchor_and_a_saved_model_resumes_with_it(tmp_path) -> None:
     from stable_baselines3 import TD3
+    from stable_baselines3.td3.policies import TD3Policy
+
+    from dgac.algorithms.model_files import load_model
 
     model = _td3("sb3:actor_anchor_alpha=0.5,learning_starts=50", seed=0)
     prior = {k: v.clone() for k, v in model.policy.actor_prior.state_dict().items()}
@@ -136,7 +149,12 @@ def test_fine_tuning_moves_the_actor_but_not_its_anchor_and_a_saved_model_resume
     for key, value in prior.items():
         torch.testing.assert_close(model.policy.actor_prior.state_dict()[key], value, rtol=0, atol=0)
     model.save(tmp_path / "anchored.zip")
-    loaded = TD3.load(tmp_path / "anchored.zip", device="cpu")
+    loaded = load_model(tmp_path / "anchored.zip")
     assert loaded.policy.actor_anchor_alpha == 0.5
     for key, value in prior.items():
         torch.testing.assert_close(loaded.policy.actor_prior.state_dict()[key], value, rtol=0, atol=0)
+    # Plain TD3 loads it as its own policy: the same actor, without the anchor.
+    plain = TD3.load(tmp_path / "anchored.zip", device="cpu")
+    assert type(plain.policy) is TD3Policy
+    for key, value in model.policy.actor.state_dict().items():
+        torch.testing.assert_close(plain.policy.actor.state_dict()[key], value, rtol=0, atol=0)

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from dgac.algorithms import get_preset
-from dgac.algorithms.policies import GroupScaledRMSprop
+from dgac.algorithms.policies import ValueScaledRMSprop
 from dgac.errors import DgacError
 from dgac.pretraining import PretrainSettings
 
@@ -47,15 +47,15 @@ def test_a2c_keeps_rmsprop_with_a_separate_value_learning_rate() -> None:
     hp = get_preset("paper", "a2c")
     model = hp.build_model(gym.make("Pendulum-v1"), hp.policy_kwargs(), seed=0)
     optimizer = model.policy.optimizer
-    assert isinstance(optimizer, GroupScaledRMSprop) and isinstance(optimizer, torch.optim.RMSprop)
-    assert [g["lr_scale"] for g in optimizer.param_groups] == [1.0, 1e-3 / 3e-4]
+    assert isinstance(optimizer, ValueScaledRMSprop) and isinstance(optimizer, torch.optim.RMSprop)
+    assert optimizer.value_lr_scale == 1e-3 / 3e-4
     assert optimizer.defaults["alpha"] == 0.99 and optimizer.defaults["eps"] == 1e-5
-    # A step scales the value group's rate and restores the schedule's rate after.
+    # A step scales the value net's rate and leaves the schedule's rate as it was.
     for p in model.policy.parameters():
         p.grad = torch.ones_like(p)
     value = next(model.policy.value_net.parameters()).detach().clone()
     optimizer.step()
-    assert [g["lr"] for g in optimizer.param_groups] == [3e-4, 3e-4]
+    assert [g["lr"] for g in optimizer.param_groups] == [3e-4]
     reference = torch.optim.RMSprop([torch.nn.Parameter(value.clone())], lr=1e-3, alpha=0.99, eps=1e-5)
     reference.param_groups[0]["params"][0].grad = torch.ones_like(value)
     reference.step()

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -12,7 +9,6 @@ import numpy as np
 import pytest
 import torch
 
-import dgac
 from dgac.algorithms import get_adapter
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
@@ -53,12 +49,9 @@ def test_actor_and_critic_outputs_equal_exactly(pretrained, pendulum_demos: Demo
     assert not torch.equal(value, outputs(nets.actor, obs)[2])
 
 
-def same_dgac_env() -> dict[str, str]:
-    """The environment for a subprocess that imports this dgac (where a dgac policy class is saved)."""
-    return {**os.environ, "PYTHONPATH": str(Path(dgac.__file__).resolve().parents[1])}
+def test_saved_model_loads_with_plain_ppo_load_without_dgac(pretrained, pendulum_demos: Demonstrations, tmp_path: Path) -> None:
+    from tests.algorithms.test_stock_zip import run_without_dgac
 
-
-def test_saved_model_loads_with_plain_ppo_load(pretrained, pendulum_demos: Demonstrations, tmp_path: Path) -> None:
     nets, model = pretrained
     path = tmp_path / "model.zip"
     model.save(path)
@@ -74,10 +67,14 @@ def test_saved_model_loads_with_plain_ppo_load(pretrained, pendulum_demos: Demon
         "    value = m.policy.predict_values(obs)\n"
         f"np.save({str(tmp_path / 'out.npy')!r}, torch.cat([mean, value], 1).numpy())\n"
     )
-    subprocess.run([sys.executable, "-c", script], check=True, cwd=tmp_path, env=same_dgac_env())
+    run_without_dgac(script, tmp_path)
     ref_mean, _, _ = outputs(nets.actor, torch.as_tensor(obs))
     _, _, ref_value = outputs(nets.critic, torch.as_tensor(obs))
-    np.testing.assert_array_equal(np.load(tmp_path / "out.npy"), torch.cat([ref_mean, ref_value], 1).numpy())
+    want = torch.cat([ref_mean, ref_value], 1).numpy()
+    if nets.settings.normalize_observations:  # folded into the stock policy's first layers: equal to float rounding
+        np.testing.assert_allclose(np.load(tmp_path / "out.npy"), want, rtol=1e-5, atol=1e-5)
+    else:
+        np.testing.assert_array_equal(np.load(tmp_path / "out.npy"), want)
 
 
 def test_unknown_algorithm_is_a_one_line_error() -> None:

@@ -33,7 +33,8 @@ def _split(model: PPO) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]
 
 def test_value_passes_change_the_value_net_only() -> None:
     plain, fitted = _one_update(0), _one_update(5)
-    assert type(plain) is PPO and type(fitted) is PPOWithValueFit
+    # Built to save as stock PPO (stock_zip.saving_class), the first PPO itself, the second with the value passes.
+    assert type(plain).__mro__[2] is PPO and type(fitted).__mro__[2] is PPOWithValueFit
     plain_actor, plain_value = _split(plain)
     fitted_actor, fitted_value = _split(fitted)
     assert plain_actor.keys() == fitted_actor.keys() and len(plain_actor) > 0

@@ -12,6 +12,7 @@ import torch
 from stable_baselines3 import PPO
 
 from dgac.algorithms import get_preset
+from dgac.algorithms.stock_zip import saving_class
 from dgac.algorithms.value_fit import PPOWithValueFit
 from dgac.data import Demonstrations
 from dgac.errors import DgacError, DgacWarning
@@ -168,6 +169,6 @@ def test_actor_phase_fits_its_auxiliary_critic_in_the_joint_step_unless_asked(ti
         return model
 
     joint = learner()
-    assert type(joint) is PPO and joint.vf_coef == 0.5
+    assert type(joint) is saving_class(PPO) and joint.vf_coef == 0.5
     looped = learner(value_loop=True)
-    assert type(looped) is PPOWithValueFit and looped.value_epochs == 80 and looped.vf_coef == 0.0
+    assert type(looped) is saving_class(PPOWithValueFit) and looped.value_epochs == 80 and looped.vf_coef == 0.0

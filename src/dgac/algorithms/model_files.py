@@ -28,6 +28,11 @@ The result is then built by SB3's own ``load``, given a copy of the archive whos
 documented way to replace stored objects), so that SB3 keeps doing what it knows
 best (set-up order, version fixes, exact weight loading). ``trust=True`` is SB3's
 plain ``load``, for files the user vouches for.
+
+dgac saves its policies as the stock ones they extend, with what it adds beside
+(:mod:`dgac.algorithms.stock_zip`); both loaders put dgac's policy class, its
+keyword arguments and its tensors back. Zips that name dgac's policy classes
+themselves (:data:`SAVED_MODULES`) load too.
 """
 
 from __future__ import annotations
@@ -51,6 +56,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from dgac.algorithms import stock_zip
 from dgac.errors import DgacError
 
 TRUST_FLAG = "--trust-model-file"
@@ -63,7 +69,7 @@ MAX_DATA_BYTES = 16 * 2**20
 MAX_MEMBERS = 64
 """Most archive members (SB3 writes at most about ten)."""
 
-_TEXT_MEMBERS = ("data", "_stable_baselines3_version", "system_info.txt")
+_TEXT_MEMBERS = ("data", "_stable_baselines3_version", "system_info.txt", stock_zip.STATE_MEMBER)
 # SB3 names each state dict after the attribute it restores ("policy",
 # "actor.optimizer", "pytorch_variables"): dotted identifiers, no directories.
 _PTH_MEMBER = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*\.pth", re.ASCII)
@@ -236,13 +242,27 @@ def load_model(
     cls = algorithm_class or saved_by
     if not issubclass(cls, saved_by):
         raise DgacError(f"{file.path} holds a {saved_by.__name__} model, not a {cls.__name__} one")
+    cls = stock_zip.saving_class(cls)
+    extras = stock_zip.read_extras(file.path, file.data, file.members)
     if trust:
-        return _sb3_load(cls, file.path, file.path, {})
+        if extras is None:
+            return _sb3_load(cls, file.path, file.path, {})
+        # SB3 unpickles the stock fields; dgac's policy class and kwargs go on top of them.
+        from stable_baselines3.common.save_util import json_to_data
+
+        stored = json_to_data(json.dumps({k: file.data[k] for k in ("policy_class", "policy_kwargs") if k in file.data}))
+        custom = {
+            "policy_class": extras.policy_class or stored["policy_class"],
+            "policy_kwargs": {**stored.get("policy_kwargs", {}), **extras.policy_kwargs},
+        }
+        plain = {k: v for k, v in file.data.items() if k != stock_zip.EXTRAS}
+        return _sb3_load(cls, _archive(file, plain, extras, {}), file.path, custom)
     for name, raw in file.members.items():
-        if name.endswith(".pth"):
+        if name.endswith(".pth") or name == stock_zip.STATE_MEMBER:
             _check_weights(file.path, name, raw)
-    plain, custom = _sanitise(file, cls, env=env, reference=reference)
-    return _sb3_load(cls, _archive(file, plain), file.path, custom)
+    plain, custom = _sanitise(file, cls, extras, env=env, reference=reference)
+    replaced = _one_group_optimizer(file, custom)
+    return _sb3_load(cls, _archive(file, plain, extras, replaced), file.path, custom)
 
 
 def _sb3_load(cls: type[BaseAlgorithm], source: Any, path: str, custom: dict[str, Any]) -> BaseAlgorithm:
@@ -266,23 +286,69 @@ def _check_weights(path: str, name: str, raw: bytes) -> None:
         ) from None
 
 
-def _archive(file: ModelFile, plain: dict[str, Any]) -> io.BytesIO:
-    """A copy of the archive with ``plain`` as its ``data`` (SB3's layout: save_util.save_to_zip_file)."""
+def _archive(
+    file: ModelFile, plain: dict[str, Any], extras: stock_zip.Extras | None, replaced: dict[str, bytes]
+) -> io.BytesIO:
+    """A copy of the archive with ``plain`` as its ``data`` and dgac's policy state (SB3's layout: save_util.save_to_zip_file)."""
+    members = dict(file.members)
+    if extras is not None:
+        members["policy.pth"] = stock_zip.dgac_state(file.path, file.members, extras)
+    members.update(replaced)
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w") as archive:
         archive.writestr("data", json.dumps(plain))
-        for name, raw in file.members.items():
-            if name != "data":
+        for name, raw in members.items():
+            if name not in ("data", stock_zip.STATE_MEMBER):
                 archive.writestr(name, raw)
     buffer.seek(0)
     return buffer
 
 
+def _one_group_optimizer(file: ModelFile, custom: dict[str, Any]) -> dict[str, bytes]:
+    """For a zip of a split-learning-rate policy whose optimizer had two parameter groups: its state as one group.
+
+    Its groups listed the policy's parameters without, then with, the value net's;
+    dgac's optimizer (:class:`~dgac.algorithms.policies.ValueScaledAdam`) keeps them
+    in one group in the policy's order, as the stock optimizer does.
+    """
+    from dgac.algorithms.policies import SplitLrActorCriticPolicy
+
+    raw = file.members.get("policy.optimizer.pth")
+    policy_class = custom.get("policy_class")
+    if raw is None or not (isinstance(policy_class, type) and issubclass(policy_class, SplitLrActorCriticPolicy)):
+        return {}
+    state = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
+    groups = state.get("param_groups", []) if isinstance(state, dict) else []
+    if len(groups) != 2:
+        return {}
+    with torch.random.fork_rng(devices=[]):  # a throw-away policy, for its parameters' order only
+        policy = policy_class(
+            custom["observation_space"], custom["action_space"], lambda _: 0.0, **custom.get("policy_kwargs", {})
+        )
+    params = list(policy.parameters())
+    value = {id(p) for p in policy.value_parameters()}
+    order = [i for i, p in enumerate(params) if id(p) not in value] + [i for i, p in enumerate(params) if id(p) in value]
+    saved = [*groups[0]["params"], *groups[1]["params"]]
+    if len(saved) != len(params):
+        raise DgacError(f"{file.path}: its optimizer holds {len(saved)} parameters, its policy {len(params)}; it is broken")
+    index = dict(zip(saved, order, strict=True))
+    group = {k: v for k, v in groups[0].items() if k not in ("params", "lr_scale")}
+    merged = {"state": {index[i]: s for i, s in state["state"].items()}, "param_groups": [{**group, "params": list(range(len(params)))}]}
+    buffer = io.BytesIO()
+    torch.save(merged, buffer)
+    return {"policy.optimizer.pth": buffer.getvalue()}
+
+
 def _sanitise(
-    file: ModelFile, cls: type[BaseAlgorithm], *, env: gym.Env | None, reference: BaseAlgorithm | None
+    file: ModelFile,
+    cls: type[BaseAlgorithm],
+    extras: stock_zip.Extras | None,
+    *,
+    env: gym.Env | None,
+    reference: BaseAlgorithm | None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """The plain fields SB3 may apply, and the objects rebuilt for the pickled ones (None placeholders in ``plain``)."""
-    policy_class = _policy_class(file)
+    policy_class = _policy_class(file, extras)
     if reference is not None and policy_class is not reference.policy_class:
         raise DgacError(
             f"{file.path} holds a {policy_class.__name__} policy, the run builds {reference.policy_class.__name__}; "
@@ -298,13 +364,17 @@ def _sanitise(
         wrapper = file.pickled(key)
         if wrapper is None:
             settable = key.isidentifier() and not key.startswith("__") and (key in probe or not hasattr(cls, key))
-            if settable and key not in _IGNORED_PLAIN and key not in _RUN_STATE:
+            if settable and key not in _IGNORED_PLAIN and key not in _RUN_STATE and key != stock_zip.EXTRAS:
                 plain[key] = value
             continue
         rebuilt = _rebuild(file, key, wrapper, policy_class=policy_class, env=env, reference=reference)
         if rebuilt is not _DROP:
             plain[key] = None  # replaced by custom_objects, which SB3 applies to keys present only
             custom[key] = rebuilt
+    if extras is not None and extras.policy_kwargs:
+        stored = custom.get("policy_kwargs", plain.get("policy_kwargs"))
+        plain["policy_kwargs"] = None
+        custom["policy_kwargs"] = {**(stored if isinstance(stored, dict) else {}), **extras.policy_kwargs}
     for key in ("observation_space", "action_space"):
         if key not in custom:
             raise DgacError(f"{file.path} stores no readable {key}; it is not an SB3 model zip dgac can rebuild")
@@ -370,7 +440,7 @@ def _allowed_kwarg_classes() -> dict[str, dict[tuple[str, str], type]]:
     """Classes ``policy_kwargs`` may name, by key: element-wise activations, optimizers, feature extractors."""
     from stable_baselines3.common.torch_layers import CombinedExtractor, FlattenExtractor, NatureCNN
 
-    from dgac.algorithms.policies import FixedObservationNormalizer, GroupScaledAdam, GroupScaledRMSprop
+    from dgac.algorithms.policies import FixedObservationNormalizer
 
     nn, optim = torch.nn, torch.optim
     activations = {
@@ -380,7 +450,7 @@ def _allowed_kwarg_classes() -> dict[str, dict[tuple[str, str], type]]:
     }
     optimizers = {
         optim.Adam, optim.AdamW, optim.RMSprop, optim.SGD, optim.Adamax, optim.NAdam, optim.RAdam, optim.Adagrad,
-        optim.Adadelta, GroupScaledAdam, GroupScaledRMSprop,
+        optim.Adadelta,
     }
     extractors = {FlattenExtractor, NatureCNN, CombinedExtractor, FixedObservationNormalizer}
     return {
@@ -391,7 +461,7 @@ def _allowed_kwarg_classes() -> dict[str, dict[tuple[str, str], type]]:
 
 
 SAVED_MODULES: dict[str, tuple[str, ...]] = {"dgac.algorithms.policies": ("dgac.pretraining.policies",)}
-"""Earlier modules of dgac's policy classes, by their module: zips saved then name the class by that path."""
+"""Other modules by which zips may name dgac's policy classes (where dgac defined them before), by their module."""
 
 
 def _by_reference(classes: set[type]) -> dict[tuple[str, str], type]:
@@ -464,7 +534,8 @@ def _global_reference(payload: bytes) -> tuple[str, str] | None:
     return stack[0]
 
 
-def _policy_class(file: ModelFile) -> type:
+def _policy_class(file: ModelFile, extras: stock_zip.Extras | None = None) -> type:
+    """The policy class the file names, or dgac's that extends it where :data:`~dgac.algorithms.stock_zip.EXTRAS` says so."""
     module, name = _class_reference(file, "policy_class")
     policy = _allowed_policies().get((module, name))
     if policy is None:
@@ -472,7 +543,14 @@ def _policy_class(file: ModelFile) -> type:
             f"{file.path} uses the policy class {module}.{name}, which is not an SB3, sb3-contrib or dgac policy; "
             f"dgac does not import it; if you trust the file, pass {TRUST_FLAG}"
         )
-    return policy
+    if extras is None or extras.policy_class is None:
+        return policy
+    if stock_zip.stock_policy_class(extras.policy_class) is not policy:
+        raise DgacError(
+            f"{file.path} records dgac's {extras.policy_class.__name__} on a {policy.__name__}, which it does not "
+            "extend; it is not a dgac model zip"
+        )
+    return extras.policy_class
 
 
 _CLASS_REPR = re.compile(r"<class '([\w.]+)\.(\w+)'>")

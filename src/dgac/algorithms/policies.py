@@ -1,8 +1,9 @@
 """SB3 policy pieces shared by pre-training and fine-tuning.
 
 All are used through SB3's public extension points (``policy_class``,
-``features_extractor_class``), so every model stays a stock SB3 / sb3-contrib
-model that the algorithm's own ``load`` restores.
+``features_extractor_class``); dgac saves their models as the stock SB3 /
+sb3-contrib policy they extend, which the algorithm's own ``load`` restores
+without dgac (:mod:`dgac.algorithms.stock_zip`).
 """
 
 from __future__ import annotations
@@ -20,45 +21,74 @@ from stable_baselines3.td3.policies import TD3Policy
 from dgac.errors import DgacError
 
 
-class _GroupScaled:
-    """Mixin for a torch optimizer whose parameter groups may carry an ``lr_scale``.
+class _ValueScaled:
+    """Mixin for a torch optimizer whose value-net parameters step at ``value_lr_scale`` x its learning rate.
 
-    Written by hand because SB3 resets *every* group's ``lr`` to the one schedule
-    value before each update (``update_learning_rate``), which would erase separate
-    learning rates for the policy and the value net (Table A.1: 3e-4 and 1e-3). We
-    keep the schedule as the policy's rate and apply each group's scale at step time.
+    Written by hand because SB3 sets every parameter group's ``lr`` to its one
+    schedule's value before each update (``update_learning_rate``), which would
+    erase separate learning rates for the policy and the value net (Table A.1:
+    3e-4 and 1e-3). The optimizer keeps one parameter group, as SB3's own has, so
+    its state dict is the one a stock optimizer of the same policy loads; each
+    step splits that group into the policy's and the value net's (the value
+    net's at the scaled rate) and joins them again after.
+
+    Args:
+        params: The policy's parameters, in its order.
+        value_params: Those of them that only the value estimate depends on.
+        value_lr_scale: Value learning rate divided by the policy learning rate.
+        **kwargs: As for the optimizer.
     """
 
     param_groups: list[dict[str, Any]]
 
+    def __init__(
+        self,
+        params: Iterable[torch.nn.Parameter],
+        *,
+        value_params: Iterable[torch.nn.Parameter],
+        value_lr_scale: float,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(params, **kwargs)  # type: ignore[call-arg]
+        self.value_lr_scale = float(value_lr_scale)
+        self._value_ids = frozenset(id(p) for p in value_params)
+
     def step(self, closure: Callable[[], float] | None = None) -> Any:
-        base = [group["lr"] for group in self.param_groups]
-        for group in self.param_groups:
-            group["lr"] = group["lr"] * group.get("lr_scale", 1.0)
+        (group,) = self.param_groups
+        self.param_groups = [
+            {**group, "params": [p for p in group["params"] if id(p) not in self._value_ids]},
+            {
+                **group,
+                "params": [p for p in group["params"] if id(p) in self._value_ids],
+                "lr": group["lr"] * self.value_lr_scale,
+            },
+        ]
         try:
             return super().step(closure)  # type: ignore[misc]
         finally:
-            for group, lr in zip(self.param_groups, base, strict=True):
-                group["lr"] = lr
+            self.param_groups = [group]
 
 
-class GroupScaledAdam(_GroupScaled, torch.optim.Adam):
-    """Adam with per-group ``lr_scale`` (PPO's and TRPO's optimizer)."""
+class ValueScaledAdam(_ValueScaled, torch.optim.Adam):
+    """Adam with the value net at a scaled learning rate (PPO's optimizer)."""
 
 
-class GroupScaledRMSprop(_GroupScaled, torch.optim.RMSprop):
-    """RMSprop with per-group ``lr_scale`` (A2C's default optimizer)."""
+class ValueScaledRMSprop(_ValueScaled, torch.optim.RMSprop):
+    """RMSprop with the value net at a scaled learning rate (A2C's default optimizer)."""
 
 
-GROUP_SCALED: dict[type[torch.optim.Optimizer], type[torch.optim.Optimizer]] = {
-    torch.optim.Adam: GroupScaledAdam,
-    torch.optim.RMSprop: GroupScaledRMSprop,
+VALUE_SCALED: dict[type[torch.optim.Optimizer], type[torch.optim.Optimizer]] = {
+    torch.optim.Adam: ValueScaledAdam,
+    torch.optim.RMSprop: ValueScaledRMSprop,
 }
-"""The group-scaled version of each optimizer SB3's on-policy algorithms use."""
+"""The value-scaled version of each optimizer SB3's on-policy algorithms use."""
 
 
 class SplitLrActorCriticPolicy(ActorCriticPolicy):
     """``ActorCriticPolicy`` with a separate learning rate for the value net.
+
+    Its weights and its optimizer's state are a stock ``ActorCriticPolicy``'s;
+    dgac's zips name the stock class (:mod:`dgac.algorithms.stock_zip`).
 
     Args:
         value_lr_scale: Value learning rate divided by the policy learning rate
@@ -72,18 +102,19 @@ class SplitLrActorCriticPolicy(ActorCriticPolicy):
 
     def _build(self, lr_schedule: Callable[[float], float]) -> None:
         super()._build(lr_schedule)
-        value_params = {id(p) for p in self.value_parameters()}
-        groups = [
-            {"params": [p for p in self.parameters() if id(p) not in value_params], "lr_scale": 1.0},
-            {"params": [p for p in self.parameters() if id(p) in value_params], "lr_scale": self.value_lr_scale},
-        ]
         try:
-            optimizer_class = GROUP_SCALED[self.optimizer_class]
+            optimizer_class = VALUE_SCALED[self.optimizer_class]
         except KeyError:
             raise DgacError(
                 f"a separate value learning rate needs Adam or RMSprop, got {self.optimizer_class.__name__}"
             ) from None
-        self.optimizer = optimizer_class(groups, lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.optimizer = optimizer_class(
+            self.parameters(),
+            value_params=self.value_parameters(),
+            value_lr_scale=self.value_lr_scale,
+            lr=lr_schedule(1),
+            **self.optimizer_kwargs,
+        )
 
     def value_parameters(self) -> Iterable[torch.nn.Parameter]:
         """Parameters that only the value estimate depends on."""

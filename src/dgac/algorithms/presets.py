@@ -47,6 +47,7 @@ from stable_baselines3.sac.policies import SACPolicy
 from stable_baselines3.td3.policies import TD3Policy
 
 from dgac.algorithms.policies import AnchoredTD3Policy, SplitLrActorCriticPolicy
+from dgac.algorithms.stock_zip import saving_class
 from dgac.algorithms.value_fit import PPOWithValueFit
 from dgac.errors import DgacError
 
@@ -112,7 +113,10 @@ class Hyperparams:
     def build_model(
         self, env: Any, policy_kwargs: dict[str, Any], *, seed: int, tensorboard_log: str | None = None
     ) -> BaseAlgorithm:
-        """A stock SB3 / sb3-contrib model with these hyperparameters, on the CPU.
+        """A model of :meth:`algorithm_class` with these hyperparameters, on the CPU.
+
+        It saves as the stock SB3 / sb3-contrib model
+        (:func:`~dgac.algorithms.stock_zip.saving_class`).
 
         Args:
             env: Environment or VecEnv.
@@ -120,7 +124,7 @@ class Hyperparams:
             seed: Seed of the model and its env.
             tensorboard_log: Directory for TensorBoard logs.
         """
-        return self.algorithm_class()(
+        return saving_class(self.algorithm_class())(
             self.policy_class(),
             env,
             seed=seed,

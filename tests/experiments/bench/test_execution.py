@@ -52,7 +52,8 @@ def test_a_killed_run_resumes_to_the_uninterrupted_result(tmp_path: Path, monkey
 
 def test_an_anchored_td3_grid_runs_from_its_pretrained_starts_only(tmp_path: Path, demos_root: Path) -> None:
     import torch
-    from stable_baselines3 import TD3
+
+    from dgac.algorithms.model_files import load_model
 
     anchored = "sb3:actor_anchor_alpha=0.5,learning_starts=50"
     with pytest.raises(DgacError, match=r"anchors the actor to a pre-trained start, which scratch runs lack; run --methods bc dgac"):
@@ -63,8 +64,9 @@ def test_an_anchored_td3_grid_runs_from_its_pretrained_starts_only(tmp_path: Pat
     assert spec.config["hyperparams"]["actor_anchor_alpha"] == 0.5
     run_one(spec)
     # The cloned actor is the start, and so the anchor; the pre-trained model itself is a plain TD3's.
-    start = TD3.load(Path(spec.run_dir) / "init.zip", device="cpu").policy
-    final = TD3.load(Path(spec.run_dir) / "model.zip", device="cpu").policy
+    # dgac's loader: plain TD3.load reads the start with its normaliser folded in, and the final model without the anchor.
+    start = load_model(Path(spec.run_dir) / "init.zip").policy
+    final = load_model(Path(spec.run_dir) / "model.zip").policy
     assert not hasattr(start, "actor_prior")
     for key, value in start.actor.state_dict().items():
         torch.testing.assert_close(final.actor_prior.state_dict()[key], value, rtol=0, atol=0)

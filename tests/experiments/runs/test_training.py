@@ -8,6 +8,7 @@ import pytest
 import torch
 from stable_baselines3 import PPO
 
+from dgac.algorithms.stock_zip import saving_class
 from dgac.algorithms.value_fit import PPOWithValueFit
 from dgac.errors import DgacError
 from dgac.experiments.runs import training
@@ -164,9 +165,9 @@ def test_a_resumed_run_keeps_the_class_its_preset_builds(tmp_path: Path, monkeyp
                              preset="paper:n_steps=400,batch_size=400,value_epochs=3", seed=2)
     _crash_at_step(450, monkeypatch, settings, tmp_path / "run")
     resumed = training._load_checkpoint(training.latest_checkpoint(tmp_path / "run"), settings)
-    assert type(resumed) is PPOWithValueFit and resumed.value_epochs == 3
+    assert type(resumed) is saving_class(PPOWithValueFit) and resumed.value_epochs == 3
     _crash_at_step(2100, monkeypatch, SETTINGS, tmp_path / "sb3")
-    assert type(training._load_checkpoint(training.latest_checkpoint(tmp_path / "sb3"), SETTINGS)) is PPO
+    assert type(training._load_checkpoint(training.latest_checkpoint(tmp_path / "sb3"), SETTINGS)) is saving_class(PPO)
 
 
 def test_other_settings_in_the_same_directory_are_refused(tmp_path: Path) -> None:
@@ -255,8 +256,8 @@ def test_an_anchored_td3_run_keeps_its_starts_actor_as_the_anchor_across_a_resum
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import torch
-    from stable_baselines3 import TD3
 
+    from dgac.algorithms.model_files import load_model
     from dgac.experiments.runs.teach import scratch_model
 
     start = scratch_model("Pendulum-v1", algo="td3", preset="sb3", seed=7)
@@ -265,7 +266,7 @@ def test_an_anchored_td3_run_keeps_its_starts_actor_as_the_anchor_across_a_resum
     _train_until_a_crash_at(150, ANCHORED, tmp_path / "run", monkeypatch, init=tmp_path / "start.zip")
     result = train(ANCHORED, tmp_path / "run", init=tmp_path / "start.zip")
     assert [int(r["timesteps"]) for r in result.progress] == [0, 150, 300]
-    final = TD3.load(result.model_path, device="cpu").policy
+    final = load_model(result.model_path).policy  # plain TD3.load reads it as a TD3Policy, without the anchor
     assert final.actor_anchor_alpha == 0.5
     for key, value in start_actor.items():
         torch.testing.assert_close(final.actor_prior.state_dict()[key], value, rtol=0, atol=0)
