@@ -450,7 +450,9 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cpus-per-run", type=int, default=1, help="CPUs (and torch threads) per run (default: %(default)s)")
     p.add_argument("--address", default=None, help="an existing Ray cluster to submit to (default: start Ray here)")
     _add_env_mismatch_option(p, "datasets")
-    spec = DataclassArguments(BenchSettings, exclude=("pretrain.algo", "pretrain.preset", "pretrain.seed"))
+    # One source per setting: the run gives algorithm, preset and seed; actor_epochs K_pi; bc the cloning.
+    exclude = ("pretrain.algo", "pretrain.preset", "pretrain.seed", "pretrain.actor.epochs", "pretrain.bc")
+    spec = DataclassArguments(BenchSettings, exclude=exclude)
     spec.add_to(p)
     p.set_defaults(run=_bench, bench_spec=spec, resumable=True)
 

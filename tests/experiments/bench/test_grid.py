@@ -11,6 +11,7 @@ from dgac.errors import DgacError
 from dgac.experiments.bench.execution import run_one
 from dgac.experiments.bench.grid import plan
 from dgac.pretraining import PretrainSettings
+from dgac.pretraining.bc import BCSettings
 from tests.experiments.bench.conftest import TINY_PRETRAIN, make_settings
 
 
@@ -18,7 +19,7 @@ def test_the_papers_method_pretrains_with_algorithm_1_whatever_the_grids_pretrai
     tmp_path: Path, demos_root: Path
 ) -> None:
     settings = make_settings(methods=("dgac", "paper"), demos_root=str(demos_root), anchors=("critic-first",),
-                         pretrain=PretrainSettings())
+                             pretrain=PretrainSettings())
     dgac, paper = plan(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")
     assert (dgac.name, paper.name) == ("ppo-dgac-seed0", "ppo-paper-ep50-seed0")
     assert dgac.pretrain.method == "teach" and dgac.pretrain.actor.learner == "clone"  # type: ignore[union-attr]
@@ -66,6 +67,7 @@ def test_missing_demos_is_one_line_naming_the_dataset_and_the_command(tmp_path: 
         ({"seeds": ()}, "seeds must not be empty"),
         ({"steps": 0}, "steps must be positive, got 0"),
         ({"actor_epochs": (0,)}, "actor_epochs must be positive"),
+        ({"pretrain": PretrainSettings(bc=BCSettings())}, r"pretrain.bc is set; a grid's behaviour cloning \(bc runs, actor learner bc\) is bc"),
     ],
 )
 def test_bad_settings_are_one_line_errors(kwargs: dict[str, object], message: str) -> None:
@@ -79,8 +81,9 @@ def test_dgac_with_a_cloned_actor_is_named_by_its_learner_and_records_its_clonin
     specs = {s.name: s for s in plan(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")}
     assert sorted(specs) == ["ppo-bc-seed0", "ppo-dgac-bc-seed0"]
     config = specs["ppo-dgac-bc-seed0"].config
-    assert config["pretrain"]["bc"] == {
-        "epochs": None, "steps": 10_000, "batch_size": 256, "learning_rate": 1e-3, "normalize_observations": True,
+    # One behaviour cloning for the grid: the bc runs' and the cloned actor's.
+    assert config["pretrain"]["bc"] == specs["ppo-bc-seed0"].config["bc"] == {
+        "epochs": 2, "steps": None, "batch_size": 256, "learning_rate": 1e-3, "normalize_observations": True,
     }
     assert config["pretrain"]["actor"]["learner"] == "bc"
     # Without the bc learner the block stays unset, as in every result recorded before it existed.

@@ -76,7 +76,7 @@ def test_a_result_recorded_before_pretraining_had_methods_is_the_papers(tmp_path
         results.is_finished(replace(taught, result_path=spec.result_path))
 
 
-def test_a_bc_run_recorded_before_careful_bc_is_the_same_run_only_with_its_oldmake_settings(
+def test_a_bc_run_recorded_before_careful_bc_is_the_same_run_only_with_its_old_settings(
     tmp_path: Path, demos_root: Path
 ) -> None:
     old = BCSettings(epochs=100, normalize_observations=False)

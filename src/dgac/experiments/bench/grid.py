@@ -75,16 +75,16 @@ class BenchSettings:
     preset: str | None = None
     """Hyperparameter preset of every run; None: each algorithm's default (``paper``, Table A.1, for ppo, a2c, trpo)."""
     actor_epochs: tuple[int, ...] | None = None
-    """K_pi values of the dgac runs (the Table 4 ablation: 20 50 100 200 500); none: pretrain.actor.epochs."""
+    """K_pi values of the dgac and paper runs (the Table 4 ablation: 20 50 100 200 500); None: pretrain.actor.epochs."""
     demos_root: str = "data/demos"
     """Demonstrations of ENV are read from DEMOS_ROOT/ENV/dataset."""
     pretrain: PretrainSettings = field(default_factory=PretrainSettings)
-    """Pre-training of the dgac runs (algorithm, preset and seed come from the run).
+    """Pre-training of the dgac runs; algorithm, preset and seed come from the run, K_pi from actor_epochs if set.
 
     ``--pretrain-actor-learner bc`` makes them dgac with a behaviour-cloned actor
-    (not the paper's method; ``ActorPretrainSettings.learner``), tuned by ``--pretrain-bc-*``."""
+    (not the paper's method; ``ActorPretrainSettings.learner``), cloned as ``bc`` says."""
     bc: BCSettings = field(default_factory=BCSettings)
-    """Behaviour cloning of the bc runs."""
+    """Behaviour cloning of the bc runs, and of the dgac runs' actor with actor learner bc."""
     anchors: tuple[str, ...] | None = None
     """Anchors of the dgac runs' fine-tuning (``TrainSettings.anchors``); None: the default for a taught start."""
 
@@ -96,6 +96,9 @@ class BenchSettings:
             check_method(method)
         if self.actor_epochs is not None and any(e <= 0 for e in self.actor_epochs):
             raise DgacError(f"actor_epochs must be positive, got {self.actor_epochs}")
+        # One source per setting: bc clones for the bc runs and for the dgac runs' bc learner alike.
+        if self.pretrain.bc is not None:
+            raise DgacError("pretrain.bc is set; a grid's behaviour cloning (bc runs, actor learner bc) is bc, leave it unset")
         # Validates steps, eval_every, eval_episodes, preset and every algo.
         for algo in self.algos:
             TrainSettings(env_id=self.envs[0], steps=self.steps, algo=algo, preset=self.preset,
@@ -255,7 +258,7 @@ def _spec(
             seed=seed,
             actor=replace(settings.pretrain.actor, epochs=k_pi),
             # Recorded with their values, so that a change of BCSettings' defaults makes new runs.
-            bc=(settings.pretrain.bc or BCSettings()) if clones else settings.pretrain.bc,
+            bc=settings.bc if clones else None,
         )
         config["pretrain"] = asdict(pretrain)
         config["actor_learner_hyperparams"] = asdict(actor_learner_hyperparams(pretrain))
