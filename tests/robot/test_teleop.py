@@ -112,9 +112,11 @@ def test_no_key_holds_the_robot_still_and_Q_stops_recording() -> None:
             demos = _record(env, teleop, episodes=5, seed=3)
     finally:
         env.close()
-    # The target starts at the fingertip, so the IK pose is the current one: exactly zero actions.
+    # The target starts at the fingertip, so the IK pose is the current one: zero actions at the rest pose (to float32 rounding),
+    # then only the corrections of the joints' sag under gravity (the teacher steers the observed angles).
     assert demos.num_episodes == 1 and demos.metadata["episodes"] == 1
-    assert len(demos.episodes[0].actions) == 4 and np.all(demos.episodes[0].actions == 0)
+    actions = demos.episodes[0].actions
+    assert len(actions) == 4 and np.max(np.abs(actions[0])) < 1e-5 and np.max(np.abs(actions)) < 0.01
 
 
 def test_view_image_is_written_every_n_steps(tmp_path: Path) -> None:
