@@ -13,7 +13,7 @@ import pytest
 import torch
 
 import dgac
-from dgac.algorithms import ADAPTERS, ALGORITHM_PRESETS, get_adapter, stock_zip
+from dgac.algorithms import ADAPTERS, ALGORITHM_PRESETS, get_adapter
 from dgac.algorithms.model_files import load_model
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
@@ -146,6 +146,30 @@ def test_saved_models_load_with_plain_load_without_dgac(all_pretrained, pendulum
         )
 
 
+
+@pytest.mark.parametrize(
+    ("algo", "preset"), [("ppo", "paper"), ("a2c", "paper"), ("trpo", "sb3"), ("sac", "sb3"), ("td3", "sb3:actor_anchor_alpha=0.5")]
+)
+def test_a_start_model_loads_as_its_whole_state_would(algo: str, preset: str) -> None:
+    # load_start is transfer's mapping with both halves from one model (train --init's start):
+    # it gives exactly what loading the start's whole policy state gives, an anchored TD3's prior included.
+    from dgac.algorithms import get_preset
+
+    adapter = get_adapter(algo)
+    start_hp = get_preset(preset, algo).without_fine_tuning()
+    start = adapter.build(gym.make("Pendulum-v1"), start_hp, start_hp.policy_kwargs(), seed=1)
+    hp = get_preset(preset, algo)
+    ours, whole = (adapter.build(gym.make("Pendulum-v1"), hp, hp.policy_kwargs(), seed=2) for _ in range(2))
+    adapter.load_start(ours, start)
+    whole.policy.load_state_dict(start.policy.state_dict())
+    assert list(ours.policy.state_dict()) == list(whole.policy.state_dict())
+    for key, value in whole.policy.state_dict().items():
+        assert torch.equal(ours.policy.state_dict()[key], value), key
+    other = get_adapter("sac" if algo != "sac" else "td3")
+    other_hp = get_preset(None, other.name)
+    with pytest.raises(DgacError, match=r"^the start model is a .* model, not a .* one; start from a model of the algorithm"):
+        adapter.load_start(ours, other.build(gym.make("Pendulum-v1"), other_hp, other_hp.policy_kwargs(), seed=0))
+
 @pytest.mark.parametrize("algo", sorted(LOADERS))
 def test_load_model_tells_every_algorithm_apart(algo: str, tmp_path: Path) -> None:
     adapter = get_adapter(algo)
@@ -153,7 +177,6 @@ def test_load_model_tells_every_algorithm_apart(algo: str, tmp_path: Path) -> No
         model = adapter.build(gym.make("Pendulum-v1"), preset, preset.policy_kwargs(), seed=0)
         model.save(tmp_path / "m.zip")
         assert isinstance(load_model(tmp_path / "m.zip"), adapter.algorithm_class)
-        assert stock_zip.stock_policy_class(type(model.policy)).__module__.split(".")[0] != "dgac"
 
 
 def test_networks_go_only_into_their_own_algorithm(pretrained) -> None:

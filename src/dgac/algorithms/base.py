@@ -122,10 +122,27 @@ class AlgorithmAdapter:
                 f"pre-train with --algo {self.name}"
             )
         with torch.no_grad():
-            self._transfer(model, nets)
+            self._transfer(model, nets.actor, nets.critic)
         return model
 
-    def _transfer(self, model: BaseAlgorithm, nets: PretrainedWeights) -> None:
+    def load_start(self, model: BaseAlgorithm, start: BaseAlgorithm) -> BaseAlgorithm:
+        """Load the actor and critic of ``start`` (a model of this algorithm, e.g. ``dgac pretrain``'s) into ``model``.
+
+        The mapping of :meth:`transfer`, both halves taken from ``start``'s one
+        policy; state that ``model``'s policy derives from what it loads (TD3's
+        anchor prior) is derived from ``start``'s. In place; returns ``model``.
+        """
+        if not isinstance(start, self.algorithm_class):
+            raise DgacError(
+                f"the start model is a {type(start).__name__} model, not a {self.algorithm_class.__name__} one; "
+                "start from a model of the algorithm being trained"
+            )
+        with torch.no_grad():
+            self._transfer(model, start.policy, start.policy)
+        return model
+
+    def _transfer(self, model: BaseAlgorithm, actor: BasePolicy, critic: BasePolicy) -> None:
+        """Load ``actor``'s actor half and ``critic``'s critic half into ``model``'s policy."""
         raise NotImplementedError
 
     def seed_replay_buffer(self, model: BaseAlgorithm, demos: Demonstrations) -> int:
@@ -146,13 +163,16 @@ def merge_state_dicts(
     """Load into ``target`` the tensors of each source whose names start with its prefixes.
 
     Every tensor of ``target`` must be covered by exactly one source, so that no
-    layer is silently left at its random initialisation.
+    layer is silently left at its random initialisation, except those under
+    ``target.DERIVED_STATE`` (name prefixes), which its ``load_state_dict``
+    derives from the rest (TD3's anchor prior).
 
     Args:
         target: The module to load into.
         sources: ``(module, name prefixes)`` pairs.
     """
-    state = target.state_dict()
+    derived: tuple[str, ...] = getattr(target, "DERIVED_STATE", ())
+    state = {k: v for k, v in target.state_dict().items() if not (derived and k.startswith(derived))}
     covered: dict[str, str] = {}
     for module, prefixes in sources:
         source_state = module.state_dict()

@@ -15,8 +15,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
 
-from dgac.algorithms.base import AlgorithmAdapter, PretrainedWeights, merge_state_dicts, register_adapter
+from dgac.algorithms.base import AlgorithmAdapter, merge_state_dicts, register_adapter
 from dgac.algorithms.presets import OFF_POLICY
 from dgac.errors import DgacError
 
@@ -33,8 +34,8 @@ class OffPolicyAdapter(AlgorithmAdapter):
 
     family = OFF_POLICY
 
-    def _transfer(self, model: BaseAlgorithm, nets: PretrainedWeights) -> None:
-        merge_state_dicts(model.policy, [(nets.actor, ACTOR_PREFIXES), (nets.critic, CRITIC_PREFIXES)])
+    def _transfer(self, model: BaseAlgorithm, actor: BasePolicy, critic: BasePolicy) -> None:
+        merge_state_dicts(model.policy, [(actor, ACTOR_PREFIXES), (critic, CRITIC_PREFIXES)])
 
     def _seed_replay_buffer(self, model: BaseAlgorithm, demos: Demonstrations) -> int:
         """Add each demo step ``(s_t, s_{t+1}, a_t, r_t)`` as one transition.

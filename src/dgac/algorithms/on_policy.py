@@ -10,8 +10,9 @@ learner), and dgac has no asynchronous trainer.
 from __future__ import annotations
 
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.policies import BasePolicy
 
-from dgac.algorithms.base import AlgorithmAdapter, PretrainedWeights, merge_state_dicts, register_adapter
+from dgac.algorithms.base import AlgorithmAdapter, merge_state_dicts, register_adapter
 from dgac.algorithms.presets import ON_POLICY
 
 # Where SB3's ActorCriticPolicy keeps each half (separate pi and vf networks).
@@ -25,5 +26,5 @@ class OnPolicyAdapter(AlgorithmAdapter):
 
     family = ON_POLICY
 
-    def _transfer(self, model: BaseAlgorithm, nets: PretrainedWeights) -> None:
-        merge_state_dicts(model.policy, [(nets.actor, ACTOR_PREFIXES), (nets.critic, CRITIC_PREFIXES)])
+    def _transfer(self, model: BaseAlgorithm, actor: BasePolicy, critic: BasePolicy) -> None:
+        merge_state_dicts(model.policy, [(actor, ACTOR_PREFIXES), (critic, CRITIC_PREFIXES)])

@@ -9,7 +9,7 @@ without dgac (:mod:`dgac.algorithms.stock_zip`).
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -219,6 +219,8 @@ class AnchoredTD3Policy(TD3Policy):
 
     critic: AnchoredContinuousCritic
     critic_target: AnchoredContinuousCritic
+    DERIVED_STATE: ClassVar[tuple[str, ...]] = ("actor_prior.",)
+    """State :meth:`load_state_dict` derives from the actor where a state lacks it (``merge_state_dicts`` leaves it out)."""
 
     def __init__(self, *args: Any, actor_anchor_alpha: float, **kwargs: Any) -> None:
         if not actor_anchor_alpha > 0:
