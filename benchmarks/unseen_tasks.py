@@ -71,6 +71,9 @@ REFERENCES = ("untrained", "zero", "random", "expert")
 
 METHODS = (*REFERENCES, *PRETRAIN)
 
+DEFAULTS = "teach"
+"""The report's column of ``dgac pretrain``'s defaults (``teach-full`` and ``teach`` runs together)."""
+
 
 class _FixedPolicy:
     """A policy with SB3's ``predict``: the zero action, or uniform random actions from a seeded space."""
@@ -144,6 +147,13 @@ def make_report(out: Path, command: str) -> str:
     records = _records(out)
     envs = sorted({e for e, _ in records})
     methods = [m for m in METHODS if any(k[1] == m for k in records)]
+    # teach is teach-full without the critic phase, which leaves the actor as it is: the
+    # same policy, so the summary pools them as one column of dgac pretrain's defaults.
+    pooled = {k: v for k, v in records.items() if k[1] not in ("teach", "teach-full")}
+    for (env_id, method), rs in records.items():
+        if method in ("teach", "teach-full"):
+            pooled.setdefault((env_id, DEFAULTS), []).extend(rs)
+    columns = [m for m in (*REFERENCES, DEFAULTS, "bc", "paper") if any(k[1] == m for k in pooled)]
     commits = sorted({(r["git"] or {"commit": "unknown"})["commit"][:10] for rs in records.values() for r in rs})
     lines = [
         "# Pre-training's defaults on unseen tasks: return before any target-env step",
@@ -154,8 +164,8 @@ def make_report(out: Path, command: str) -> str:
         "`teach-full` is `dgac pretrain`'s defaults, `bc` careful plain behaviour cloning on the same network,",
         "`paper` the paper's method (`--method paper`).",
         "",
-        "| task | demonstrator's mean (recorded) | " + " | ".join(f"{m} (n)" for m in methods) + " |",
-        "|---|---:|" + "---:|" * len(methods),
+        "| task | demonstrator's mean (recorded) | " + " | ".join(f"{m} (n)" for m in columns) + " |",
+        "|---|---:|" + "---:|" * len(columns),
     ]
     anchors: dict[str, tuple[float, float]] = {}
     for env_id in envs:
@@ -166,8 +176,8 @@ def make_report(out: Path, command: str) -> str:
         if untrained:
             zero = float(np.mean([r["mean_return"] for r in untrained]))
             anchors[env_id] = (zero, expert)
-        for method in methods:
-            rs = records.get((env_id, method), [])
+        for method in columns:
+            rs = pooled.get((env_id, method), [])
             if not rs or env_id not in anchors:
                 cells.append("")
                 continue
@@ -175,7 +185,8 @@ def make_report(out: Path, command: str) -> str:
             raw = np.mean([r["mean_return"] for r in rs])
             cells.append(f"{norm.mean():.2f} ± {norm.std():.2f} ({len(rs)}; {raw:.1f})")
         lines.append("| " + " | ".join(cells) + " |")
-    lines += ["", "Each cell: normalised mean ± std (seeds; mean raw return).", "",
+    lines += ["", "Each cell: normalised mean ± std (seeds; mean raw return). `teach` pools `teach-full` (the defaults",
+              "as they are) and `teach` (the same without the critic phase, which leaves the actor as it is).", "",
               "Per run: return, pre-training steps and time (E_pi steps: PPO steps in E_pi, 0 for the regression",
               "learners; actor Adam steps: choice on held-out episodes + final fit; E_v frames and Adam steps of the",
               "critic phase; wall and CPU seconds of pre-training, one torch thread, on a shared 2-core machine).", "",
