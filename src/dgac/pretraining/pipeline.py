@@ -350,7 +350,7 @@ def actor_learner_hyperparams(settings: PretrainSettings) -> Hyperparams:
     KL bound, SB3's joint value step: :func:`dgac.pretraining.actor.build_actor_model`),
     which follow from ``settings.actor``; bench result files record them as such.
     """
-    hyperparams = get_preset(settings.preset, settings.algo).without_fine_tuning()
+    hyperparams = settings.hyperparams.without_fine_tuning()
     pretrainer = get_pretrainer(hyperparams.family)
     learner = settings.actor.learner or pretrainer.default_learner
     if isinstance(pretrainer, OnPolicyPretrainer) and isinstance(hyperparams, OnPolicyHyperparams):
@@ -377,7 +377,7 @@ def pretrain(
     """
     # Fine-tuning's own settings (TD3's actor anchor) play no part here, and the
     # pre-trained model stays a stock one.
-    hyperparams = get_preset(settings.preset, settings.algo).without_fine_tuning()
+    hyperparams = settings.hyperparams.without_fine_tuning()
     pretrainer = get_pretrainer(hyperparams.family)
     if settings.actor.learner is None:
         # Resolved here, so the returned settings name the learner that ran.

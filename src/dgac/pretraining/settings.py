@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from dgac.algorithms.presets import OFF_POLICY, check_ent_coef, default_preset, get_preset
+from dgac.algorithms.presets import OFF_POLICY, Hyperparams, check_ent_coef, default_preset, get_preset
 from dgac.errors import DgacError
 from dgac.pretraining.bc import BCSettings
 from dgac.pretraining.clone import CloneSettings
@@ -323,3 +323,10 @@ class PretrainSettings:
                 f"actor.learner 'ppo' cannot pre-train {self.algo}'s actor (it is not an SB3 ActorCriticPolicy); "
                 "leave it unset or use 'target'"
             )
+        # Resolved once (not a field: recorded settings name the preset, bench configs record its values).
+        object.__setattr__(self, "_hyperparams", hyperparams)
+
+    @property
+    def hyperparams(self) -> Hyperparams:
+        """The hyperparameters ``preset`` names for ``algo``, resolved when the settings were made."""
+        return self.__dict__["_hyperparams"]

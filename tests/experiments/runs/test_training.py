@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import pytest
 import torch
 from stable_baselines3 import PPO
 
+from dgac.algorithms import get_preset
 from dgac.algorithms.stock_zip import saving_class
 from dgac.algorithms.value_fit import PPOWithValueFit
 from dgac.errors import DgacError
@@ -281,3 +283,11 @@ def test_a_run_directory_another_process_holds_is_refused(tmp_path: Path, lock_h
         train(SETTINGS, tmp_path / "run")
     assert not (tmp_path / "run" / "run.json").exists() and not (tmp_path / "run" / "progress.csv").exists()
     assert release(holder) == 0
+
+
+def test_the_preset_is_resolved_once_and_recorded_by_name() -> None:
+    settings = TrainSettings(env_id="Pendulum-v1", algo="td3", preset="sb3:learning_starts=50")
+    assert settings.hyperparams == get_preset("sb3:learning_starts=50", "td3") and settings.hyperparams.learning_starts == 50
+    assert replace(settings, preset="sb3").hyperparams == get_preset("sb3", "td3")
+    # run.json and bench configs record the settings' fields only: the preset by name.
+    assert set(asdict(settings)) == {"env_id", "steps", "seed", "algo", "preset", "eval_every", "eval_episodes", "anchors"}

@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 from dgac import _io
-from dgac.algorithms import get_preset
 from dgac.experiments.bench.grid import PIPELINE_METHODS, RunSpec
 from dgac.experiments.bench.results import collect, is_finished, read_result, write_result
 from dgac.experiments.runs.training import train
@@ -81,7 +80,7 @@ def _initial_model(spec: RunSpec, run_dir: Path) -> str | None:
 
             # The scratch model's network (same seed) behind the demonstrations' fixed
             # observation normaliser, which has no weights of its own.
-            hp = get_preset(ts.preset, ts.algo).without_fine_tuning()
+            hp = ts.hyperparams.without_fine_tuning()
             kwargs = policy_kwargs_for(demos, hp, normalize_observations=True)
             model = get_adapter(ts.algo).build(make_env(ts.env_id), hp, kwargs, seed=ts.seed)
         else:

@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from dgac.algorithms import ALGORITHM_PRESETS, get_preset
+from dgac.algorithms import ALGORITHM_PRESETS
 from dgac.data.minari_io import dataset_digest
 from dgac.errors import DgacError
 from dgac.experiments.runs.training import TrainSettings
@@ -101,9 +101,9 @@ class BenchSettings:
             raise DgacError("pretrain.bc is set; a grid's behaviour cloning (bc runs, actor learner bc) is bc, leave it unset")
         # Validates steps, eval_every, eval_episodes, preset and every algo.
         for algo in self.algos:
-            TrainSettings(env_id=self.envs[0], steps=self.steps, algo=algo, preset=self.preset,
-                          eval_every=self.eval_every, eval_episodes=self.eval_episodes)
-            if "scratch" in self.methods and get_preset(self.preset, algo).needs_start():
+            ts = TrainSettings(env_id=self.envs[0], steps=self.steps, algo=algo, preset=self.preset,
+                               eval_every=self.eval_every, eval_episodes=self.eval_episodes)
+            if "scratch" in self.methods and ts.hyperparams.needs_start():
                 raise DgacError(
                     f"preset {self.preset!r} anchors the actor to a pre-trained start, which scratch runs lack; "
                     "run --methods bc dgac and compare with another grid's scratch runs (dgac report --baseline-results)"
@@ -244,7 +244,7 @@ def _spec(
     config: dict[str, Any] = {"env_id": env_id, "method": method, "algo": algo, "seed": seed, "train": asdict(ts)}
     # The preset's values, not only its name: a preset whose values change (as
     # ``paper`` did when it gained the reference PPO's value passes) makes new runs.
-    config["hyperparams"] = asdict(get_preset(ts.preset, algo))
+    config["hyperparams"] = asdict(ts.hyperparams)
     pretrain = bc = demos = None
     if method in PRETRAINED:
         path = demos_path(settings.demos_root, env_id)

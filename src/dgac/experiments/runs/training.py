@@ -41,7 +41,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from dgac import _io
-from dgac.algorithms import ADAPTERS, default_preset, get_adapter, get_preset, model_files
+from dgac.algorithms import ADAPTERS, Hyperparams, default_preset, get_adapter, get_preset, model_files
 from dgac.data import load_demonstrations
 from dgac.data.minari_io import dataset_on_disk
 from dgac.errors import DgacError
@@ -85,7 +85,8 @@ class TrainSettings:
         if self.preset is None:
             # Resolved here, so run.json always names the preset the run used.
             object.__setattr__(self, "preset", default_preset(self.algo))
-        get_preset(self.preset, self.algo)
+        # Resolved once (not a field: run.json and bench configs record the preset's name and values as they were).
+        object.__setattr__(self, "_hyperparams", get_preset(self.preset, self.algo))
         if self.anchors is not None:
             anchors = tuple(self.anchors)
             if NO_ANCHORS in anchors:
@@ -95,6 +96,11 @@ class TrainSettings:
             object.__setattr__(self, "anchors", anchors)
             for spec in anchors:
                 parse_anchor(spec)
+
+    @property
+    def hyperparams(self) -> Hyperparams:
+        """The hyperparameters ``preset`` names for ``algo``, resolved when the settings were made."""
+        return self.__dict__["_hyperparams"]
 
     def with_anchors_for(self, *, taught: bool) -> TrainSettings:
         """These settings with the anchors resolved (None: the default for a start that is ``taught`` or not)."""
@@ -309,7 +315,7 @@ def _load_checkpoint(path: Path, settings: TrainSettings, *, trust_model_file: b
     the model the preset builds supplies what the zip keeps as pickled objects
     (schedules, ``train_freq``, action noise), and the env its spaces.
     """
-    hyperparams = get_preset(settings.preset, settings.algo)
+    hyperparams = settings.hyperparams
     built = hyperparams.algorithm_class()
     saved_by = model_files.algorithm_of(path)  # also checks that the file is an SB3 model
     if not issubclass(built, saved_by):
@@ -346,7 +352,7 @@ def build_model(
     without running code from it, unless ``trust_model_file``.
     """
     adapter = get_adapter(settings.algo)
-    hyperparams = get_preset(settings.preset, settings.algo)
+    hyperparams = settings.hyperparams
     policy_kwargs = hyperparams.policy_kwargs()
     source = None
     if init is None and hyperparams.needs_start():
