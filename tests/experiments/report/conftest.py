@@ -13,7 +13,7 @@ STEPS = [0, 10, 20, 30]
 
 
 def make_result(
-    env: str, method: str, seed: int, returns: list[float], *, algo: str = "ppo", k_pi: int = 50, k_v: int = 20,
+    env: str, method: str, seed: int, returns: list[float], *, algo: str = "ppo", actor_epochs: int = 50, k_v: int = 20,
     preset: str | None = "paper", learner: str | None = None,
 ) -> dict[str, Any]:
     config: dict[str, Any] = {
@@ -24,7 +24,7 @@ def make_result(
     if method != "scratch":
         config["demos"] = {"path": "d", "sha256": "0", "episodes": 20, "transitions": 1, "expert_mean_return": 200.0}
     if method in ("dgac", "paper"):
-        config["pretrain"] = {"actor": {"epochs": k_pi, "learner": learner}, "critic": {"epochs": k_v}}
+        config["pretrain"] = {"actor": {"epochs": actor_epochs, "learner": learner}, "critic": {"epochs": k_v}}
     return {
         "schema": RESULT_SCHEMA,
         "name": f"{algo}-{method}-seed{seed}",

@@ -110,7 +110,7 @@ def test_a_grid_of_variants_reads_against_a_baseline_grid(results: Path, tmp_pat
 
 def test_ablation_table_uses_each_k_pi(results: Path, tmp_path: Path) -> None:
     for k, returns in ((20, [5.0, 6.0, 7.0, 8.0]), (500, [9.0, 9.0, 9.0, 3.0])):
-        write_result(results / "Ant-v5" / f"ppo-dgac-ep{k}-seed0.json", make_result("Ant-v5", "dgac", 0, returns, k_pi=k))
+        write_result(results / "Ant-v5" / f"ppo-dgac-ep{k}-seed0.json", make_result("Ant-v5", "dgac", 0, returns, actor_epochs=k))
     out = tmp_path / "REPORT.md"
     write_report(results, out, tmp_path / "figures")
     text = out.read_text()

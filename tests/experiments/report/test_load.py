@@ -18,4 +18,4 @@ def test_load_runs_reads_only_result_files_and_cuts_curves_at_the_budget(results
     assert last.timesteps.tolist() == [0, 10, 25] and last.returns.tolist() == [1.0, 2.0, 3.0] and last.steps == 25
     runs = [r for r in load_runs(results) if r.env_id == "Hopper-v5"]
     assert [(r.method, r.seed) for r in runs] == [(m, s) for m in ("scratch", "bc", "dgac") for s in (0, 1)]
-    assert runs[0].returns.tolist() == [0.0, 0.0, 40.0, 90.0] and runs[-1].k_pi == 50
+    assert runs[0].returns.tolist() == [0.0, 0.0, 40.0, 90.0] and runs[-1].actor_epochs == 50

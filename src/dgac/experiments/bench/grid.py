@@ -202,9 +202,9 @@ def plan(
     for env_id in dict.fromkeys(settings.envs):
         for algo in dict.fromkeys(settings.algos):
             for method in methods:
-                for k_pi in dict.fromkeys(epochs if method == "dgac" else paper_epochs if method == "paper" else (None,)):
+                for actor_epochs in dict.fromkeys(epochs if method == "dgac" else paper_epochs if method == "paper" else (None,)):
                     for seed in dict.fromkeys(settings.seeds):
-                        spec = _spec(settings, env_id, algo, method, k_pi, seed, results, runs, cache,
+                        spec = _spec(settings, env_id, algo, method, actor_epochs, seed, results, runs, cache,
                                      allow_env_mismatch=allow_env_mismatch)
                         specs.setdefault(spec.result_path, spec)
     return list(specs.values())
@@ -215,7 +215,7 @@ def _spec(
     env_id: str,
     algo: str,
     method: str,
-    k_pi: int | None,
+    actor_epochs: int | None,
     seed: int,
     results: Path,
     runs: Path,
@@ -237,9 +237,9 @@ def _spec(
     clones = method == "dgac" and settings.pretrain.actor.learner == "bc"
     # K_pi does not apply to a behaviour-cloned actor, so such runs are named by their learner;
     # the clone learner's unset epochs are chosen in the run, so those runs name none.
-    variant = "-bc" if clones else (f"-ep{k_pi}" if k_pi is not None else "")
+    variant = "-bc" if clones else (f"-ep{actor_epochs}" if actor_epochs is not None else "")
     if method == "paper":
-        variant = f"-ep{k_pi}"
+        variant = f"-ep{actor_epochs}"
     name = f"{algo}-{method}{variant}-seed{seed}"
     config: dict[str, Any] = {"env_id": env_id, "method": method, "algo": algo, "seed": seed, "train": asdict(ts)}
     # The preset's values, not only its name: a preset whose values change (as
@@ -256,7 +256,7 @@ def _spec(
             algo=algo,
             preset=settings.preset,
             seed=seed,
-            actor=replace(settings.pretrain.actor, epochs=k_pi),
+            actor=replace(settings.pretrain.actor, epochs=actor_epochs),
             # Recorded with their values, so that a change of BCSettings' defaults makes new runs.
             bc=settings.bc if clones else None,
         )
@@ -269,7 +269,7 @@ def _spec(
             algo=algo,
             preset=settings.preset,
             seed=seed,
-            actor=replace(settings.pretrain.actor, learner=None, epochs=k_pi),
+            actor=replace(settings.pretrain.actor, learner=None, epochs=actor_epochs),
             critic=settings.pretrain.critic,
         )
         config["pretrain"] = asdict(pretrain)

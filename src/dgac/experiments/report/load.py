@@ -30,7 +30,7 @@ class Run:
         algo: Target algorithm.
         method: ``scratch``, ``bc`` or ``dgac``.
         seed: Seed.
-        k_pi: Actor pre-training epochs (dgac only).
+        actor_epochs: K_pi, the actor phase's epochs (dgac and paper only).
         steps: The steps of its last evaluation within the budget (the budget, or a rollout past it).
         timesteps: Evaluation steps, up to the first at or past the budget.
         returns: Mean evaluation return at each of them.
@@ -65,7 +65,7 @@ class Run:
     algo: str
     method: str
     seed: int
-    k_pi: int | None
+    actor_epochs: int | None
     steps: int
     timesteps: np.ndarray
     returns: np.ndarray
@@ -104,7 +104,7 @@ def _pretrain_changes(pretrain: dict[str, Any]) -> tuple[str, ...]:
     return tuple(changes)
 
 
-def _k_pi(config: dict[str, Any]) -> int | None:
+def _actor_epochs(config: dict[str, Any]) -> int | None:
     """A dgac run's recorded actor epochs; None for other methods and for epochs the run chose."""
     epochs = config["pretrain"]["actor"].get("epochs") if config["method"] in PIPELINE_METHODS else None
     return None if epochs is None else int(epochs)
@@ -152,7 +152,7 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
                 method=config["method"],
                 seed=int(config["seed"]),
                 # None: epochs chosen by the run (the clone learner's), not a K_pi.
-                k_pi=_k_pi(config),
+                actor_epochs=_actor_epochs(config),
                 steps=int(timesteps[-1]),
                 timesteps=timesteps,
                 returns=returns,
@@ -177,7 +177,7 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
 
 
 def _run_order(run: Run) -> tuple[str, str, int, int, int]:
-    return (run.env_id, run.algo, METHODS.index(run.method), run.k_pi or 0, run.seed)
+    return (run.env_id, run.algo, METHODS.index(run.method), run.actor_epochs or 0, run.seed)
 
 
 def with_baseline(runs: Sequence[Run], baseline: Sequence[Run]) -> list[Run]:

@@ -33,7 +33,7 @@ SHORT_LABELS = {"scratch": "PPO", "bc": "bc", "dgac": "dgac", "paper": "paper"}
 ALWAYS_SHOWN = ("scratch", "bc", "dgac")
 """Methods every table has a column for, with or without runs (``paper`` only where a grid has its runs)."""
 
-DEFAULT_K_PI = PAPER_EPOCHS
+DEFAULT_ACTOR_EPOCHS = PAPER_EPOCHS
 
 NOT_RUN = "not run yet"
 
@@ -74,22 +74,22 @@ class Grid:
         present = {r.method for r in runs}
         self.methods = tuple(m for m in METHODS if m in ALWAYS_SHOWN or m in present)
 
-    def group(self, env_id: str, method: str, *, algo: str = "ppo", k_pi: int | None = None) -> list[Run]:
+    def group(self, env_id: str, method: str, *, algo: str = "ppo", actor_epochs: int | None = None) -> list[Run]:
         runs = [r for r in self.runs if r.env_id == env_id and r.algo == algo and r.method == method]
         if method in PIPELINE_METHODS:
-            k = k_pi if k_pi is not None else self.main_k_pi(env_id, algo, method)
-            runs = [r for r in runs if r.k_pi == k]
+            k = actor_epochs if actor_epochs is not None else self.main_actor_epochs(env_id, algo, method)
+            runs = [r for r in runs if r.actor_epochs == k]
         return runs
 
-    def main_k_pi(self, env_id: str, algo: str, method: str = "dgac") -> int | None:
+    def main_actor_epochs(self, env_id: str, algo: str, method: str = "dgac") -> int | None:
         """The variant of Tables 1-3 of a pre-trained method: the K_pi with most runs, ties to the default, then the smaller."""
         counts: dict[int, int] = {}
         for r in self.runs:
-            if r.env_id == env_id and r.algo == algo and r.method == method and r.k_pi is not None:
-                counts[r.k_pi] = counts.get(r.k_pi, 0) + 1
+            if r.env_id == env_id and r.algo == algo and r.method == method and r.actor_epochs is not None:
+                counts[r.actor_epochs] = counts.get(r.actor_epochs, 0) + 1
         if not counts:
             return None
-        return min(counts, key=lambda k: (-counts[k], k != DEFAULT_K_PI, k))
+        return min(counts, key=lambda k: (-counts[k], k != DEFAULT_ACTOR_EPOCHS, k))
 
     def ppo_max(self, env_id: str, algo: str = "ppo") -> float | None:
         scratch = self.group(env_id, "scratch", algo=algo)
@@ -315,11 +315,11 @@ def _mean_pretrain_time(runs: Sequence[Run]) -> str:
 
 def table4_section(grid: Grid) -> list[str]:
     env_id = "Ant-v5"
-    present = {r.k_pi for r in grid.runs if r.env_id == env_id and r.method == "dgac" and r.algo == "ppo"}
+    present = {r.actor_epochs for r in grid.runs if r.env_id == env_id and r.method == "dgac" and r.algo == "ppo"}
     epochs = sorted(set(paper.TABLE4_ANT_EPOCHS) | {k for k in present if k is not None})
     rows = []
     for k in epochs:
-        runs = grid.group(env_id, "dgac", k_pi=k)
+        runs = grid.group(env_id, "dgac", actor_epochs=k)
         ref = paper.TABLE4_ANT_EPOCHS.get(k, {})
         rows.append(
             [
