@@ -383,7 +383,7 @@ def build_model(
                 f"the --init model takes observations of shape {source.observation_space.shape}, "
                 f"{settings.env_id} gives {model.observation_space.shape}; pre-train on demonstrations of this env"
             )
-        model.policy.load_state_dict(source.policy.state_dict())
+        adapter.load_start(model, source)
     return model
 
 
