@@ -2,9 +2,10 @@
 
 Usage (the committed runs, results under benchmarks/results/unseen-tasks):
 
-    nice -n 10 .venv/bin/python benchmarks/unseen_tasks.py \
-        --envs InvertedDoublePendulum-v5 Reacher-v5 --seeds 0 1 2 \
-        --methods untrained zero random expert teach-full bc paper
+    nice -n 10 .venv/bin/python benchmarks/unseen_tasks.py --seeds 0 1 2 3 4 --methods untrained zero random expert
+    nice -n 10 .venv/bin/python benchmarks/unseen_tasks.py --seeds 0 --methods teach-full bc paper
+    nice -n 10 .venv/bin/python benchmarks/unseen_tasks.py --seeds 1 2 3 4 --methods teach bc
+    nice -n 10 .venv/bin/python benchmarks/unseen_tasks.py --seeds 1 2 --methods paper
 
 The tasks are Gymnasium MuJoCo tasks outside the six the defaults were developed
 on, and their demonstrators were trained with other algorithms than the shipped
