@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 import dgac
-from dgac.algorithms import get_adapter
+from dgac.algorithms import get_adapter, get_preset
 from dgac.envs import GaussianKernel
 from dgac.experiments.runs.training import EVAL_SEED_OFFSET
 from dgac.io import write_text
@@ -47,7 +47,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     demos = dgac.load_demonstrations(args.demos, env=args.env)
-    settings = PretrainSettings(algo=args.algo, seed=args.seed)
+    settings = PretrainSettings()
     if args.critic_epochs is not None:
         # The returns measured depend only on the actor; a shorter critic phase saves time.
         settings = replace(settings, critic=replace(settings.critic, epochs=args.critic_epochs))
@@ -55,7 +55,7 @@ def main() -> None:
         settings = replace(settings, actor=replace(settings.actor, off_policy_sigma=args.sigma))
     if args.ent_coef is not None:
         settings = replace(settings, actor=replace(settings.actor, off_policy_ent_coef=args.ent_coef))
-    nets = pretrain(demos, settings)
+    nets = pretrain(demos, settings, get_preset(None, args.algo), seed=args.seed)
     # CPU time too: the machine is shared, so wall time overstates the cost.
     times = {"actor_s": nets.actor_cost.wall_s, "actor_cpu_s": nets.actor_cost.cpu_s,
              "critic_s": nets.critic_cost.wall_s, "critic_cpu_s": nets.critic_cost.cpu_s}

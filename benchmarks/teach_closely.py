@@ -53,7 +53,7 @@ import dgac
 from dgac.data import Demonstrations
 from dgac.experiments.bench.results import git_state
 from dgac.experiments.runs.teach import pretrain_model
-from dgac.experiments.runs.training import EVAL_SEED_OFFSET
+from dgac.experiments.runs.training import EVAL_SEED_OFFSET, TrainSettings
 from dgac.io import write_text
 from dgac.pretraining import BCSettings, CloneSettings, CriticPretrainSettings, PretrainSettings
 
@@ -64,10 +64,8 @@ BC_STEPS = 10_000
 """Minibatches of the careful plain BC (the issue's recipe)."""
 
 
-def _bc(demos: Demonstrations, seed: int, preset: str | None = None) -> PretrainSettings:
-    settings = PretrainSettings(
-        seed=seed, preset=preset, clone=CloneSettings(action_scale="bounds"), critic=CriticPretrainSettings(epochs=0)
-    )
+def _bc(demos: Demonstrations, seed: int) -> PretrainSettings:
+    settings = PretrainSettings(clone=CloneSettings(action_scale="bounds"), critic=CriticPretrainSettings(epochs=0))
     # The fewest whole passes that make BC_STEPS minibatches.
     passes = BCSettings(steps=BC_STEPS, batch_size=settings.clone.batch_size)  # type: ignore[union-attr]
     epochs = passes.passes(demos.num_transitions)
@@ -79,21 +77,34 @@ NO_CRITIC = CriticPretrainSettings(epochs=0)
 METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     # The critic phase does not touch the actor (tests/pretraining/test_clone.py), so the
     # return before any step is the same without it; teach-full times the whole defaults.
-    "teach": lambda demos, seed: PretrainSettings(seed=seed, critic=NO_CRITIC),
-    "teach-full": lambda demos, seed: PretrainSettings(seed=seed),
+    "teach": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
+    "teach-full": lambda demos, seed: PretrainSettings(),
     "bc": _bc,
-    "teach-256": lambda demos, seed: PretrainSettings(seed=seed, preset=WIDE, critic=NO_CRITIC),
-    "bc-256": lambda demos, seed: _bc(demos, seed, WIDE),
+    "teach-256": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
+    "bc-256": _bc,
 }
 """Pre-training of each method, by name, from the demonstrations and the seed."""
+PRESETS = {"teach-256": WIDE, "bc-256": WIDE}
+"""The PPO preset of the methods that do not pre-train for the default one."""
+
+
+def target(env_id: str, method: str, seed: int) -> TrainSettings:
+    """What ``method`` pre-trains for: PPO with its preset, at ``seed``."""
+    return TrainSettings(env_id=env_id, preset=PRESETS.get(method), seed=seed)
+
+
+def recorded_settings(settings: PretrainSettings, target: TrainSettings) -> dict[str, Any]:
+    """The settings a result file records: the pre-training's and its target's algorithm, preset and seed."""
+    return {**asdict(settings), "algo": target.algo, "preset": target.preset, "seed": target.seed}
 
 
 def run_one(env_id: str, method: str, seed: int, episodes: int, demos_root: Path, git: dict[str, Any]) -> dict[str, Any]:
     """Pre-train, evaluate, and return the result record."""
     demos = dgac.load_demonstrations(demos_root / env_id / "dataset", env=env_id)
     settings = METHODS[method](demos, seed)
+    ts = target(env_id, method, seed)
     wall, cpu = time.perf_counter(), time.process_time()
-    model, nets = pretrain_model(demos, env_id, settings)
+    model, nets = pretrain_model(demos, env_id, settings, ts.hyperparams, seed=seed)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     result = dgac.evaluate(model, env_id, episodes=episodes, seed=seed + EVAL_SEED_OFFSET)
     critic = nets.settings.critic
@@ -103,7 +114,7 @@ def run_one(env_id: str, method: str, seed: int, episodes: int, demos_root: Path
         "env_id": env_id,
         "method": method,
         "seed": seed,
-        "settings": asdict(nets.settings),
+        "settings": recorded_settings(nets.settings, ts),
         "demos": {"episodes": demos.num_episodes, "transitions": demos.num_transitions,
                   "expert_mean_return": float(demos.episode_returns().mean())},
         "eval_seeds": [seed + EVAL_SEED_OFFSET, episodes],
@@ -126,7 +137,7 @@ def check_finished(path: Path, env_id: str, method: str, seed: int, demos_root: 
     """Raise unless the result file at ``path`` records the settings this run would use."""
     data = json.loads(path.read_text())
     demos = dgac.load_demonstrations(demos_root / env_id / "dataset", env=env_id)
-    want = json.loads(json.dumps(asdict(METHODS[method](demos, seed))))
+    want = json.loads(json.dumps(recorded_settings(METHODS[method](demos, seed), target(env_id, method, seed))))
     got = data.get("settings", {})
     # The recorded settings are those after pre-training resolved them (the learner, the preset).
     if {k: got.get(k) for k in want if want[k] is not None} != {k: v for k, v in want.items() if v is not None}:

@@ -24,15 +24,15 @@ from dataclasses import replace
 import torch
 
 import dgac
+from dgac.algorithms import get_preset
 from dgac.experiments.runs.teach import pretrain_model
 from dgac.pretraining import BCSettings, CloneSettings, CriticPretrainSettings, PretrainSettings
 
 WIDE = "paper:net_arch=256x256,activation=relu"
 
 
-def settings_for(variant: str, demos, seed: int) -> PretrainSettings:  # noqa: ANN001
+def settings_for(variant: str, demos) -> PretrainSettings:  # noqa: ANN001
     base = variant.removesuffix("-256")
-    preset = WIDE if variant.endswith("-256") else None
     crit = CriticPretrainSettings(epochs=0)
     clone = {
         "teach": CloneSettings(),
@@ -40,7 +40,7 @@ def settings_for(variant: str, demos, seed: int) -> PretrainSettings:  # noqa: A
         "teach-spread": CloneSettings(action_scale="spread"),
         "teach-spread-noise": CloneSettings(action_scale="spread", observation_noise=0.1),
     }[base]
-    s = PretrainSettings(seed=seed, critic=crit, clone=clone, preset=preset)
+    s = PretrainSettings(critic=crit, clone=clone)
     if base == "bc":
         s = replace(s, actor=replace(s.actor, epochs=BCSettings(steps=10_000, batch_size=256).passes(demos.num_transitions)))
     return s
@@ -51,9 +51,10 @@ def main() -> None:
     env_id, variant, seed = sys.argv[1], sys.argv[2], int(sys.argv[3])
     episodes = int(sys.argv[4]) if len(sys.argv) > 4 else 10
     demos = dgac.load_demonstrations(f"data/demos/{env_id}/dataset", env=env_id)
-    settings = settings_for(variant, demos, seed)
+    settings = settings_for(variant, demos)
+    preset = get_preset(WIDE if variant.endswith("-256") else None, "ppo")
     started = time.perf_counter()
-    model, nets = pretrain_model(demos, env_id, settings)
+    model, nets = pretrain_model(demos, env_id, settings, preset, seed=seed)
     seconds = time.perf_counter() - started
     result = dgac.evaluate(model, env_id, episodes=episodes, seed=seed + 1_000_000)
     report = nets.clone_report

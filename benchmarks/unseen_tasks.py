@@ -46,7 +46,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from teach_closely import NO_CRITIC, _bc, write_result  # noqa: E402
+from teach_closely import NO_CRITIC, _bc, recorded_settings, write_result  # noqa: E402
 
 from dgac import io as _io  # noqa: E402  (dgac.io: the atomic writers)
 from dgac.algorithms.model_files import load_model as load_sb3_model  # noqa: E402
@@ -54,16 +54,16 @@ from dgac.data import Demonstrations  # noqa: E402
 from dgac.experiments.bench.results import git_state  # noqa: E402
 from dgac.experiments.runs.evaluation import evaluate, make_env  # noqa: E402
 from dgac.experiments.runs.teach import load_for_env, pretrain_model, scratch_model  # noqa: E402
-from dgac.experiments.runs.training import EVAL_SEED_OFFSET  # noqa: E402
+from dgac.experiments.runs.training import EVAL_SEED_OFFSET, TrainSettings  # noqa: E402
 from dgac.pretraining import PretrainSettings  # noqa: E402
 
 SCHEMA = "dgac-unseen-tasks/1"
 
 PRETRAIN: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
-    "teach-full": lambda demos, seed: PretrainSettings(seed=seed),
-    "teach": lambda demos, seed: PretrainSettings(seed=seed, critic=NO_CRITIC),
+    "teach-full": lambda demos, seed: PretrainSettings(),
+    "teach": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
     "bc": _bc,
-    "paper": lambda demos, seed: PretrainSettings(seed=seed, method="paper"),
+    "paper": lambda demos, seed: PretrainSettings(method="paper"),
 }
 """Pre-training methods, by name, from the demonstrations and the seed."""
 
@@ -106,11 +106,12 @@ def run_one(env_id: str, method: str, seed: int, episodes: int, demos_root: Path
     }
     wall, cpu = time.perf_counter(), time.process_time()
     if method in PRETRAIN:
-        model, nets = pretrain_model(demos, env_id, PRETRAIN[method](demos, seed))
+        ts = TrainSettings(env_id=env_id, seed=seed)
+        model, nets = pretrain_model(demos, env_id, PRETRAIN[method](demos, seed), ts.hyperparams, seed=seed)
         actor, critic = nets.settings.actor, nets.settings.critic
         learns_in_e_pi = actor.learner not in ("clone", "bc")
         record.update(
-            settings=asdict(nets.settings),
+            settings=recorded_settings(nets.settings, ts),
             # On-policy E_pi learners step K_pi epochs of steps_per_epoch (all copies together).
             e_pi_steps=actor.epochs * actor.steps_per_epoch if learns_in_e_pi else 0,
             e_v_frames=critic.epochs * critic.steps_per_epoch,

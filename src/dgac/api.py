@@ -64,6 +64,9 @@ def pretrain(
     env_id: str,
     settings: PretrainSettings | None = None,
     *,
+    algo: str = "ppo",
+    preset: str | None = None,
+    seed: int = 0,
     progress_bar: bool = False,
 ) -> BaseAlgorithm:
     """Pre-train actor and critic from demonstrations (Algorithm 1): ``dgac pretrain`` in Python.
@@ -71,7 +74,11 @@ def pretrain(
     Args:
         demos: The demonstrations (any dataset :func:`load_demonstrations` takes).
         env_id: The target environment's Gymnasium id.
-        settings: Pre-training settings; ``None``: the defaults (PPO, ``paper`` preset).
+        settings: Pre-training settings; ``None``: the defaults.
+        algo: The target algorithm: ppo, a2c, trpo, sac or td3.
+        preset: Its hyperparameter preset, as ``TrainSettings.preset``; ``None``:
+            the algorithm's default (``paper`` for ppo, a2c, trpo, ``sb3`` for sac, td3).
+        seed: Seed of the networks and the model.
         progress_bar: Show progress bars.
 
     Returns:
@@ -79,10 +86,14 @@ def pretrain(
         ``model.learn`` or ``model.save``; no step of ``env_id`` has been taken.
     """
     from dgac.experiments.runs.teach import pretrain_model
+    from dgac.experiments.runs.training import TrainSettings
     from dgac.pretraining import PretrainSettings
 
+    # The target as training names it, so the preset resolves as ``dgac train``'s does.
+    target = TrainSettings(env_id=env_id, algo=algo, preset=preset, seed=seed)
     model, _ = pretrain_model(
-        load_demonstrations(demos, env=env_id), env_id, settings or PretrainSettings(), progress_bar=progress_bar
+        load_demonstrations(demos, env=env_id), env_id, settings or PretrainSettings(), target.hyperparams,
+        seed=target.seed, progress_bar=progress_bar,
     )
     return model
 
@@ -108,8 +119,8 @@ def teach(
         steps: Target-environment steps; replaces ``train.steps``.
         train: Training settings (algorithm, preset, seed, evaluations); their
             ``env_id`` must be ``env_id``. ``None``: the defaults.
-        pretrain: Pre-training settings (their algorithm, preset and seed are the
-            training's). ``None``: the defaults.
+        pretrain: Pre-training settings (for the training's algorithm, preset and
+            seed). ``None``: the defaults.
         replay_demos: Add the demonstrations to the replay buffer (sac, td3).
         progress_bar: Show progress bars.
 

@@ -13,7 +13,7 @@ import pytest
 import torch
 
 import dgac
-from dgac.algorithms import ADAPTERS, ALGORITHM_PRESETS, get_adapter
+from dgac.algorithms import ADAPTERS, ALGORITHM_PRESETS, get_adapter, get_preset
 from dgac.algorithms.model_files import load_model
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
@@ -58,7 +58,7 @@ def all_pretrained(pendulum_demos: Demonstrations) -> dict[str, tuple[object, ob
     """Per algorithm: the pre-trained nets and a target model they were transferred into."""
     result = {}
     for algo in NEW_ALGOS:
-        nets = pretrain(pendulum_demos, PretrainSettings(**TINY, algo=algo, normalize_observations=True, seed=3))
+        nets = pretrain(pendulum_demos, PretrainSettings(**TINY, normalize_observations=True), get_preset(None, algo), seed=3)
         adapter = get_adapter(algo)
         model = adapter.build(gym.make("Pendulum-v1"), nets.hyperparams, nets.policy_kwargs, seed=11)
         adapter.transfer(model, nets)
@@ -222,8 +222,8 @@ def test_on_policy_algorithms_have_no_replay_buffer(tiny_demos: Demonstrations) 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_critic_phase_can_be_skipped(pendulum_demos: Demonstrations, algo: str) -> None:
     """``critic.epochs=0``: v' (Q' and its target) is the fresh network pre-training seeds with ``seed + 1``."""
-    settings = PretrainSettings(actor=TINY["actor"], critic=CriticPretrainSettings(epochs=0), algo=algo, seed=3)
-    nets = pretrain(pendulum_demos, settings)
+    settings = PretrainSettings(actor=TINY["actor"], critic=CriticPretrainSettings(epochs=0))
+    nets = pretrain(pendulum_demos, settings, get_preset(None, algo), seed=3)
     assert nets.critic_losses == []
     fresh = build_policy(pendulum_demos, nets.hyperparams, nets.policy_kwargs, seed=4).state_dict()
     critic = nets.critic.state_dict()
@@ -240,8 +240,8 @@ def test_bc_actor_learner_clones_the_actor_and_runs_the_critic_phase(pendulum_de
     from dataclasses import replace
 
     bc = BCSettings(epochs=2, batch_size=64)
-    settings = PretrainSettings(actor=replace(TINY["actor"], learner="bc"), critic=TINY["critic"], algo=algo, seed=3, bc=bc)
-    nets = pretrain(pendulum_demos, settings)
+    settings = PretrainSettings(actor=replace(TINY["actor"], learner="bc"), critic=TINY["critic"], bc=bc)
+    nets = pretrain(pendulum_demos, settings, get_preset(None, algo), seed=3)
     expected = build_policy(pendulum_demos, nets.hyperparams, nets.policy_kwargs, seed=3)
     assert nets.actor_losses == clone_actor(expected, pendulum_demos, bc, seed=3)
     actor, want = nets.actor.state_dict(), expected.state_dict()
@@ -252,7 +252,9 @@ def test_bc_actor_learner_clones_the_actor_and_runs_the_critic_phase(pendulum_de
     if algo in ("sac", "td3"):
         return
     # The on-policy critic phase does not read the actor: v' is the one the paper's actor phase gets.
-    paper = pretrain(pendulum_demos, replace(settings, actor=TINY["actor"], bc=None)).critic.state_dict()
+    paper = pretrain(
+        pendulum_demos, replace(settings, actor=TINY["actor"], bc=None), get_preset(None, algo), seed=3
+    ).critic.state_dict()
     critic = nets.critic.state_dict()
     assert all(torch.equal(critic[k], paper[k]) for k in paper)
 
@@ -261,9 +263,9 @@ def test_bc_actor_learner_clones_the_actor_and_runs_the_critic_phase(pendulum_de
 def test_pre_training_ignores_td3s_fine_tuning_anchor(pendulum_demos: Demonstrations) -> None:
     from stable_baselines3.td3.policies import TD3Policy
 
-    settings = PretrainSettings(**TINY, algo="td3", seed=3)
-    plain = pretrain(pendulum_demos, settings)
-    anchored = pretrain(pendulum_demos, PretrainSettings(**TINY, algo="td3", preset="sb3:actor_anchor_alpha=0.5", seed=3))
+    settings = PretrainSettings(**TINY)
+    plain = pretrain(pendulum_demos, settings, get_preset(None, "td3"), seed=3)
+    anchored = pretrain(pendulum_demos, settings, get_preset("sb3:actor_anchor_alpha=0.5", "td3"), seed=3)
     assert anchored.hyperparams == plain.hyperparams and anchored.policy_kwargs == plain.policy_kwargs
     for ours, theirs in ((anchored.actor, plain.actor), (anchored.critic, plain.critic)):
         assert type(ours) is TD3Policy

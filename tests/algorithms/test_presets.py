@@ -9,25 +9,25 @@ import gymnasium as gym
 import pytest
 import torch
 
-from dgac.algorithms import get_preset
+from dgac.algorithms import default_preset, get_preset
 from dgac.algorithms.policies import ValueScaledRMSprop
 from dgac.errors import DgacError
-from dgac.pretraining import PretrainSettings
+from dgac.experiments.runs.training import TrainSettings
 
 
 @pytest.mark.parametrize(("algo", "preset"), [("ppo", "paper"), ("a2c", "paper"), ("trpo", "paper"), ("sac", "sb3"), ("td3", "sb3")])
 def test_an_unnamed_preset_is_the_algorithms_default(algo: str, preset: str) -> None:
-    assert PretrainSettings(algo=algo).preset == preset
+    assert TrainSettings(env_id="Pendulum-v1", algo=algo).preset == default_preset(algo) == preset
     assert get_preset(None, algo) is get_preset(preset, algo)
 
 
 def test_a_preset_that_does_not_apply_is_a_one_line_error() -> None:
     with pytest.raises(DgacError, match=r"^preset 'paper' does not apply to sac; choose one of sb3$"):
-        PretrainSettings(algo="sac", preset="paper")
+        TrainSettings(env_id="Pendulum-v1", algo="sac", preset="paper")
     with pytest.raises(DgacError, match=r"^unknown preset 'fast'; choose one of paper, sb3$"):
         get_preset("fast", "trpo")
     with pytest.raises(DgacError, match=r"^unknown algorithm 'dqn'; choose one of a2c, ppo, sac, td3, trpo$"):
-        PretrainSettings(algo="dqn")
+        get_preset(None, "dqn")
 
 
 def test_paper_preset_maps_table_a1_onto_a2c_and_trpo() -> None:
@@ -97,7 +97,7 @@ def test_a_preset_name_can_change_fields_after_a_colon() -> None:
     assert (a2c.n_steps, a2c.value_learning_rate, a2c.normalize_advantage) == (8, None, True)
     assert a2c.gae_lambda == 0.97  # the rest stays the paper preset's
     # The settings keep the whole name, so a changed preset is recorded as such.
-    assert PretrainSettings(algo="sac", preset="sb3:tau=0.01").preset == "sb3:tau=0.01"
+    assert TrainSettings(env_id="Pendulum-v1", algo="sac", preset="sb3:tau=0.01").preset == "sb3:tau=0.01"
 
 
 @pytest.mark.parametrize(

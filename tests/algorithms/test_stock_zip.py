@@ -88,10 +88,10 @@ def saved(pendulum_demos: Demonstrations, tmp_path_factory: pytest.TempPathFacto
     zips: dict[str, tuple[str, Path]] = {}
     for algo in LOADERS:
         # The default method (teach: a clone with the observation normaliser), as `dgac pretrain` runs it.
-        model, _ = pretrain_model(demos, ENV, PretrainSettings(**TINY_PRETRAIN, algo=algo, seed=1))
+        model, _ = pretrain_model(demos, ENV, PretrainSettings(**TINY_PRETRAIN), get_preset(None, algo), seed=1)
         _io.save_zip(root / f"pretrain-{algo}.zip", model.save)
         zips[f"pretrain-{algo}"] = (algo, root / f"pretrain-{algo}.zip")
-    model, _ = pretrain_model(demos, ENV, PretrainSettings(**TINY_PRETRAIN, method="paper", seed=1))
+    model, _ = pretrain_model(demos, ENV, PretrainSettings(**TINY_PRETRAIN, method="paper"), get_preset(None, "ppo"), seed=1)
     _io.save_zip(root / "pretrain-ppo-paper-method.zip", model.save)
     zips["pretrain-ppo-paper-method"] = ("ppo", root / "pretrain-ppo-paper-method.zip")
     for index, (algo, preset, start) in enumerate(TRAIN_RUNS):

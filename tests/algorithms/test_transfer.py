@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from dgac.algorithms import get_adapter
+from dgac.algorithms import get_adapter, get_preset
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
 from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings, pretrain
@@ -22,8 +22,8 @@ TINY = dict(
 
 @pytest.fixture(scope="module", params=[False, True], ids=["raw-obs", "normalized-obs"])
 def pretrained(request: pytest.FixtureRequest, pendulum_demos: Demonstrations):
-    settings = PretrainSettings(**TINY, normalize_observations=request.param, seed=3)
-    nets = pretrain(pendulum_demos, settings)
+    settings = PretrainSettings(**TINY, normalize_observations=request.param)
+    nets = pretrain(pendulum_demos, settings, get_preset(None, "ppo"), seed=3)
     adapter = get_adapter("ppo")
     model = adapter.build(gym.make("Pendulum-v1"), nets.hyperparams, nets.policy_kwargs, seed=11)
     adapter.transfer(model, nets)

@@ -358,3 +358,31 @@ def test_record_settles_where_the_dataset_goes_before_recording(
         "('dgac record --dataset-id dgac/inmoovreach-v0-ik-v0' without --out) or outside the root\n"
     )
     assert not root.exists() or list(root.iterdir()) == []
+
+
+def test_pretrain_passes_its_target_as_training_resolves_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--algo``, ``--preset`` and ``--seed`` are the target's (``TrainSettings``'), passed as the resolved preset."""
+    from dgac.algorithms import get_preset
+    from dgac.errors import DgacError
+    from dgac.pretraining import CriticPretrainSettings, PretrainSettings
+
+    seen: dict[str, object] = {}
+
+    def reached(demos: object, env_id: str, settings: object, hyperparams: object, *, seed: int, **kwargs: object) -> None:
+        seen.update(env_id=env_id, settings=settings, hyperparams=hyperparams, seed=seed)
+        raise DgacError("reached pre-training")
+
+    monkeypatch.setattr("dgac.experiments.runs.teach.load_for_env", lambda *args, **kwargs: None)
+    monkeypatch.setattr("dgac.experiments.runs.teach.pretrain_model", reached)
+    argv = ["pretrain", "--demos", "d", "--env", "Pendulum-v1", "--out", str(tmp_path / "m.zip"), "--algo", "sac",
+            "--preset", "sb3:tau=0.01", "--seed", "7", "--critic-epochs", "0"]
+    assert main(argv) == 2
+    assert capsys.readouterr().err == "dgac: error: reached pre-training\n"
+    assert seen == {
+        "env_id": "Pendulum-v1",
+        "settings": PretrainSettings(critic=CriticPretrainSettings(epochs=0)),
+        "hyperparams": get_preset("sb3:tau=0.01", "sac"),
+        "seed": 7,
+    }

@@ -27,9 +27,9 @@ def test_nested_settings_round_trip() -> None:
     spec = DataclassArguments(PretrainSettings)
     spec.add_to(parser)
     built = spec.build(parser.parse_args(["--actor-epochs", "7", "--critic-order", "sequential",
-                                          "--normalize-observations", "--seed", "4"]))
+                                          "--normalize-observations", "--clone-max-steps", "40"]))
     assert built.actor.epochs == 7 and built.critic.order == "sequential"
-    assert built.normalize_observations is True and built.seed == 4
+    assert built.normalize_observations is True and built.clone.max_steps == 40
     assert built.actor.sigma == ActorPretrainSettings().sigma
 
 

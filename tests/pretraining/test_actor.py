@@ -81,24 +81,26 @@ def test_on_policy_family_learns_its_actor_with_ppo_by_default(pendulum_demos: D
     small = dict(
         actor=ActorPretrainSettings(epochs=1, steps_per_epoch=400, n_envs=2),
         critic=CriticPretrainSettings(epochs=1, steps_per_epoch=400, iterations=2),
-        seed=5,
     )
-    reference = pretrain(pendulum_demos, PretrainSettings(**small, algo="ppo", method="paper")).actor.state_dict()
+    reference = pretrain(
+        pendulum_demos, PretrainSettings(**small, method="paper"), get_preset(None, "ppo"), seed=5
+    ).actor.state_dict()
     for algo in ("a2c", "trpo"):
-        nets = pretrain(pendulum_demos, PretrainSettings(**small, algo=algo, method="paper"))
+        nets = pretrain(pendulum_demos, PretrainSettings(**small, method="paper"), get_preset(None, algo), seed=5)
         assert nets.settings.actor.learner == "ppo"
         actor = nets.actor.state_dict()
         assert sorted(actor) == sorted(reference)
         assert all(torch.equal(actor[k], reference[k]) for k in reference)
         own_settings = {**small, "actor": replace(small["actor"], learner="target")}
-        own = pretrain(pendulum_demos, PretrainSettings(**own_settings, algo=algo, method="paper"))
+        own = pretrain(pendulum_demos, PretrainSettings(**own_settings, method="paper"), get_preset(None, algo), seed=5)
         assert own.settings.actor.learner == "target"
         assert not torch.equal(own.actor.state_dict()["action_net.weight"], reference["action_net.weight"])
 
 
-def test_ppo_cannot_learn_an_off_policy_actor() -> None:
+def test_ppo_cannot_learn_an_off_policy_actor(pendulum_demos: Demonstrations) -> None:
+    settings = PretrainSettings(actor=ActorPretrainSettings(learner="ppo"))
     with pytest.raises(DgacError, match="actor.learner 'ppo' cannot pre-train sac's actor"):
-        PretrainSettings(algo="sac", actor=ActorPretrainSettings(learner="ppo"))
+        pretrain(pendulum_demos, settings, get_preset(None, "sac"), seed=0)
     with pytest.raises(DgacError, match="actor.learner must be one of ppo, target"):
         ActorPretrainSettings(learner="a2c")
 

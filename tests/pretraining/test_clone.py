@@ -76,8 +76,7 @@ def test_passes_for_rounds_up_to_whole_passes() -> None:
 
 
 def _make(demos: Demonstrations, normalize: bool = True):  # noqa: ANN202
-    settings = PretrainSettings(method="teach", normalize_observations=normalize)
-    hp = get_preset(settings.preset)
+    hp = get_preset(None, "ppo")
     from dgac.pretraining import policy_kwargs_for
 
     kwargs = policy_kwargs_for(demos, hp, normalize_observations=normalize)
@@ -165,11 +164,10 @@ def test_unknown_method_is_refused() -> None:
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_teach_pretrains_end_to_end(pendulum_demos: Demonstrations, algo: str) -> None:
     settings = PretrainSettings(
-        algo=algo,
         clone=CloneSettings(max_steps=30, patience_steps=6),
         critic=CriticPretrainSettings(epochs=1, steps_per_epoch=64, iterations=2),
     )
-    nets = pretrain(pendulum_demos, settings)
+    nets = pretrain(pendulum_demos, settings, get_preset(None, algo), seed=0)
     report = nets.clone_report
     assert report is not None and report.chosen and nets.actor_losses == report.train_losses
     assert nets.settings.actor.learner == "clone"
@@ -198,7 +196,8 @@ def test_the_critic_phase_leaves_the_cloned_actor_as_it_is(pendulum_demos: Demon
     """So the return before any step of ``teach`` can be measured without its critic phase."""
     clone = CloneSettings(max_steps=20, patience_steps=4)
     actors = [
-        pretrain(pendulum_demos, PretrainSettings(clone=clone, critic=critic)).actor.state_dict()
+        pretrain(pendulum_demos, PretrainSettings(clone=clone, critic=critic), get_preset(None, "ppo"), seed=0)
+        .actor.state_dict()
         for critic in (CriticPretrainSettings(epochs=0), CriticPretrainSettings(epochs=2, steps_per_epoch=64, iterations=3))
     ]
     assert all(torch.equal(actors[0][k], actors[1][k]) for k in actors[0])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from dgac.algorithms import get_preset
 from dgac.data import Demonstrations
 from dgac.pretraining import (
     ActorPretrainSettings,
@@ -20,7 +21,7 @@ def test_each_phase_reports_its_steps_and_time(pendulum_demos: Demonstrations) -
         actor=ActorPretrainSettings(epochs=2, steps_per_epoch=400, n_envs=2),
         critic=CriticPretrainSettings(epochs=3, steps_per_epoch=50, iterations=1),
     )
-    nets = pretrain(pendulum_demos, settings)
+    nets = pretrain(pendulum_demos, settings, get_preset(None, "ppo"), seed=0)
     # Two epochs of 400 E_pi steps (two copies of 200); three rounds of 50 E_v frames.
     assert nets.actor_cost.steps == 800
     assert nets.critic_cost.steps == 150
@@ -30,7 +31,7 @@ def test_each_phase_reports_its_steps_and_time(pendulum_demos: Demonstrations) -
 
 def test_a_supervised_actor_takes_no_step_of_e_pi(pendulum_demos: Demonstrations) -> None:
     settings = PretrainSettings(actor=ActorPretrainSettings(epochs=1), critic=CriticPretrainSettings(epochs=0))
-    nets = pretrain(pendulum_demos, settings)
+    nets = pretrain(pendulum_demos, settings, get_preset(None, "ppo"), seed=0)
     assert nets.settings.actor.learner == "clone"
     assert nets.actor_cost.steps == 0
     assert nets.critic_cost.steps == 0

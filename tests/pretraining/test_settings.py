@@ -1,17 +1,33 @@
-"""Pre-training settings: the preset resolved once, and recorded by name."""
+"""Pre-training settings say how to pre-train; the target (algorithm, preset, seed) is pretrain()'s argument."""
 
 from __future__ import annotations
 
-from dataclasses import asdict, replace
+import dataclasses
+import inspect
 
-from dgac.algorithms import default_preset, get_preset
-from dgac.pretraining import PretrainSettings
+import pytest
+
+from dgac.algorithms import get_preset
+from dgac.errors import DgacError
+from dgac.pretraining import ActorPretrainSettings, PretrainSettings, pretrain
 
 
-def test_the_preset_is_resolved_once_and_recorded_by_name() -> None:
-    settings = PretrainSettings(algo="sac")
-    assert settings.preset == default_preset("sac") and settings.hyperparams == get_preset(None, "sac")
-    wider = replace(settings, preset="sb3:net_arch=64x64")
-    assert wider.hyperparams == get_preset("sb3:net_arch=64x64", "sac") != settings.hyperparams
-    # Recorded settings (pretrained.json, bench configs) hold the preset's name, not the object.
-    assert asdict(wider)["preset"] == "sb3:net_arch=64x64" and "hyperparams" not in asdict(wider)
+def test_the_settings_name_no_target() -> None:
+    # One source per setting: the algorithm, preset and seed are the training's (TrainSettings).
+    names = {f.name for f in dataclasses.fields(PretrainSettings)}
+    assert names == {"actor", "critic", "method", "normalize_observations", "bc", "clone"}
+
+
+def test_pretrain_takes_the_resolved_preset_and_the_seed() -> None:
+    parameters = inspect.signature(pretrain).parameters
+    assert list(parameters)[:3] == ["demos", "settings", "hyperparams"]
+    assert parameters["hyperparams"].kind is inspect.Parameter.POSITIONAL_OR_KEYWORD
+    assert parameters["seed"].kind is inspect.Parameter.KEYWORD_ONLY
+    assert parameters["seed"].default is inspect.Parameter.empty
+
+
+def test_a_target_the_learner_cannot_pre_train_is_refused() -> None:
+    settings = PretrainSettings(actor=ActorPretrainSettings(learner="ppo"))
+    settings.check_target(get_preset(None, "trpo"))
+    with pytest.raises(DgacError, match=r"^actor.learner 'ppo' cannot pre-train sac's actor .*use 'target'$"):
+        settings.check_target(get_preset(None, "sac"))

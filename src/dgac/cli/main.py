@@ -9,6 +9,7 @@ write their output only once complete).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import signal
 import sys
 import warnings
@@ -124,10 +125,10 @@ def _algo_choices() -> dict[str, list[str]]:
     return {"algo": sorted(ADAPTERS)}
 
 
-def _pretrain_arguments(exclude: Sequence[str] = ()) -> DataclassArguments:
+def _pretrain_arguments() -> DataclassArguments:
     from dgac.pretraining import PretrainSettings
 
-    return DataclassArguments(PretrainSettings, exclude=exclude, choices=_algo_choices())
+    return DataclassArguments(PretrainSettings)
 
 
 def _add_env_mismatch_option(p: argparse.ArgumentParser, what: str = "--demos") -> None:
@@ -141,7 +142,9 @@ def _add_env_mismatch_option(p: argparse.ArgumentParser, what: str = "--demos") 
 def _add_pretrain(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("pretrain", help="pre-train actor and critic from demonstrations (Algorithm 1)")
     p.add_argument("--demos", required=True, help="Minari dataset directory or local Minari id")
-    p.add_argument("--env", required=True, help="Gymnasium id of the target environment")
+    # The target (--env, --algo, --preset, --seed) is named as training names it.
+    target_spec = _train_arguments(only=_PRETRAIN_TARGET)
+    target_spec.add_to(p)
     p.add_argument(
         "--out", required=True, help="model zip to write (loads with the algorithm's plain .load); logs go to OUT_tb/"
     )
@@ -149,7 +152,7 @@ def _add_pretrain(sub: argparse._SubParsersAction) -> None:
     _add_env_mismatch_option(p)
     spec = _pretrain_arguments()
     spec.add_to(p)
-    p.set_defaults(run=_pretrain, pretrain_spec=spec)
+    p.set_defaults(run=_pretrain, pretrain_spec=spec, target_spec=target_spec)
 
 
 def _pretrain(args: argparse.Namespace) -> int:
@@ -160,23 +163,27 @@ def _pretrain(args: argparse.Namespace) -> int:
     from dgac.pretraining import action_mse
 
     settings = args.pretrain_spec.build(args)
+    target = args.target_spec.build(args)
     out = Path(args.out)
     tb = Path(str(out.with_suffix("")) + "_tb")
     # Before any work: a bad --out found after pre-training would lose all of it.
     _io.check_out_file(out, overwrite=args.overwrite)
     _io.check_out_dir(tb, what="the TensorBoard directory of --out")
-    demos = load_for_env(args.demos, args.env, allow_env_mismatch=args.allow_env_mismatch)
+    demos = load_for_env(args.demos, target.env_id, allow_env_mismatch=args.allow_env_mismatch)
     # One pre-training per --out at a time: the lock is in its TensorBoard directory,
     # and the check is repeated under it, for a run that finished meanwhile.
     with _io.run_lock(tb):
         _io.check_out_file(out, overwrite=args.overwrite)
-        model, nets = pretrain_model(demos, args.env, settings, progress_bar=True, tensorboard_log=str(tb))
+        model, nets = pretrain_model(
+            demos, target.env_id, settings, target.hyperparams, seed=target.seed, progress_bar=True,
+            tensorboard_log=str(tb),
+        )
         _io.save_zip(out, model.save)
-    result = evaluate(model, make_env(args.env), episodes=5, seed=settings.seed + EVAL_SEED_OFFSET)
+    result = evaluate(model, make_env(target.env_id), episodes=5, seed=target.seed + EVAL_SEED_OFFSET)
     actor, critic = nets.actor_cost, nets.critic_cost
     _console().print(
-        f"pre-trained {settings.algo} on {demos.num_episodes} demonstrations ({demos.num_transitions} steps); saved {out}; "
-        f"return before any {args.env} step: {_fmt(result.mean, result.std)} (5 episodes); "
+        f"pre-trained {target.algo} on {demos.num_episodes} demonstrations ({demos.num_transitions} steps); saved {out}; "
+        f"return before any {target.env_id} step: {_fmt(result.mean, result.std)} (5 episodes); "
         f"actor phase {actor.wall_s:.0f} s" + (f" ({actor.steps:,} E_pi steps)" if actor.steps else "")
         + f", action MSE on the demonstrations {action_mse(nets.actor, demos):.4g}; "
         + (
@@ -205,10 +212,15 @@ def _pretrain(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- train
-def _train_arguments() -> DataclassArguments:
+_PRETRAIN_TARGET = ("env_id", "algo", "preset", "seed")
+"""The fields of ``TrainSettings`` that ``dgac pretrain`` takes: what it pre-trains for."""
+
+
+def _train_arguments(only: Sequence[str] | None = None) -> DataclassArguments:
     from dgac.experiments.runs.training import TrainSettings
 
-    return DataclassArguments(TrainSettings, renames={"env_id": "env"}, choices=_algo_choices())
+    exclude = () if only is None else [f.name for f in dataclasses.fields(TrainSettings) if f.name not in only]
+    return DataclassArguments(TrainSettings, renames={"env_id": "env"}, exclude=exclude, choices=_algo_choices())
 
 
 def _add_train(sub: argparse._SubParsersAction) -> None:
@@ -273,7 +285,7 @@ def _add_teach(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="run directory (rerun the same command to resume)")
     train_spec = _train_arguments()
     train_spec.add_to(p)
-    pretrain_spec = _pretrain_arguments(exclude=("algo", "preset", "seed"))
+    pretrain_spec = _pretrain_arguments()
     pretrain_spec.add_to(p)
     p.add_argument(
         "--replay-demos",
@@ -450,8 +462,8 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cpus-per-run", type=int, default=1, help="CPUs (and torch threads) per run (default: %(default)s)")
     p.add_argument("--address", default=None, help="an existing Ray cluster to submit to (default: start Ray here)")
     _add_env_mismatch_option(p, "datasets")
-    # One source per setting: the run gives algorithm, preset and seed; actor_epochs K_pi; bc the cloning.
-    exclude = ("pretrain.algo", "pretrain.preset", "pretrain.seed", "pretrain.actor.epochs", "pretrain.bc")
+    # One source per setting: actor_epochs gives K_pi; bc the cloning.
+    exclude = ("pretrain.actor.epochs", "pretrain.bc")
     spec = DataclassArguments(BenchSettings, exclude=exclude)
     spec.add_to(p)
     p.set_defaults(run=_bench, bench_spec=spec, resumable=True)

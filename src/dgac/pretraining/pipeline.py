@@ -99,7 +99,7 @@ class PretrainedNets:
             each epoch (of the final fit); empty otherwise.
         clone_report: With the ``clone`` actor learner, what it did (epochs chosen,
             held-out errors, steps); None otherwise.
-        settings: The settings used (``settings.algo`` names the target algorithm).
+        settings: The settings used (``hyperparams.algo`` names the target algorithm).
         actor_cost: Wall and CPU time and E_pi steps of the actor phase.
         critic_cost: Wall and CPU time and E_v frames of the critic phase.
     """
@@ -163,30 +163,37 @@ class Pretrainer:
         hyperparams: Hyperparams,
         policy_kwargs: dict[str, Any],
         *,
+        seed: int,
         progress_bar: bool,
         tensorboard_log: str | None,
     ) -> tuple[BasePolicy, list[float], CloneReport | None, int]:
         """The actor phase: pi', the per-epoch losses of a supervised learner (empty for E_pi's), the clone report, the E_pi steps."""
         if settings.actor.learner == "clone":
             policy, report = clone_policy(
-                lambda: build_policy(demos, hyperparams, policy_kwargs, seed=settings.seed),
+                lambda: build_policy(demos, hyperparams, policy_kwargs, seed=seed),
                 demos,
                 settings.clone or CloneSettings(),
                 epochs=settings.actor.epochs,
-                seed=settings.seed,
+                seed=seed,
             )
             return policy, report.train_losses, report, 0
-        cloned = self._clone_actor(demos, settings, hyperparams, policy_kwargs)
+        cloned = self._clone_actor(demos, settings, hyperparams, policy_kwargs, seed=seed)
         if cloned is not None:
             return (*cloned, None, 0)
         model = self.build_actor_model(
-            demos, settings.actor, hyperparams, policy_kwargs, seed=settings.seed, tensorboard_log=tensorboard_log
+            demos, settings.actor, hyperparams, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log
         )
         self.train_actor(model, settings.actor, progress_bar=progress_bar)
         return model.policy, [], None, model.num_timesteps
 
     def _clone_actor(
-        self, demos: Demonstrations, settings: PretrainSettings, hyperparams: Hyperparams, policy_kwargs: dict[str, Any]
+        self,
+        demos: Demonstrations,
+        settings: PretrainSettings,
+        hyperparams: Hyperparams,
+        policy_kwargs: dict[str, Any],
+        *,
+        seed: int,
     ) -> tuple[BasePolicy, list[float]] | None:
         """pi' and its losses when ``settings.actor.learner`` is a supervised one; None: learn it in E_pi."""
         if settings.actor.learner != "bc":
@@ -195,8 +202,8 @@ class Pretrainer:
         # target's own network, its deterministic action (the Gaussian's mean, or
         # SAC's / TD3's squashed action) regressed onto the expert's; E_pi is not
         # built. The log-std keeps the preset's initial value, as for bc.
-        policy = build_policy(demos, hyperparams, policy_kwargs, seed=settings.seed)
-        losses = clone_actor(policy, demos, settings.bc or BCSettings(), seed=settings.seed)
+        policy = build_policy(demos, hyperparams, policy_kwargs, seed=seed)
+        losses = clone_actor(policy, demos, settings.bc or BCSettings(), seed=seed)
         return policy, losses
 
     def build_actor_model(
@@ -341,8 +348,8 @@ def get_pretrainer(family: str) -> Pretrainer:
         raise DgacError(f"internal: no pre-trainer for algorithm family {family!r}") from None
 
 
-def actor_learner_hyperparams(settings: PretrainSettings) -> Hyperparams:
-    """The hyperparameters of the algorithm that learns pi' in E_pi under ``settings``.
+def actor_learner_hyperparams(settings: PretrainSettings, hyperparams: Hyperparams) -> Hyperparams:
+    """The hyperparameters of the algorithm that learns pi' in E_pi under ``settings`` for the target ``hyperparams``.
 
     The target's preset, except for A2C and TRPO with the ``ppo`` learner (their
     default), where it is the paper's PPO on the target's network. These are the
@@ -350,7 +357,7 @@ def actor_learner_hyperparams(settings: PretrainSettings) -> Hyperparams:
     KL bound, SB3's joint value step: :func:`dgac.pretraining.actor.build_actor_model`),
     which follow from ``settings.actor``; bench result files record them as such.
     """
-    hyperparams = settings.hyperparams.without_fine_tuning()
+    hyperparams = hyperparams.without_fine_tuning()
     pretrainer = get_pretrainer(hyperparams.family)
     learner = settings.actor.learner or pretrainer.default_learner
     if isinstance(pretrainer, OnPolicyPretrainer) and isinstance(hyperparams, OnPolicyHyperparams):
@@ -361,23 +368,29 @@ def actor_learner_hyperparams(settings: PretrainSettings) -> Hyperparams:
 def pretrain(
     demos: Demonstrations,
     settings: PretrainSettings,
+    hyperparams: Hyperparams,
     *,
+    seed: int,
     progress_bar: bool = False,
     tensorboard_log: str | None = None,
     on_critic_epoch: Callable[[int, float], None] | None = None,
 ) -> PretrainedNets:
-    """Pre-train pi' (in E_pi, or by regression: the ``bc`` and ``clone`` learners) and v' (or Q') in E_v for ``settings.algo``.
+    """Pre-train pi' (in E_pi, or by regression: the ``bc`` and ``clone`` learners) and v' (or Q') in E_v for ``hyperparams.algo``.
 
     Args:
         demos: Validated demonstrations.
-        settings: Pre-training settings (the algorithm and its preset included).
+        settings: How to pre-train.
+        hyperparams: The target algorithm's resolved preset (``get_preset(preset, algo)``,
+            or ``TrainSettings.hyperparams``): the networks are built for it.
+        seed: Seed of the networks' initialisation and of both demonstration environments.
         progress_bar: Show a progress bar during the actor phase.
         tensorboard_log: Directory for the actor phase's TensorBoard logs.
         on_critic_epoch: Called with ``(epoch, mse)`` after each critic round.
     """
     # Fine-tuning's own settings (TD3's actor anchor) play no part here, and the
     # pre-trained model stays a stock one.
-    hyperparams = settings.hyperparams.without_fine_tuning()
+    settings.check_target(hyperparams)
+    hyperparams = hyperparams.without_fine_tuning()
     pretrainer = get_pretrainer(hyperparams.family)
     if settings.actor.learner is None:
         # Resolved here, so the returned settings name the learner that ran.
@@ -385,14 +398,14 @@ def pretrain(
     policy_kwargs = policy_kwargs_for(demos, hyperparams, normalize_observations=settings.normalize_observations)
     start = _clock()
     actor, actor_losses, clone_report, actor_steps = pretrainer.learn_actor(
-        demos, settings, hyperparams, policy_kwargs, progress_bar=progress_bar, tensorboard_log=tensorboard_log
+        demos, settings, hyperparams, policy_kwargs, seed=seed, progress_bar=progress_bar, tensorboard_log=tensorboard_log
     )
     actor_cost = _cost_since(start, actor_steps)
     start = _clock()
-    critic = build_policy(demos, hyperparams, policy_kwargs, seed=settings.seed + 1)
+    critic = build_policy(demos, hyperparams, policy_kwargs, seed=seed + 1)
     critic_env = DemoCriticEnv(demos, gamma=hyperparams.gamma, order=settings.critic.order)
     losses = pretrainer.train_critic(
-        critic, actor, critic_env, settings.critic, seed=settings.seed, on_epoch=on_critic_epoch
+        critic, actor, critic_env, settings.critic, seed=seed, on_epoch=on_critic_epoch
     )
     # Every round regresses on a batch of exactly steps_per_epoch frames.
     critic_cost = _cost_since(start, settings.critic.epochs * settings.critic.steps_per_epoch)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from dgac.algorithms.presets import OFF_POLICY, Hyperparams, check_ent_coef, default_preset, get_preset
+from dgac.algorithms.presets import OFF_POLICY, Hyperparams, check_ent_coef
 from dgac.errors import DgacError
 from dgac.pretraining.bc import BCSettings
 from dgac.pretraining.clone import CloneSettings
@@ -265,7 +265,7 @@ class CriticPretrainSettings:
 
 @dataclass(frozen=True, kw_only=True)
 class PretrainSettings:
-    """Everything pre-training needs besides the data."""
+    """How to pre-train; the data and the target (algorithm, preset, seed) are :func:`~dgac.pretraining.pretrain`'s arguments."""
 
     actor: ActorPretrainSettings = field(default_factory=ActorPretrainSettings)
     """The actor phase."""
@@ -276,20 +276,10 @@ class PretrainSettings:
 
     It chooses what ``actor.learner``, ``actor.epochs`` and
     ``normalize_observations`` leave unset; set, they win."""
-    algo: str = "ppo"
-    """Target algorithm the networks are pre-trained for (the E_pi learners run its family on E_pi)."""
-    preset: str | None = None
-    """Hyperparameters: ``paper`` (Table A.1, on-policy algorithms) or ``sb3`` (SB3's defaults).
-
-    None means the algorithm's default: ``paper`` for ppo, a2c and trpo, ``sb3`` for
-    sac and td3 (the paper has no preset for them). Fields change after a colon, e.g.
-    ``sb3:ent_coef=auto_0.1`` (see :func:`dgac.pretraining.get_preset`)."""
     normalize_observations: bool | None = None
     """Normalise observations with the demonstrations' mean and std (kept fixed in fine-tuning); None: the method's.
 
     On for ``teach``, off for ``paper``."""
-    seed: int = 0
-    """Seed of the networks' initialisation and of both demonstration environments."""
     bc: BCSettings | None = None
     """Behaviour cloning of pi' with ``actor.learner`` ``bc`` (None: :class:`BCSettings`' defaults); unused otherwise.
 
@@ -303,10 +293,7 @@ class PretrainSettings:
         if self.method not in METHODS:
             raise DgacError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         method = METHODS[self.method]
-        if self.preset is None:
-            # Resolved here, so the settings always name the preset they ran with.
-            object.__setattr__(self, "preset", default_preset(self.algo))
-        # The method's choices are resolved here too, so that recorded settings say what ran.
+        # The method's choices are resolved here, so that recorded settings say what ran.
         if self.normalize_observations is None:
             object.__setattr__(self, "normalize_observations", method.normalize_observations)
         actor = self.actor
@@ -317,16 +304,15 @@ class PretrainSettings:
         object.__setattr__(self, "actor", actor)
         if actor.learner == "clone" and self.clone is None:
             object.__setattr__(self, "clone", CloneSettings())
-        hyperparams = get_preset(self.preset, self.algo)
+
+    def check_target(self, hyperparams: Hyperparams) -> None:
+        """Refuse a target algorithm (``hyperparams.algo``) these settings cannot pre-train.
+
+        Raises:
+            DgacError: ``actor.learner`` is ``ppo`` and the target is off-policy.
+        """
         if self.actor.learner == "ppo" and hyperparams.family == OFF_POLICY:
             raise DgacError(
-                f"actor.learner 'ppo' cannot pre-train {self.algo}'s actor (it is not an SB3 ActorCriticPolicy); "
+                f"actor.learner 'ppo' cannot pre-train {hyperparams.algo}'s actor (it is not an SB3 ActorCriticPolicy); "
                 "leave it unset or use 'target'"
             )
-        # Resolved once (not a field: recorded settings name the preset, bench configs record its values).
-        object.__setattr__(self, "_hyperparams", hyperparams)
-
-    @property
-    def hyperparams(self) -> Hyperparams:
-        """The hyperparameters ``preset`` names for ``algo``, resolved when the settings were made."""
-        return self.__dict__["_hyperparams"]

@@ -41,7 +41,7 @@ def test_plan_names_every_run_once_in_a_fixed_order(tmp_path: Path, demos_root: 
     ]  # fmt: skip
     by_name = {s.name: s for s in specs}
     assert by_name["ppo-dgac-ep5-seed0"].pretrain.actor.epochs == 5  # type: ignore[union-attr]
-    assert by_name["ppo-dgac-ep5-seed0"].pretrain.seed == 0 and by_name["ppo-dgac-ep5-seed0"].pretrain.preset == "sb3"  # type: ignore[union-attr]
+    assert by_name["ppo-dgac-ep5-seed0"].train.seed == 0 and by_name["ppo-dgac-ep5-seed0"].train.preset == "sb3"
     assert "demos" not in by_name["ppo-scratch-seed0"].config and "bc" in by_name["ppo-bc-seed0"].config
     demos = by_name["ppo-bc-seed0"].config["demos"]
     assert demos["episodes"] == 3 and demos["transitions"] == 600 and len(demos["sha256"]) == 64
@@ -102,7 +102,9 @@ def test_a_grid_mixes_algorithms_each_with_its_default_preset(tmp_path: Path, de
     assert sorted(specs) == ["ppo-dgac-ep1-seed0", "ppo-scratch-seed0", "sac-dgac-ep1-seed0", "sac-scratch-seed0"]
     assert specs["ppo-scratch-seed0"].config["train"]["preset"] == "paper"
     sac = specs["sac-dgac-ep1-seed0"].config
-    assert (sac["train"]["preset"], sac["pretrain"]["algo"], sac["pretrain"]["preset"]) == ("sb3", "sac", "sb3")
+    # One source: the run's algorithm, preset and seed; the pre-training settings do not repeat them.
+    assert (sac["algo"], sac["train"]["preset"], sac["seed"]) == ("sac", "sb3", 0)
+    assert not {"algo", "preset", "seed"} & set(sac["pretrain"])
     result = run_one(specs["sac-dgac-ep1-seed0"])
     assert result["config"]["algo"] == "sac" and result["env_steps"] == 200
     assert result["eval"]["timesteps"] == [0, 100, 200]

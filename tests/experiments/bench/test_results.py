@@ -76,6 +76,26 @@ def test_a_result_recorded_before_pretraining_had_methods_is_the_papers(tmp_path
         results.is_finished(replace(taught, result_path=spec.result_path))
 
 
+@pytest.mark.parametrize("method", ["dgac", "paper"])
+def test_a_result_whose_pretraining_settings_named_the_target_is_the_same_run(
+    tmp_path: Path, demos_root: Path, method: str
+) -> None:
+    """Committed configs hold ``pretrain.algo``, ``.preset`` and ``.seed``: the run's own ``algo``, preset and seed."""
+    settings = make_settings(methods=(method,), algos=("sac",), preset=None, demos_root=str(demos_root), seeds=(2,))
+    (spec,) = plan(settings, results_dir=tmp_path, runs_dir=tmp_path)
+    assert not {"algo", "preset", "seed"} & set(spec.config["pretrain"])
+    recorded = json.loads(json.dumps(spec.config))
+    recorded["pretrain"].update(algo="sac", preset="sb3", seed=2)
+    assert results._identity(recorded) == results._identity(spec.config)
+    assert results._identity(recorded)["pretrain"] == results._identity(spec.config)["pretrain"]
+    results.write_result(spec.result_path, {"schema": results.RESULT_SCHEMA, "config": recorded})
+    assert results.is_finished(spec)
+    # The run's own algorithm, preset and seed still count.
+    (other,) = plan(replace(settings, seeds=(3,)), results_dir=tmp_path, runs_dir=tmp_path)
+    with pytest.raises(DgacError, match=r"records a run with other settings \(seed=2 \(now 3\), train.seed=2 \(now 3\)\)"):
+        results.is_finished(replace(other, result_path=spec.result_path))
+
+
 def test_a_bc_run_recorded_before_careful_bc_is_the_same_run_only_with_its_old_settings(
     tmp_path: Path, demos_root: Path
 ) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from subprocess import Popen
 
@@ -13,7 +13,7 @@ import pytest
 
 from dgac.data import Demonstrations, save_demonstrations
 from dgac.errors import DgacError
-from dgac.experiments.runs.teach import PRETRAINED, PRETRAINED_RECORD, TeachSettings, teach
+from dgac.experiments.runs.teach import PRETRAINED, PRETRAINED_RECORD, TeachSettings, pretrain_record, teach
 from dgac.experiments.runs.training import TrainSettings
 from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings
 from tests.conftest import release
@@ -73,6 +73,16 @@ def test_a_pretrained_model_is_reused_only_with_its_settings_and_dataset(
     with pytest.raises(DgacError, match=r"other settings: another dataset \(sha256 [0-9a-f]{12}\.\.\., now [0-9a-f]{12}\.\.\.\)"):
         teach(demos, SETTINGS, out)
     assert (out / PRETRAINED).read_bytes() == model_bytes  # refused, not redone
+
+
+def test_the_record_names_the_target_beside_the_pretraining_settings(demos: Path) -> None:
+    """As ``pretrained.json`` files hold it: env, algorithm, preset and seed beside the pre-training settings."""
+    train = TrainSettings(env_id="Pendulum-v1", algo="sac", seed=4)
+    record = pretrain_record(SETTINGS.pretrain, train, demos)
+    settings = record["settings"]
+    assert (settings["env_id"], settings["algo"], settings["preset"], settings["seed"]) == ("Pendulum-v1", "sac", "sb3", 4)
+    assert set(settings) == {"env_id", "algo", "preset", "seed", *json.loads(json.dumps(asdict(SETTINGS.pretrain)))}
+    assert set(record) == {"settings", "demos_sha256", "demos"}
 
 
 def test_a_pretrained_model_without_its_record_is_refused(tmp_path: Path, demos: Path) -> None:

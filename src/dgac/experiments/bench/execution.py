@@ -65,7 +65,9 @@ def _initial_model(spec: RunSpec, run_dir: Path) -> str | None:
     info: dict[str, Any] = {}
     if spec.method in PIPELINE_METHODS:
         assert spec.pretrain is not None
-        model, nets = pretrain_model(demos, ts.env_id, spec.pretrain, algo=ts.algo, tensorboard_log=str(run_dir / "tb"))
+        model, nets = pretrain_model(
+            demos, ts.env_id, spec.pretrain, ts.hyperparams, seed=ts.seed, tensorboard_log=str(run_dir / "tb")
+        )
         info["critic_losses"] = [list(pair) for pair in nets.critic_losses]
         if nets.actor_losses:
             info["bc_losses"] = nets.actor_losses

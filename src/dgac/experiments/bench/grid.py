@@ -79,7 +79,7 @@ class BenchSettings:
     demos_root: str = "data/demos"
     """Demonstrations of ENV are read from DEMOS_ROOT/ENV/dataset."""
     pretrain: PretrainSettings = field(default_factory=PretrainSettings)
-    """Pre-training of the dgac runs; algorithm, preset and seed come from the run, K_pi from actor_epochs if set.
+    """Pre-training of the dgac runs (the run gives algorithm, preset and seed), K_pi from actor_epochs if set.
 
     ``--pretrain-actor-learner bc`` makes them dgac with a behaviour-cloned actor
     (not the paper's method; ``ActorPretrainSettings.learner``), cloned as ``bc`` says."""
@@ -99,10 +99,11 @@ class BenchSettings:
         # One source per setting: bc clones for the bc runs and for the dgac runs' bc learner alike.
         if self.pretrain.bc is not None:
             raise DgacError("pretrain.bc is set; a grid's behaviour cloning (bc runs, actor learner bc) is bc, leave it unset")
-        # Validates steps, eval_every, eval_episodes, preset and every algo.
+        # Validates steps, eval_every, eval_episodes, preset and every algo (and pre-training for it).
         for algo in self.algos:
             ts = TrainSettings(env_id=self.envs[0], steps=self.steps, algo=algo, preset=self.preset,
                                eval_every=self.eval_every, eval_episodes=self.eval_episodes)
+            self.pretrain.check_target(ts.hyperparams)
             if "scratch" in self.methods and ts.hyperparams.needs_start():
                 raise DgacError(
                     f"preset {self.preset!r} anchors the actor to a pre-trained start, which scratch runs lack; "
@@ -119,7 +120,7 @@ class RunSpec:
             with the behaviour-cloning actor learner, to which K_pi does not apply).
         method: ``scratch``, ``bc`` or ``dgac``.
         train: The training settings (env, algo, seed, steps, evaluations).
-        pretrain: Pre-training settings (dgac only).
+        pretrain: Pre-training settings (dgac and paper only; the target is ``train``'s algorithm, preset and seed).
         bc: Behaviour-cloning settings (bc only).
         demos: The dataset directory (bc and dgac only).
         run_dir: Where the run's working files go.
@@ -253,27 +254,21 @@ def _spec(
     if method == "dgac":
         pretrain = replace(
             settings.pretrain,
-            algo=algo,
-            preset=settings.preset,
-            seed=seed,
             actor=replace(settings.pretrain.actor, epochs=actor_epochs),
             # Recorded with their values, so that a change of BCSettings' defaults makes new runs.
             bc=settings.bc if clones else None,
         )
         config["pretrain"] = asdict(pretrain)
-        config["actor_learner_hyperparams"] = asdict(actor_learner_hyperparams(pretrain))
+        config["actor_learner_hyperparams"] = asdict(actor_learner_hyperparams(pretrain, ts.hyperparams))
     if method == "paper":
         # Algorithm 1 as the paper has it: only the phases' shared settings (E_pi, E_v) come from the grid.
         pretrain = PretrainSettings(
             method="paper",
-            algo=algo,
-            preset=settings.preset,
-            seed=seed,
             actor=replace(settings.pretrain.actor, learner=None, epochs=actor_epochs),
             critic=settings.pretrain.critic,
         )
         config["pretrain"] = asdict(pretrain)
-        config["actor_learner_hyperparams"] = asdict(actor_learner_hyperparams(pretrain))
+        config["actor_learner_hyperparams"] = asdict(actor_learner_hyperparams(pretrain, ts.hyperparams))
     if method == "bc":
         bc = settings.bc
         config["bc"] = asdict(bc)

@@ -24,6 +24,10 @@ RESULT_SCHEMA = "dgac-bench-run/1"
 """The ``schema`` of a result file; the report reads only files that carry it."""
 
 
+_PRETRAIN_TARGET = frozenset({"algo", "preset", "seed"})
+"""Keys of a config's ``pretrain`` in result files that recorded the target there; :func:`_identity` drops them."""
+
+
 def read_result(path: str | os.PathLike[str]) -> dict[str, Any] | None:
     """A result file's content, or ``None`` if there is none yet."""
     p = Path(path)
@@ -64,6 +68,10 @@ def _identity(config: dict[str, Any]) -> dict[str, Any]:
     if isinstance(config.get("train"), dict) and config["train"].get("anchors") == []:
         # No anchors: as a run recorded before anchors existed.
         config = {**config, "train": {k: v for k, v in config["train"].items() if k != "anchors"}}
+    if isinstance(config.get("pretrain"), dict) and _PRETRAIN_TARGET & config["pretrain"].keys():
+        # Recorded when the pre-training settings named the target too: the same
+        # values as ``algo``, ``train.preset`` and ``seed``, which still count.
+        config = {**config, "pretrain": {k: v for k, v in config["pretrain"].items() if k not in _PRETRAIN_TARGET}}
     if "pretrain" in config and "method" not in config["pretrain"]:
         # Recorded before pre-training had methods: every such run is the paper's.
         config = {**config, "pretrain": {**config["pretrain"], "method": "paper"}}

@@ -5,14 +5,14 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from dgac import _io
-from dgac.algorithms import default_preset, get_adapter, get_preset
+from dgac.algorithms import Hyperparams, get_adapter, get_preset
 from dgac.algorithms.model_files import load_model
 from dgac.data import Demonstrations, load_demonstrations
 from dgac.data.minari_io import dataset_digest, dataset_on_disk, resolve_dataset_path
@@ -45,8 +45,9 @@ def pretrain_model(
     demos: Demonstrations,
     env_id: str,
     settings: PretrainSettings,
+    hyperparams: Hyperparams,
     *,
-    algo: str | None = None,
+    seed: int,
     progress_bar: bool = False,
     tensorboard_log: str | None = None,
 ) -> tuple[BaseAlgorithm, PretrainedNets]:
@@ -56,33 +57,25 @@ def pretrain_model(
         demos: Validated demonstrations.
         env_id: The target environment.
         settings: Pre-training settings.
-        algo: The target algorithm; ``None`` means ``settings.algo``. Given, it
-            replaces ``settings.algo`` (and a preset left unnamed in the settings
-            becomes that algorithm's default).
+        hyperparams: The target algorithm's resolved preset (``TrainSettings.hyperparams``).
+        seed: Seed of the networks and the model (``TrainSettings.seed``).
         progress_bar: Show progress bars.
         tensorboard_log: Directory for the actor phase's TensorBoard logs.
     """
-    if algo is not None and algo != settings.algo:
-        settings = _for_algo(settings, algo)
     bar = _CriticProgress(settings.critic.epochs) if progress_bar else None
     try:
         nets = pretrain(
-            demos, settings, progress_bar=progress_bar, tensorboard_log=tensorboard_log, on_critic_epoch=bar
+            demos, settings, hyperparams, seed=seed, progress_bar=progress_bar, tensorboard_log=tensorboard_log,
+            on_critic_epoch=bar,
         )
     finally:
         if bar is not None:
             bar.close()
-    adapter = get_adapter(settings.algo)
+    adapter = get_adapter(hyperparams.algo)
     env = make_env(env_id)
-    model = adapter.build(env, nets.hyperparams, nets.policy_kwargs, seed=settings.seed)
+    model = adapter.build(env, nets.hyperparams, nets.policy_kwargs, seed=seed)
     adapter.transfer(model, nets)
     return model, nets
-
-
-def _for_algo(settings: PretrainSettings, algo: str) -> PretrainSettings:
-    """``settings`` for ``algo``; a default preset follows the algorithm, a named one stays."""
-    preset = None if settings.preset == default_preset(settings.algo) else settings.preset
-    return replace(settings, algo=algo, preset=preset)
 
 
 class _CriticProgress:
@@ -123,15 +116,21 @@ PRETRAINED_RECORD = "pretrained.json"
 """What :data:`PRETRAINED` was pre-trained with: the settings and the dataset's digest."""
 
 
-def pretrain_record(settings: PretrainSettings, env_id: str, demos_source: str | os.PathLike[str]) -> dict[str, Any]:
-    """What identifies a pre-trained model: the settings as used, the target env and the dataset's SHA-256.
+def pretrain_record(settings: PretrainSettings, train: TrainSettings, demos_source: str | os.PathLike[str]) -> dict[str, Any]:
+    """What identifies a pre-trained model: the settings, the target (env, algorithm, preset, seed) and the dataset's SHA-256.
 
     The digest is over the dataset directory (the one holding ``data/``), as the
     bench records it, so the same files read from elsewhere are the same dataset.
     """
     data_dir = resolve_dataset_path(demos_source)
     return {
-        "settings": {"env_id": env_id, **json.loads(json.dumps(asdict(settings)))},
+        "settings": {
+            "env_id": train.env_id,
+            "algo": train.algo,
+            "preset": train.preset,
+            "seed": train.seed,
+            **json.loads(json.dumps(asdict(settings))),
+        },
         "demos_sha256": dataset_digest(data_dir.parent),
         "demos": os.fspath(data_dir.parent.absolute()),
     }
@@ -193,7 +192,7 @@ class TeachSettings:
     """Pre-training followed by training."""
 
     pretrain: PretrainSettings = field(default_factory=PretrainSettings)
-    """Pre-training settings (their ``algo``, ``preset`` and ``seed`` are taken from ``train``)."""
+    """Pre-training settings; the algorithm, preset and seed are ``train``'s."""
     train: TrainSettings
     """Training settings."""
     replay_demos: bool = False
@@ -255,8 +254,7 @@ def _teach(
 ) -> TeachResult:
     ts = settings.train.with_anchors_for(taught=True)
     pretrained_path = out / PRETRAINED
-    pretrain_settings = replace(settings.pretrain, algo=ts.algo, preset=ts.preset, seed=ts.seed)
-    record = pretrain_record(pretrain_settings, ts.env_id, demos_source)
+    record = pretrain_record(settings.pretrain, ts, demos_source)
     # Checked on every run, resumed ones too: a dataset for another env is refused before any work.
     demos = load_for_env(demos_source, ts.env_id, allow_env_mismatch=allow_env_mismatch)
     if pretrained_path.exists():
@@ -268,7 +266,8 @@ def _teach(
                 "use another --out directory, or delete it to start over"
             )
         model, _ = pretrain_model(
-            demos, ts.env_id, pretrain_settings, progress_bar=progress_bar, tensorboard_log=str(out / "tb")
+            demos, ts.env_id, settings.pretrain, ts.hyperparams, seed=ts.seed, progress_bar=progress_bar,
+            tensorboard_log=str(out / "tb"),
         )
         # The record first: the model's arrival is what makes the pair count, so a
         # kill in between leaves no model, and a rerun pre-trains (and records) again.
