@@ -41,13 +41,13 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     out = Path(args.out)
     for env_id in args.envs:
-        # What `dgac record --teacher ik` does: the teacher's own actions, executed through its wrap().
+        # What `dgac record --teacher ik` does: the teacher's own actions, executed through its recording_env().
         env = gym.make(env_id)
         try:
             with IKReachTeacher(env) as teacher:
                 full = record_episodes(
                     teacher,
-                    teacher.wrap(env),
+                    teacher.recording_env(env),
                     episodes=args.episodes,
                     seed=args.seed,
                     env_id=env_id,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import gymnasium as gym
+import numpy as np
 import pytest
 from PIL import Image
 from stable_baselines3 import PPO
@@ -12,6 +14,7 @@ import dgac.envs  # noqa: F401  (registers the robot envs)
 from dgac.cli.main import main
 from dgac.data import load_demonstrations
 from dgac.robot import humanoid_urdf
+from dgac.robot.teacher import ACTION_NOISE
 
 ENV = "dgac/InMoovReach-v0"
 
@@ -22,7 +25,16 @@ def test_record_with_the_ik_teacher(tmp_path: Path) -> None:
     demos = load_demonstrations(out)
     assert demos.num_episodes == 1 and demos.num_transitions == 200
     assert demos.metadata["teacher"] == "ik" and demos.env_id == ENV
+    assert demos.metadata["action_noise"] == ACTION_NOISE
     assert -demos.episodes[0].rewards[-1] < 0.03  # the teacher reached the fruit
+    # The env executed the teacher's action plus noise: the stored action, replayed alone, lands elsewhere.
+    env = gym.make(ENV)
+    try:
+        env.reset(seed=demos.metadata["seed"])
+        replayed, *_ = env.step(demos.episodes[0].actions[0])
+    finally:
+        env.close()
+    assert np.max(np.abs(replayed - demos.episodes[0].observations[1])) > 1e-4
 
 
 def test_record_with_an_rl_expert_of_the_robot(tmp_path: Path) -> None:

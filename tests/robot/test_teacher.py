@@ -125,13 +125,14 @@ def test_recording_keeps_the_teachers_own_actions_while_the_env_executes_noisy_o
     try:
         with IKReachTeacher(env) as teacher:
             assert teacher.metadata == {"teacher": "ik", "action_noise": ACTION_NOISE}
-            noisy = record_episodes(teacher, teacher.wrap(env), episodes=1, seed=11)
+            assert teacher.wrap(env) is env  # rendering and evaluation run without noise
+            noisy = record_episodes(teacher, teacher.recording_env(env), episodes=1, seed=11)
             episode = noisy.episodes[0]
             for obs, action in zip(episode.observations[:-1], episode.actions, strict=True):
                 np.testing.assert_array_equal(action, teacher(obs))  # the label is the teacher's, noise-free
         with IKReachTeacher(env, action_noise=0.0) as quiet:
-            assert quiet.wrap(env) is env
-            plain = record_episodes(quiet, quiet.wrap(env), episodes=1, seed=11).episodes[0]
+            assert quiet.recording_env(env) is env
+            plain = record_episodes(quiet, quiet.recording_env(env), episodes=1, seed=11).episodes[0]
         np.testing.assert_array_equal(plain.observations[0], episode.observations[0])
         assert np.max(np.abs(plain.observations[1:] - episode.observations[1:])) > 1e-3  # the noise was executed
         with pytest.raises(DgacError, match="action_noise"):

@@ -174,8 +174,12 @@ class IKTeacher:
         raise NotImplementedError
 
     def wrap(self, env: Any) -> Any:
-        """The environment to record this teacher in: ``env`` itself unless the teacher needs episode events."""
+        """The environment to run this teacher in: ``env`` itself unless the teacher needs episode events."""
         return env
+
+    def recording_env(self, env: Any) -> Any:
+        """The environment to record this teacher's demonstrations in: :meth:`wrap`'s, plus any recording noise."""
+        return self.wrap(env)
 
     @property
     def stop_requested(self) -> bool:
@@ -201,9 +205,9 @@ class IKTeacher:
 class IKReachTeacher(IKTeacher):
     """The scripted expert (registered as ``ik``): follow the fruit, the observation's last three values.
 
-    Recorded through :meth:`wrap`, the env executes its actions with
-    :class:`ActionNoise` of std ``action_noise``; called directly (evaluation, the
-    studio's teacher) it acts without noise.
+    Recorded through :meth:`recording_env`, the env executes its actions with
+    :class:`ActionNoise` of std ``action_noise``; anywhere else (rendering,
+    evaluation, the studio's teacher) it acts without noise.
 
     Args:
         env: The environment (wrappers are looked through with ``.unwrapped``).
@@ -219,9 +223,10 @@ class IKReachTeacher(IKTeacher):
         super().__init__(env, **ik)
         self.action_noise = float(action_noise)
 
-    def wrap(self, env: Any) -> Any:
+    def recording_env(self, env: Any) -> Any:
         """``env`` executing actions with :class:`ActionNoise` (``env`` itself without noise)."""
-        return ActionNoise(env, self.action_noise) if self.action_noise > 0 else env
+        base = self.wrap(env)
+        return ActionNoise(base, self.action_noise) if self.action_noise > 0 else base
 
     @property
     def metadata(self) -> dict[str, object]:

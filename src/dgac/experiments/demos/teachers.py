@@ -127,7 +127,7 @@ def record_demonstrations(
                 metadata = policy.metadata
                 demos = record_episodes(
                     policy,
-                    policy.wrap(env),
+                    policy.recording_env(env),
                     episodes=episodes,
                     seed=seed,
                     env_id=env_id,
