@@ -43,7 +43,7 @@ def main() -> None:
     parser.add_argument("--critic-epochs", type=int, default=None, help="K_v (default: the settings' default)")
     parser.add_argument("--out", default=None, help="folder whose results.jsonl gets the line and whose REPORT.md is rewritten")
     parser.add_argument("--ent-coef", default=None, help="SAC's entropy coefficient in E_pi, off_policy_ent_coef (default: the settings')")
-    parser.add_argument("--sigma", type=float, default=None, help="E_pi's kernel width, off_policy_sigma (default: the settings' default)")
+    parser.add_argument("--sigma", type=float, default=None, help="E_pi's kernel width, actor.sigma (default: the settings' default for the algorithm)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     demos = dgac.load_demonstrations(args.demos, env=args.env)
@@ -52,7 +52,7 @@ def main() -> None:
         # The returns measured depend only on the actor; a shorter critic phase saves time.
         settings = replace(settings, critic=replace(settings.critic, epochs=args.critic_epochs))
     if args.sigma is not None:
-        settings = replace(settings, actor=replace(settings.actor, off_policy_sigma=args.sigma))
+        settings = replace(settings, actor=replace(settings.actor, sigma=args.sigma))
     if args.ent_coef is not None:
         settings = replace(settings, actor=replace(settings.actor, off_policy_ent_coef=args.ent_coef))
     nets = pretrain(demos, settings, get_preset(None, args.algo), seed=args.seed)
@@ -66,7 +66,7 @@ def main() -> None:
     result = dgac.evaluate(model, args.env, episodes=5, seed=args.seed + EVAL_SEED_OFFSET)
     row = {
         "algo": args.algo, "env": args.env, "demos": args.demos, "seed": args.seed,
-        "sigma": settings.actor.resolved_off_policy_sigma(),
+        "sigma": nets.settings.actor.sigma,
         "ent_coef": settings.actor.resolved_off_policy_ent_coef() if args.algo == "sac" else None,
         **{k: round(v, 1) for k, v in times.items()},
         "action_mse": round(mse, 4), "critic_mse": [round(x, 1) for x in nets.critic_losses[-1]],

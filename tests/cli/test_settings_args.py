@@ -18,7 +18,7 @@ def test_field_docs_are_the_attribute_docstrings() -> None:
     assert docs["epochs"].startswith("K_pi: iterations on E_pi, or the clone learner's passes over the demonstrations")
     assert set(docs) == {
         "epochs", "steps_per_epoch", "n_envs", "initial_std", "similarity", "sigma", "reward_transform", "gamma", "learner", "target_kl", "value_loop",
-        "off_policy_steps", "off_policy_gradient_steps", "off_policy_sigma", "off_policy_ent_coef",
+        "off_policy_steps", "off_policy_gradient_steps", "off_policy_ent_coef",
     }
 
 

@@ -32,10 +32,10 @@ def test_actor_phase_runs_the_algorithm_on_e_pi_with_its_own_discount(tiny_demos
     assert (model.action_noise is not None) == (algo == "td3")
 
 
-@pytest.mark.parametrize(("off_policy_sigma", "expected"), [(None, 0.5), (0.3, 0.3)])
-def test_off_policy_learners_take_the_wider_kernel(tiny_demos: Demonstrations, off_policy_sigma, expected) -> None:
+@pytest.mark.parametrize(("sigma", "expected"), [(None, 0.5), (0.3, 0.3)])
+def test_off_policy_learners_take_the_wider_kernel_unless_one_is_given(tiny_demos: Demonstrations, sigma, expected) -> None:
     hp = get_preset(None, "td3")
-    settings = ActorPretrainSettings(n_envs=1, off_policy_steps=8, sigma=0.1, off_policy_sigma=off_policy_sigma)
+    settings = ActorPretrainSettings(n_envs=1, off_policy_steps=8, sigma=sigma)
     model = build_off_policy_actor_model(tiny_demos, settings, hp, hp.policy_kwargs(), seed=0)
     assert model.env.envs[0].unwrapped.similarity.sigma == expected
 
@@ -54,9 +54,9 @@ def test_off_policy_ent_coef_is_checked() -> None:
         ActorPretrainSettings(off_policy_ent_coef="x")
 
 
-def test_off_policy_sigma_must_be_positive() -> None:
-    with pytest.raises(DgacError, match=r"^actor.off_policy_sigma must be positive \(or none for 0.5\), got 0.0$"):
-        ActorPretrainSettings(off_policy_sigma=0.0)
+def test_sigma_must_be_positive() -> None:
+    with pytest.raises(DgacError, match=r"^actor.sigma must be positive \(or none for the algorithm family's\), got 0.0$"):
+        ActorPretrainSettings(sigma=0.0)
 
 
 def test_the_likelihood_similarity_is_refused_for_off_policy(tiny_demos: Demonstrations) -> None:

@@ -10,6 +10,7 @@ import pytest
 from dgac.algorithms import get_preset
 from dgac.errors import DgacError
 from dgac.pretraining import ActorPretrainSettings, PretrainSettings, pretrain
+from dgac.pretraining.settings import SIGMA, recorded_actor_settings
 
 
 def test_the_settings_name_no_target() -> None:
@@ -31,3 +32,26 @@ def test_a_target_the_learner_cannot_pre_train_is_refused() -> None:
     settings.check_target(get_preset(None, "trpo"))
     with pytest.raises(DgacError, match=r"^actor.learner 'ppo' cannot pre-train sac's actor .*use 'target'$"):
         settings.check_target(get_preset(None, "sac"))
+
+
+def test_the_kernel_width_is_one_setting_resolved_by_the_algorithm_family() -> None:
+    assert ActorPretrainSettings().sigma is None
+    assert SIGMA == {"on_policy": 0.2, "off_policy": 0.5}
+    assert ActorPretrainSettings().for_family("on_policy").sigma == 0.2
+    assert ActorPretrainSettings().for_family("off_policy").sigma == 0.5
+    given = ActorPretrainSettings(sigma=0.3)
+    assert given.for_family("off_policy") is given
+
+
+@pytest.mark.parametrize(
+    ("family", "recorded", "expected"),
+    [
+        ("on_policy", {"sigma": 0.2, "off_policy_sigma": None}, {"sigma": 0.2}),
+        ("on_policy", {"sigma": 0.5, "off_policy_sigma": None}, {"sigma": 0.5}),
+        ("off_policy", {"sigma": 0.2, "off_policy_sigma": None}, {"sigma": 0.5}),
+        ("off_policy", {"sigma": 0.2, "off_policy_sigma": 0.35}, {"sigma": 0.35}),
+        ("off_policy", {"sigma": 0.5}, {"sigma": 0.5}),
+    ],
+)
+def test_a_recorded_off_policy_width_becomes_sigma(family: str, recorded: dict, expected: dict) -> None:
+    assert recorded_actor_settings({**recorded, "gamma": 0.0}, family) == {**expected, "gamma": 0.0}

@@ -26,7 +26,9 @@ from dgac.pretraining.settings import PAPER_EPOCHS, ActorPretrainSettings
 
 
 def make_actor_env(demos: Demonstrations, settings: ActorPretrainSettings) -> DemoActorEnv:
-    """Build E_pi from the settings."""
+    """Build E_pi from the settings (their kernel width resolved: :meth:`ActorPretrainSettings.for_family`)."""
+    if settings.similarity == "gaussian" and settings.sigma is None:
+        raise DgacError("internal: E_pi's kernel width is unset; resolve it with ActorPretrainSettings.for_family")
     kwargs: dict[str, Any] = {"sigma": settings.sigma} if settings.similarity == "gaussian" else {}
     return DemoActorEnv(
         demos,
@@ -61,6 +63,7 @@ def build_actor_model(
         seed: Seed of the model and of E_pi.
         tensorboard_log: Directory for TensorBoard logs.
     """
+    settings = settings.for_family(hyperparams.family)
     per_env = min(hyperparams.n_steps, settings.steps_per_epoch // settings.n_envs)
     hp = replace(hyperparams.with_rollout(per_env, n_envs=settings.n_envs), gamma=settings.gamma)
     if settings.target_kl is not None and hasattr(hp, "target_kl"):

@@ -9,7 +9,7 @@ Q'(s, a) of E_pi's similarity reward and are discarded. The discount is
 ``settings.gamma`` (0 by default): E_pi's next state does not depend on the
 action, so Q' of the immediate reward ranks actions exactly as the discounted
 one would, and needs no bootstrapping. E_pi's Gaussian kernel is wider than the
-on-policy phase's (``off_policy_sigma``, 0.5 against 0.2): Q' is fitted to the
+on-policy phase's (``sigma`` unset: 0.5 against 0.2): Q' is fitted to the
 kernel's raw value, which at 0.2 is nearly 0 for most actions in 6 dimensions.
 
 Critic phase (eq. 6 for a Q-critic). The target algorithm's critic is Q(s, a),
@@ -60,7 +60,7 @@ def build_off_policy_actor_model(
     Args:
         demos: The demonstrations.
         settings: Actor-phase settings: ``n_envs`` copies of E_pi with the kernel width
-            ``off_policy_sigma``, discount ``gamma``, ``off_policy_gradient_steps`` after
+            ``sigma`` (unset: SAC's and TD3's), discount ``gamma``, ``off_policy_gradient_steps`` after
             every step of the copies, SAC's entropy coefficient ``off_policy_ent_coef``.
         hyperparams: Off-policy preset (learning rate, batch size, networks, ...).
         policy_kwargs: SB3 policy keyword arguments (shared with the target model).
@@ -84,9 +84,9 @@ def build_off_policy_actor_model(
         # E_pi's reward is at most 1 per step: a small entropy weight, not the
         # preset's start at 1 (see ``off_policy_ent_coef``).
         hp = replace(hp, ent_coef=settings.resolved_off_policy_ent_coef())
-    # Off-policy learners fit Q' to the kernel's raw value, so they take the wider
-    # kernel of ``off_policy_sigma`` (see its docstring).
-    env_settings = replace(settings, sigma=settings.resolved_off_policy_sigma())
+    # Off-policy learners fit Q' to the kernel's raw value, so an unset width is
+    # their wider one (see ``ActorPretrainSettings.sigma``).
+    env_settings = settings.for_family(hyperparams.family)
     env = DummyVecEnv([lambda: Monitor(make_actor_env(demos, env_settings))] * settings.n_envs)
     model = hp.build_model(env, policy_kwargs, seed=seed, tensorboard_log=tensorboard_log)
     assert isinstance(model, OffPolicyAlgorithm)

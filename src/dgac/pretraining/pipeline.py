@@ -392,8 +392,9 @@ def pretrain(
     settings.check_target(hyperparams)
     hyperparams = hyperparams.without_fine_tuning()
     pretrainer = get_pretrainer(hyperparams.family)
+    # Resolved here, so the returned settings name the learner and the kernel width that ran.
+    settings = replace(settings, actor=settings.actor.for_family(hyperparams.family))
     if settings.actor.learner is None:
-        # Resolved here, so the returned settings name the learner that ran.
         settings = replace(settings, actor=replace(settings.actor, learner=pretrainer.default_learner))
     policy_kwargs = policy_kwargs_for(demos, hyperparams, normalize_observations=settings.normalize_observations)
     start = _clock()

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any
 
-from dgac.algorithms.presets import OFF_POLICY, Hyperparams, check_ent_coef
+from dgac.algorithms.presets import OFF_POLICY, ON_POLICY, Hyperparams, check_ent_coef
 from dgac.errors import DgacError
 from dgac.pretraining.bc import BCSettings
 from dgac.pretraining.clone import CloneSettings
@@ -45,8 +46,8 @@ METHODS: dict[str, PretrainMethod] = {
 }
 """Pre-training methods by name (:attr:`PretrainSettings.method`); the first is the default."""
 
-OFF_POLICY_SIGMA = 0.5
-"""The kernel width SAC and TD3 learn pi' with when :attr:`ActorPretrainSettings.off_policy_sigma` is unset."""
+SIGMA: dict[str, float] = {ON_POLICY: 0.2, OFF_POLICY: 0.5}
+"""E_pi's kernel width by algorithm family when :attr:`ActorPretrainSettings.sigma` is unset."""
 
 OFF_POLICY_ENT_COEF = "auto_0.01"
 """SAC's entropy coefficient in E_pi when :attr:`ActorPretrainSettings.off_policy_ent_coef` is unset."""
@@ -99,10 +100,17 @@ class ActorPretrainSettings:
     model."""
     similarity: str = "gaussian"
     """How E_pi scores the agent's action: ``gaussian`` kernel or exact ``likelihood`` (eq. 1)."""
-    sigma: float = 0.2
-    """Width of the Gaussian kernel, per normalised action dimension, for the on-policy actor phase.
+    sigma: float | None = None
+    """Width of the Gaussian kernel, per normalised action dimension; None: 0.2 for PPO, A2C, TRPO, 0.5 for SAC, TD3 (``SIGMA``).
 
-    SAC and TD3 take ``off_policy_sigma`` instead."""
+    Wider for SAC and TD3 because these learners see the kernel's raw value: PPO
+    normalises its advantages, so even the kernel's far tail gives it a gradient,
+    but SAC and TD3 fit Q' to the reward itself, and at 0.2 a random action in
+    HalfCheetah-v5's 6 dimensions scores 0.004 on average (0.18 at 0.5). There,
+    over seeds 0-2, TD3's pi' reached an action MSE of 0.086 at 0.5 against 1.15
+    at 0.2 (two seeds diverged; acting 0 gives 0.69), and SAC's stayed at the
+    zero action at 0.2 (0.655). On Hopper-v5 0.5 imitates a little more closely,
+    but TD3's pre-trained actor falls sooner (README, "Algorithms")."""
     reward_transform: str = "minmax"
     """g in eq. 1: ``minmax`` (expert rewards mapped to [0, 1]) or ``raw`` (the paper's)."""
     gamma: float = 0.0
@@ -168,17 +176,6 @@ class ActorPretrainSettings:
     With 8 copies, 2 steps is one gradient step per 4 E_pi steps (SB3's default is
     one per step): a gradient step of 256x256 nets costs far more than an E_pi step,
     and 10,000 of them imitate the expert (README, "Algorithms")."""
-    off_policy_sigma: float | None = None
-    """Width of the Gaussian kernel when SAC or TD3 learn pi' in E_pi; None: 0.5 (``OFF_POLICY_SIGMA``).
-
-    Wider than ``sigma`` because these learners see the kernel's raw value: PPO
-    normalises its advantages, so even the kernel's far tail gives it a gradient,
-    but SAC and TD3 fit Q' to the reward itself, and at 0.2 a random action in
-    HalfCheetah-v5's 6 dimensions scores 0.004 on average (0.18 at 0.5). There,
-    over seeds 0-2, TD3's pi' reached an action MSE of 0.086 at 0.5 against 1.15
-    at 0.2 (two seeds diverged; acting 0 gives 0.69), and SAC's stayed at the
-    zero action at 0.2 (0.655). On Hopper-v5 0.5 imitates a little more closely,
-    but TD3's pre-trained actor falls sooner (README, "Algorithms")."""
     off_policy_ent_coef: str | None = None
     """SAC's entropy coefficient in E_pi (``auto_X``: learned from X, or a number); None: ``auto_0.01``.
 
@@ -194,21 +191,19 @@ class ActorPretrainSettings:
         """SAC's entropy coefficient in E_pi: ``off_policy_ent_coef``, or ``OFF_POLICY_ENT_COEF``."""
         return OFF_POLICY_ENT_COEF if self.off_policy_ent_coef is None else self.off_policy_ent_coef
 
-    def resolved_off_policy_sigma(self) -> float:
-        """The kernel width of the off-policy actor phase: ``off_policy_sigma``, or ``OFF_POLICY_SIGMA``."""
-        return OFF_POLICY_SIGMA if self.off_policy_sigma is None else self.off_policy_sigma
+    def for_family(self, family: str) -> ActorPretrainSettings:
+        """These settings for an algorithm ``family`` (as a hyperparameter class names it): ``sigma`` resolved."""
+        return self if self.sigma is not None else replace(self, sigma=SIGMA[family])
 
     def __post_init__(self) -> None:
-        for name in ("steps_per_epoch", "sigma", "n_envs", "off_policy_steps", "off_policy_gradient_steps"):
+        for name in ("steps_per_epoch", "n_envs", "off_policy_steps", "off_policy_gradient_steps"):
             _positive("actor", name, getattr(self, name))
         if self.epochs is not None and not self.epochs > 0:
             raise DgacError(f"actor.epochs must be positive (or none for the learner's choice), got {self.epochs}")
         if self.initial_std is not None and not self.initial_std > 0:
             raise DgacError(f"actor.initial_std must be positive (or none for the preset's), got {self.initial_std}")
-        if self.off_policy_sigma is not None and not self.off_policy_sigma > 0:
-            raise DgacError(
-                f"actor.off_policy_sigma must be positive (or none for {OFF_POLICY_SIGMA}), got {self.off_policy_sigma}"
-            )
+        if self.sigma is not None and not self.sigma > 0:
+            raise DgacError(f"actor.sigma must be positive (or none for the algorithm family's), got {self.sigma}")
         if self.off_policy_ent_coef is not None:
             check_ent_coef(self.off_policy_ent_coef, "actor.off_policy_ent_coef")
         if self.target_kl is not None and not self.target_kl > 0:
@@ -225,6 +220,23 @@ class ActorPretrainSettings:
             raise DgacError(
                 f"actor.off_policy_steps ({self.off_policy_steps}) must be a multiple of actor.n_envs ({self.n_envs})"
             )
+
+
+def recorded_actor_settings(actor: dict[str, Any], family: str) -> dict[str, Any]:
+    """A recorded actor phase (``asdict(ActorPretrainSettings)``) in the fields these settings have.
+
+    Records made while SAC's and TD3's kernel width was a setting of its own,
+    ``off_policy_sigma`` (None: 0.5), name the width they ran with as ``sigma``;
+    other records are returned as they are.
+    """
+    if "off_policy_sigma" not in actor:
+        return actor
+    off_policy_sigma = actor["off_policy_sigma"]
+    actor = {k: v for k, v in actor.items() if k != "off_policy_sigma"}
+    if family == OFF_POLICY:
+        # The width SAC and TD3 ran with; 0.5 was the default then.
+        actor["sigma"] = 0.5 if off_policy_sigma is None else off_policy_sigma
+    return actor
 
 
 @dataclass(frozen=True, kw_only=True)

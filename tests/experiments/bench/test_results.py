@@ -96,6 +96,23 @@ def test_a_result_whose_pretraining_settings_named_the_target_is_the_same_run(
         results.is_finished(replace(other, result_path=spec.result_path))
 
 
+@pytest.mark.parametrize(("algo", "off_policy_sigma", "sigma"), [("sac", None, 0.5), ("td3", 0.35, 0.35), ("ppo", None, 0.2)])
+def test_a_result_that_kept_the_off_policy_width_apart_is_the_same_run(
+    tmp_path: Path, demos_root: Path, algo: str, off_policy_sigma: float | None, sigma: float
+) -> None:
+    """Committed configs record ``actor.sigma`` 0.2 and SAC's and TD3's width as ``off_policy_sigma`` (None: 0.5)."""
+    pretrain = replace(TINY_PRETRAIN, actor=replace(TINY_PRETRAIN.actor, sigma=None if off_policy_sigma is None else sigma))
+    settings = make_settings(methods=("dgac",), algos=(algo,), preset=None, demos_root=str(demos_root), pretrain=pretrain)
+    (spec,) = plan(settings, results_dir=tmp_path, runs_dir=tmp_path)
+    assert spec.config["pretrain"]["actor"]["sigma"] == sigma and "off_policy_sigma" not in spec.config["pretrain"]["actor"]
+    recorded = json.loads(json.dumps(spec.config))
+    recorded["pretrain"]["actor"].update(sigma=0.2, off_policy_sigma=off_policy_sigma)
+    assert results._identity(recorded) == results._identity(spec.config)
+    # Another width is another run.
+    recorded["pretrain"]["actor"].update(sigma=0.3 if algo == "ppo" else 0.2, off_policy_sigma=0.3)
+    assert results._identity(recorded)["pretrain"]["actor"]["sigma"] == 0.3 != sigma
+
+
 def test_a_bc_run_recorded_before_careful_bc_is_the_same_run_only_with_its_old_settings(
     tmp_path: Path, demos_root: Path
 ) -> None:

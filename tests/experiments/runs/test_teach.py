@@ -13,7 +13,14 @@ import pytest
 
 from dgac.data import Demonstrations, save_demonstrations
 from dgac.errors import DgacError
-from dgac.experiments.runs.teach import PRETRAINED, PRETRAINED_RECORD, TeachSettings, pretrain_record, teach
+from dgac.experiments.runs.teach import (
+    PRETRAINED,
+    PRETRAINED_RECORD,
+    TeachSettings,
+    check_pretrained,
+    pretrain_record,
+    teach,
+)
 from dgac.experiments.runs.training import TrainSettings
 from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings
 from tests.conftest import release
@@ -83,6 +90,20 @@ def test_the_record_names_the_target_beside_the_pretraining_settings(demos: Path
     assert (settings["env_id"], settings["algo"], settings["preset"], settings["seed"]) == ("Pendulum-v1", "sac", "sb3", 4)
     assert set(settings) == {"env_id", "algo", "preset", "seed", *json.loads(json.dumps(asdict(SETTINGS.pretrain)))}
     assert set(record) == {"settings", "demos_sha256", "demos"}
+
+
+def test_a_record_that_kept_the_off_policy_width_apart_is_accepted(tmp_path: Path, demos: Path) -> None:
+    """``pretrained.json`` files record SAC's and TD3's kernel width as ``off_policy_sigma`` (None: 0.5)."""
+    record = pretrain_record(SETTINGS.pretrain, TrainSettings(env_id="Pendulum-v1", algo="sac"), demos)
+    assert record["settings"]["actor"]["sigma"] == 0.5
+    old = json.loads(json.dumps(record))
+    old["settings"]["actor"].update(sigma=0.2, off_policy_sigma=None)
+    (tmp_path / PRETRAINED_RECORD).write_text(json.dumps(old))
+    check_pretrained(tmp_path, record)
+    old["settings"]["actor"].update(off_policy_sigma=0.3)
+    (tmp_path / PRETRAINED_RECORD).write_text(json.dumps(old))
+    with pytest.raises(DgacError, match=r"pre-trained with other settings: actor.sigma=0.3 \(now 0.5\); use another --out"):
+        check_pretrained(tmp_path, record)
 
 
 def test_a_pretrained_model_without_its_record_is_refused(tmp_path: Path, demos: Path) -> None:

@@ -254,7 +254,8 @@ def _spec(
     if method == "dgac":
         pretrain = replace(
             settings.pretrain,
-            actor=replace(settings.pretrain.actor, epochs=actor_epochs),
+            # The kernel width as it runs for this algorithm, so the config says what ran.
+            actor=replace(settings.pretrain.actor, epochs=actor_epochs).for_family(ts.hyperparams.family),
             # Recorded with their values, so that a change of BCSettings' defaults makes new runs.
             bc=settings.bc if clones else None,
         )
@@ -264,7 +265,7 @@ def _spec(
         # Algorithm 1 as the paper has it: only the phases' shared settings (E_pi, E_v) come from the grid.
         pretrain = PretrainSettings(
             method="paper",
-            actor=replace(settings.pretrain.actor, learner=None, epochs=actor_epochs),
+            actor=replace(settings.pretrain.actor, learner=None, epochs=actor_epochs).for_family(ts.hyperparams.family),
             critic=settings.pretrain.critic,
         )
         config["pretrain"] = asdict(pretrain)

@@ -16,9 +16,11 @@ from pathlib import Path
 from typing import Any
 
 from dgac import _io
+from dgac.algorithms import get_adapter
 from dgac.errors import DgacError
 from dgac.experiments.bench.grid import RunSpec
 from dgac.experiments.runs.training import read_progress
+from dgac.pretraining.settings import recorded_actor_settings
 
 RESULT_SCHEMA = "dgac-bench-run/1"
 """The ``schema`` of a result file; the report reads only files that carry it."""
@@ -72,6 +74,10 @@ def _identity(config: dict[str, Any]) -> dict[str, Any]:
         # Recorded when the pre-training settings named the target too: the same
         # values as ``algo``, ``train.preset`` and ``seed``, which still count.
         config = {**config, "pretrain": {k: v for k, v in config["pretrain"].items() if k not in _PRETRAIN_TARGET}}
+    actor = config["pretrain"].get("actor") if isinstance(config.get("pretrain"), dict) else None
+    if isinstance(actor, dict) and "off_policy_sigma" in actor:
+        family = get_adapter(config["algo"]).family
+        config = {**config, "pretrain": {**config["pretrain"], "actor": recorded_actor_settings(actor, family)}}
     if "pretrain" in config and "method" not in config["pretrain"]:
         # Recorded before pre-training had methods: every such run is the paper's.
         config = {**config, "pretrain": {**config["pretrain"], "method": "paper"}}

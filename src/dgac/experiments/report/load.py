@@ -15,10 +15,12 @@ from typing import Any
 
 import numpy as np
 
+from dgac.algorithms import get_adapter
 from dgac.errors import DgacError
 from dgac.experiments.bench.grid import METHODS, PIPELINE_METHODS
 from dgac.experiments.bench.results import RESULT_SCHEMA
 from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings
+from dgac.pretraining.settings import recorded_actor_settings
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -90,14 +92,17 @@ _NAMED_SETTINGS = {"actor.epochs", "actor.learner", "critic.epochs"}
 """Pre-training settings the report names through their own ``Run`` fields."""
 
 
-def _pretrain_changes(pretrain: dict[str, Any]) -> tuple[str, ...]:
-    """The phase settings a dgac run recorded with values other than dgac's defaults.
+def _pretrain_changes(pretrain: dict[str, Any], algo: str) -> tuple[str, ...]:
+    """The phase settings a dgac run of ``algo`` recorded with values other than dgac's defaults for it.
 
     Settings the run did not record (it predates them) are not changes.
     """
     changes = []
-    for phase, defaults in (("actor", asdict(ActorPretrainSettings())), ("critic", asdict(CriticPretrainSettings()))):
-        for name, value in sorted((pretrain.get(phase) or {}).items()):
+    family = get_adapter(algo).family
+    recorded = {"actor": recorded_actor_settings(pretrain.get("actor") or {}, family), "critic": pretrain.get("critic")}
+    actor_defaults = asdict(ActorPretrainSettings().for_family(family))
+    for phase, defaults in (("actor", actor_defaults), ("critic", asdict(CriticPretrainSettings()))):
+        for name, value in sorted((recorded[phase] or {}).items()):
             key = f"{phase}.{name}"
             if key not in _NAMED_SETTINGS and name in defaults and value != defaults[name]:
                 changes.append(f"{key}={value}")
@@ -167,7 +172,7 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
                 preset=config["train"].get("preset"),
                 critic_epochs=int(config["pretrain"]["critic"]["epochs"]) if pipeline else None,
                 actor_learner=config["pretrain"]["actor"].get("learner") if pipeline else None,
-                pretrain_changes=_pretrain_changes(config["pretrain"]) if pipeline else (),
+                pretrain_changes=_pretrain_changes(config["pretrain"], config["algo"]) if pipeline else (),
                 pretrain_method=config["pretrain"].get("method") if pipeline else None,
                 anchors=tuple(config["train"].get("anchors") or ()),
                 eval_wall_time_s=eval_wall,

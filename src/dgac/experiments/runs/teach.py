@@ -5,14 +5,14 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from dgac import _io
-from dgac.algorithms import Hyperparams, get_adapter, get_preset
+from dgac.algorithms import ADAPTERS, Hyperparams, get_adapter, get_preset
 from dgac.algorithms.model_files import load_model
 from dgac.data import Demonstrations, load_demonstrations
 from dgac.data.minari_io import dataset_digest, dataset_on_disk, resolve_dataset_path
@@ -21,6 +21,7 @@ from dgac.experiments.runs.evaluation import EvaluationResult, evaluate, make_en
 from dgac.experiments.runs.training import EVAL_SEED_OFFSET, TrainResult, TrainSettings, latest_checkpoint, train
 from dgac.finetuning import needs_demos
 from dgac.pretraining import PretrainedNets, PretrainSettings, pretrain
+from dgac.pretraining.settings import recorded_actor_settings
 
 
 def load_for_env(
@@ -123,6 +124,8 @@ def pretrain_record(settings: PretrainSettings, train: TrainSettings, demos_sour
     bench records it, so the same files read from elsewhere are the same dataset.
     """
     data_dir = resolve_dataset_path(demos_source)
+    # The kernel width as it runs for the target, as pre-training resolves it.
+    settings = replace(settings, actor=settings.actor.for_family(train.hyperparams.family))
     return {
         "settings": {
             "env_id": train.env_id,
@@ -152,7 +155,7 @@ def check_pretrained(out: Path, record: dict[str, Any]) -> None:
         ) from None
     except ValueError:
         raise DgacError(f"{path} is not valid JSON; use another --out directory, or delete it to start over") from None
-    changes = _changes(previous.get("settings"), record["settings"])
+    changes = _changes(_recorded(previous.get("settings")), record["settings"])
     if previous.get("demos_sha256") != record["demos_sha256"]:
         old, now = str(previous.get("demos_sha256"))[:12], record["demos_sha256"][:12]
         changes.append(f"another dataset (sha256 {old}..., now {now}...)")
@@ -161,6 +164,14 @@ def check_pretrained(out: Path, record: dict[str, Any]) -> None:
             f"{out / PRETRAINED} was pre-trained with other settings: {', '.join(changes)}; "
             "use another --out directory, or delete it to start over"
         )
+
+
+def _recorded(settings: Any) -> Any:
+    """A record's settings in the fields the settings have now (``recorded_actor_settings``)."""
+    if not (isinstance(settings, dict) and isinstance(settings.get("actor"), dict) and settings.get("algo") in ADAPTERS):
+        return settings
+    actor = recorded_actor_settings(settings["actor"], get_adapter(settings["algo"]).family)
+    return {**settings, "actor": actor}
 
 
 def _changes(old: Any, new: Any, prefix: str = "") -> list[str]:
