@@ -23,7 +23,7 @@ import torch
 import dgac.envs  # noqa: F401  (registers the dgac/ environments)
 from dgac.data import save_demonstrations
 from dgac.data.recording import record_episodes
-from dgac.robot.teacher import IKReachTeacher
+from dgac.robot.teacher import ACTION_NOISE, IKReachTeacher
 
 ENVS = ("dgac/InMoovReach-v0", "dgac/InMoovReachMoving-v0")
 
@@ -35,6 +35,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--counts", nargs="+", type=int, default=[20, 50, 100])
     parser.add_argument("--seed", type=int, default=1000, help="first reset seed (evaluations use 1,000,000 and up)")
+    parser.add_argument(
+        "--action-noise",
+        type=float,
+        default=ACTION_NOISE,
+        help="the IK teacher's recording noise (default: %(default)s, the teacher's)",
+    )
     args = parser.parse_args(argv)
     if any(not 0 < n <= args.episodes for n in args.counts):
         parser.error(f"--counts must lie in 1..--episodes ({args.episodes})")
@@ -44,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
         # What `dgac record --teacher ik` does: the teacher's own actions, executed through its recording_env().
         env = gym.make(env_id)
         try:
-            with IKReachTeacher(env) as teacher:
+            with IKReachTeacher(env, action_noise=args.action_noise) as teacher:
                 full = record_episodes(
                     teacher,
                     teacher.recording_env(env),
