@@ -161,11 +161,14 @@ def build_report(
             "of on a task and algorithm it has runs of (`--baseline-results`)."),
             "",
         ]
+    # A grid whose runs record their pre-training names it below; one recorded before they did used Algorithm 1.
+    dgac_is = "dgac pretrain's pre-training, as named below" if _records_methods(runs) else (
+        "E_pi + E_v pre-training, Algorithm 1")
     lines += [
         (f"Budget: {format_step_counts(budgets) or NOT_RUN} env steps per run; seeds: "
         f"{', '.join(map(str, seeds)) or NOT_RUN}. Methods, with the same PPO preset and seeds: PPO from "
         "scratch; bc (actor behaviour-cloned on the demonstrations, value net at its initialisation); dgac "
-        "(E_pi + E_v pre-training, Algorithm 1). The paper's numbers are for the -v2 tasks, 10 seeds "
+        f"({dgac_is}). The paper's numbers are for the -v2 tasks, 10 seeds "
         "(Table 4: 5), PPO trained for far longer; they are context, not the same experiment."),
         "",
         *_settings_lines(runs),
