@@ -36,7 +36,7 @@ import numpy as np
 import torch
 from imitation import start, write_rows
 
-from dgac.algorithms.model_files import load_model as load_sb3_model
+from dgac.algorithms.model_files import load_model
 from dgac.experiments.runs.training import EVAL_SEED_OFFSET
 from dgac.pretraining import action_mse
 
@@ -118,7 +118,7 @@ def main() -> None:
         parser.error(f"--labels gives {len(args.labels)} labels for {len(args.models)} --models")
     out, raw, rows, demos = start(args, "actor-saturation", text_fields=("label", "model"))
     for label, path in zip(args.labels, args.models, strict=True):
-        row = {"label": label, "model": path, **measure(load_sb3_model(path), demos, args.env, seed=args.seed)}
+        row = {"label": label, "model": path, **measure(load_model(path), demos, args.env, seed=args.seed)}
         print(row, flush=True)
         rows = [r for r in rows if r["label"] != label] + [row]
         write_rows(raw, rows, FIELDS)

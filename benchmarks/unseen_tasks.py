@@ -49,7 +49,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from teach_closely import NO_CRITIC, _bc, recorded_settings, write_result  # noqa: E402
 
 from dgac import io as _io  # noqa: E402  (dgac.io: the atomic writers)
-from dgac.algorithms.model_files import load_model as load_sb3_model  # noqa: E402
+from dgac.algorithms.model_files import load_model  # noqa: E402
 from dgac.data import Demonstrations  # noqa: E402
 from dgac.experiments.bench.results import git_state  # noqa: E402
 from dgac.experiments.runs.evaluation import evaluate, make_env  # noqa: E402
@@ -124,7 +124,7 @@ def run_one(env_id: str, method: str, seed: int, episodes: int, demos_root: Path
     elif method == "untrained":
         model = scratch_model(env_id, algo="ppo", preset=None, seed=seed)
     elif method == "expert":
-        model = load_sb3_model(demos_root / env_id / "expert.zip", env=env)
+        model = load_model(demos_root / env_id / "expert.zip", env=env)
     else:
         model = _FixedPolicy(env.action_space, random=method == "random", seed=seed)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
