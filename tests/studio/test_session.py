@@ -7,13 +7,14 @@ import pytest
 
 from dgac.errors import DgacError
 from dgac.experiments.runs.evaluation import make_env
+from dgac.robot.teacher import ACTION_NOISE, ActionNoise
 from dgac.studio.session import LiveSession
 from dgac.studio.workspace import Conflict, Workspace
 from tests.studio.conftest import wait_for, wait_idle
 
 
-def _replay(task_id: str, seed: int, actions: np.ndarray) -> np.ndarray:
-    env = make_env(task_id)
+def _replay(task_id: str, seed: int, actions: np.ndarray, *, action_noise: float = 0.0) -> np.ndarray:
+    env = ActionNoise(make_env(task_id), action_noise) if action_noise else make_env(task_id)
     try:
         obs, _ = env.reset(seed=seed)
         observations = [obs]
@@ -38,7 +39,11 @@ def test_the_teacher_button_records_the_ik_teacher(session: LiveSession, workspa
     # The next episode starts at a fresh fruit.
     assert final["seed"] == 4
     episode = workspace.load_episode("static", 1)
-    np.testing.assert_allclose(_replay("dgac/InMoovReach-v0", 3, episode.actions), episode.observations, atol=1e-5)
+    # The teacher's actions are recorded; they were executed with dgac record's recording noise.
+    np.testing.assert_allclose(
+        _replay("dgac/InMoovReach-v0", 3, episode.actions, action_noise=ACTION_NOISE), episode.observations, atol=1e-5
+    )
+    assert not np.allclose(_replay("dgac/InMoovReach-v0", 3, episode.actions), episode.observations, atol=1e-3)
 
 
 def test_held_keys_move_the_hand_and_the_recorded_actions_are_the_stepped_ones(workspace: Workspace) -> None:

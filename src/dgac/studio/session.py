@@ -134,6 +134,9 @@ class LiveSession:
         self._env: Any = None
         self._hand: StudioHand | None = None
         self._teacher: IKReachTeacher | None = None
+        # The env the teacher's episodes are stepped in: ``_env`` with the teacher's recording noise, so
+        # that the Teacher button records what ``dgac record --teacher ik`` does.
+        self._teacher_env: Any = None
         self._policy: Callable[[np.ndarray], np.ndarray] | None = None
         self._policy_label = ""
         self.task = "static"
@@ -310,7 +313,7 @@ class LiveSession:
                 resource.close()
         if self._env is not None:
             self._env.close()
-        self._env = self._hand = self._teacher = None
+        self._env = self._hand = self._teacher = self._teacher_env = None
 
     def _open(self, task: str, seed: int) -> None:
         from dgac.experiments.runs.evaluation import make_env
@@ -322,13 +325,15 @@ class LiveSession:
             )
             self._hand = StudioHand(self._env, self.settings)
             self._teacher = IKReachTeacher(self._env)
+            self._teacher_env = self._teacher.recording_env(self._env)
         self.task, self.seed = task, seed
         self._reset_env()
         self._render()
 
     def _reset_env(self) -> None:
-        assert self._env is not None and self._hand is not None
-        self._obs, self._info = self._env.reset(seed=self.seed)
+        assert self._env is not None and self._hand is not None and self._teacher_env is not None
+        # Through the teacher's env, which resets ``_env`` and seeds its noise by the episode's seed.
+        self._obs, self._info = self._teacher_env.reset(seed=self.seed)
         self._hand.start()
         self._step, self._return = 0, 0.0
         with self._lock:
@@ -378,7 +383,9 @@ class LiveSession:
             self._hand.start()
         space = self._env.action_space
         action = np.clip(np.asarray(action, dtype=np.float32), space.low, space.high)
-        obs, reward, terminated, truncated, info = self._env.step(action)
+        # The teacher's own action is recorded; its env executes it with the recording noise.
+        stepped = self._teacher_env if self.mode == "teacher" else self._env
+        obs, reward, terminated, truncated, info = stepped.step(action)
         self._obs, self._info = obs, info
         self._step += 1
         self._return += float(reward)
