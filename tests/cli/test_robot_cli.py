@@ -37,6 +37,28 @@ def test_record_with_the_ik_teacher(tmp_path: Path) -> None:
     assert np.max(np.abs(replayed - demos.episodes[0].observations[1])) > 1e-4
 
 
+def test_record_with_the_ik_teacher_without_noise(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "ik0"
+    argv = ["record", "--teacher", "ik", "--env", ENV, "--episodes", "1", "--out", str(out), "--action-noise", "0"]
+    assert main(argv) == 0
+    demos = load_demonstrations(out)
+    assert demos.metadata["action_noise"] == 0.0
+    # Without noise the stored actions are the executed ones: replayed, they give the recorded observations.
+    env = gym.make(ENV)
+    try:
+        env.reset(seed=demos.metadata["seed"])
+        replayed = np.stack([env.step(a)[0] for a in demos.episodes[0].actions])
+    finally:
+        env.close()
+    np.testing.assert_allclose(replayed, demos.episodes[0].observations[1:], atol=1e-5)
+    argv = ["record", "--teacher", "keyboard", "--env", ENV, "--out", str(tmp_path / "k"), "--action-noise", "0.1"]
+    assert main(argv) == 2
+    assert capsys.readouterr().err.strip().endswith("--action-noise is for --teacher ik, which records with it; drop it")
+    with pytest.raises(SystemExit):
+        main(["record", "--help"])
+    assert f"(default: {ACTION_NOISE})" in " ".join(capsys.readouterr().out.split())
+
+
 def test_record_with_an_rl_expert_of_the_robot(tmp_path: Path) -> None:
     # The paper's RL expert path, with a tiny budget: 'dgac expert --algo ppo', then 'dgac record --expert'.
     expert_dir = tmp_path / "expert-run"

@@ -77,6 +77,13 @@ def _add_record(sub: argparse._SubParsersAction) -> None:
         "finds it (default: from --out's name; docs/datasets.md)",
     )
     _add_trust_option(p, "the --expert zip")
+    p.add_argument(
+        "--action-noise",
+        type=float,
+        default=None,
+        help="--teacher ik: std of the action noise its recording executes, share of half the action range; "
+        "0: none (default: 0.3)",
+    )
     teleop = p.add_argument_group("keyboard teacher")
     spec = _teleop_arguments()
     spec.add_to(teleop)  # type: ignore[arg-type]
@@ -90,6 +97,8 @@ def _record(args: argparse.Namespace) -> int:
     from dgac.experiments.demos.teachers import record_demonstrations
 
     teleop = args.teleop_spec.build(args)
+    if args.action_noise is not None and args.teacher != "ik":
+        raise DgacError("--action-noise is for --teacher ik, which records with it; drop it")
     out, dataset_id = dataset_location(args.out, args.dataset_id)
     common: dict[str, Any] = {
         "expert": args.expert,
@@ -99,6 +108,7 @@ def _record(args: argparse.Namespace) -> int:
         "dataset_id": dataset_id,
         "teleop": teleop,
         "trust_model_file": args.trust_model_file,
+        "teacher_options": None if args.action_noise is None else {"action_noise": args.action_noise},
     }
     if args.teacher == "keyboard":
         # The person watches the teleoperation status line; a progress bar would overwrite it.
