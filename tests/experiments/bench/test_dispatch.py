@@ -39,6 +39,11 @@ def test_grid_on_ray_end_to_end(tmp_path: Path, demos_root: Path) -> None:
         assert result["env_steps_per_s"] > 0 and set(result["versions"]) >= {"torch", "stable-baselines3"}
         assert (result["pretrain_time_s"] is None) == (name == "ppo-scratch-seed0")
         assert result["threads"] == 1
+        if name == "ppo-dgac-ep1-seed0":
+            # The pre-training cost per phase: 1 epoch of 256 E_pi steps, 1 epoch of 256 E_v frames.
+            cost = result["pretrain"]["cost"]
+            assert (cost["actor"]["steps"], cost["critic"]["steps"]) == (256, 256)
+            assert all(cost[phase][key] >= 0 for phase in ("actor", "critic") for key in ("wall_s", "cpu_s"))
         # The code version that ran, for "one grid, one commit".
         assert result["git"] is None or len(result["git"]["commit"]) == 40
     # The bc model's value net is the scratch model's (same seed): only the actor was cloned.

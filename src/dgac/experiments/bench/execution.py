@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import time
 import traceback
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -69,6 +70,8 @@ def _initial_model(spec: RunSpec, run_dir: Path) -> str | None:
             demos, ts.env_id, spec.pretrain, ts.hyperparams, seed=ts.seed, tensorboard_log=str(run_dir / "tb")
         )
         info["critic_losses"] = [list(pair) for pair in nets.critic_losses]
+        # Each phase's wall and CPU seconds, E_pi steps and E_v frames (the pre-training cost, per run).
+        info["cost"] = {"actor": asdict(nets.actor_cost), "critic": asdict(nets.critic_cost)}
         if nets.actor_losses:
             info["bc_losses"] = nets.actor_losses
     else:
