@@ -43,7 +43,7 @@ def test_grid_on_ray_end_to_end(tmp_path: Path, demos_root: Path) -> None:
             # The pre-training cost per phase: 1 epoch of 256 E_pi steps, 1 epoch of 256 E_v frames.
             cost = result["pretrain"]["cost"]
             assert (cost["actor"]["steps"], cost["critic"]["steps"]) == (256, 256)
-            assert all(cost[phase][key] >= 0 for phase in ("actor", "critic") for key in ("wall_s", "cpu_s"))
+            assert set(cost["actor"]) == set(cost["critic"]) == {"wall_s", "cpu_s", "steps"}
         # The code version that ran, for "one grid, one commit".
         assert result["git"] is None or len(result["git"]["commit"]) == 40
     # The bc model's value net is the scratch model's (same seed): only the actor was cloned.
