@@ -138,10 +138,22 @@ def check_finished(path: Path, env_id: str, method: str, seed: int, demos_root: 
     data = json.loads(path.read_text())
     demos = dgac.load_demonstrations(demos_root / env_id / "dataset", env=env_id)
     want = json.loads(json.dumps(recorded_settings(METHODS[method](demos, seed), target(env_id, method, seed))))
-    got = data.get("settings", {})
-    # The recorded settings are those after pre-training resolved them (the learner, the preset).
-    if {k: got.get(k) for k in want if want[k] is not None} != {k: v for k, v in want.items() if v is not None}:
+    if not _agrees(want, data.get("settings", {})):
         raise SystemExit(f"{path} records other settings than {method}'s now; move it away to run it again")
+
+
+def _agrees(want: Any, got: Any) -> bool:
+    """Whether recorded settings ``got`` agree with ``want`` wherever ``want`` sets a value.
+
+    The recorded settings are those after pre-training resolved them, so an unset (None)
+    setting of ``want`` agrees with any recorded value (the learner, the preset, the kernel
+    width), and a recorded key ``want`` lacks is one no setting names any more.
+    """
+    if want is None:
+        return True
+    if isinstance(want, dict):
+        return isinstance(got, dict) and all(_agrees(v, got.get(k)) for k, v in want.items())
+    return want == got
 
 
 def write_result(path: Path, record: dict[str, Any]) -> None:
