@@ -6,7 +6,7 @@ warning), every request must carry the random token printed in the URL (as the
 answers 401 and the WebSocket handshake is refused), and the client names
 datasets, runs and episodes, never paths (:mod:`dgac.studio.workspace`). Errors
 come back as ``{"error": "one line"}`` with 400 (bad input), 404 (unknown name),
-409 (not now: a second teach, recording while playing) or 422 (malformed body).
+409 (not now: a second teach or teacher batch, recording while playing) or 422 (malformed body).
 
 The live WebSocket (``/api/live``) sends each new frame as a binary JPEG message
 followed by a JSON ``status`` message; the page sends ``{"type": "keys", "held":
@@ -36,6 +36,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from dgac.errors import DgacError, DgacWarning
+from dgac.studio.batch import TeacherBatch
 from dgac.studio.jobs import Jobs, TeachRequest
 from dgac.studio.session import LiveSession, policy_from_model
 from dgac.studio.workspace import Conflict, NotFound, Workspace, check_task, save_dataset
@@ -44,7 +45,7 @@ TOKEN_HEADER = "x-studio-token"
 
 
 class Studio:
-    """The studio's state: workspace, live session, teach runs and the access token.
+    """The studio's state: workspace, live session, teacher batches, teach runs and the access token.
 
     Args:
         workspace: The workspace directory (created if missing).
@@ -71,14 +72,20 @@ class Studio:
         try:
             self.jobs = Jobs(self.workspace)
             self.session = LiveSession(self.workspace, pace=pace)
+            self.batch = TeacherBatch(self.workspace, self.session)
         except BaseException:
+            if hasattr(self, "session"):
+                self.session.close()
             self._lock.release()
             raise
 
     def close(self) -> None:
-        """Stop the live session and interrupt a running teach (it resumes later)."""
+        """Stop a teacher batch (its finished episodes stay), interrupt a running teach (it resumes later), stop the live session."""
         try:
-            self.jobs.close()
+            try:
+                self.batch.close()
+            finally:
+                self.jobs.close()
         finally:
             self.session.close()
             self._lock.release()
@@ -136,6 +143,10 @@ class EvaluateBody(_Body):
     seeds: int
 
 
+class BatchBody(_Body):
+    episodes: int
+
+
 def page_html() -> str:
     """The single-file page (HTML, CSS and JavaScript) shipped in the package."""
     return resources.files("dgac.studio").joinpath("static/index.html").read_text(encoding="utf-8")
@@ -171,7 +182,7 @@ def create_app(studio: Studio) -> FastAPI:
 
     @app.get("/api/state")
     def state() -> dict[str, Any]:
-        return {"live": studio.session.status(), "active_run": studio.jobs.active}
+        return {"live": studio.session.status(), "active_run": studio.jobs.active, "batch": studio.batch.status()}
 
     @app.post("/api/reset")
     def reset(body: ResetBody) -> dict[str, Any]:
@@ -184,6 +195,18 @@ def create_app(studio: Studio) -> FastAPI:
     @app.post("/api/teacher")
     def teacher() -> dict[str, Any]:
         return studio.session.teacher()
+
+    @app.get("/api/teacher/batch")
+    def batch() -> dict[str, Any]:
+        return studio.batch.status()
+
+    @app.post("/api/teacher/batch")
+    def new_batch(body: BatchBody) -> dict[str, Any]:
+        return studio.batch.start(body.episodes)
+
+    @app.post("/api/teacher/batch/cancel")
+    def cancel_batch() -> dict[str, Any]:
+        return studio.batch.cancel()
 
     @app.post("/api/stop")
     def stop() -> dict[str, Any]:

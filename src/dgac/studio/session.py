@@ -11,7 +11,9 @@ Modes: ``idle``; ``recording`` (the person's hand target -> inverse kinematics -
 the 53 joint commands that are stepped and recorded); ``teacher`` (the scripted IK
 teacher, recorded too); ``playing`` (a saved policy acts, nothing is recorded);
 ``correcting`` (the person took over a playing policy: from that step on the
-hand acts and the rest of the episode is recorded as a ``correction``). An
+hand acts and the rest of the episode is recorded as a ``correction``);
+``batch`` (a teacher batch, :mod:`dgac.studio.batch`, records the current task
+from the current seed in another process; the live view waits). An
 episode ends at the env's time limit (200 steps) or when the person stops it, and
 is written to the workspace at once (:meth:`Workspace.add_episode`, atomic).
 """
@@ -224,10 +226,34 @@ class LiveSession:
 
         return self.call(command)
 
+    def begin_batch(self) -> tuple[str, int]:
+        """Hand the current task and seed to a teacher batch: ``(task, seed)``; the live view waits until :meth:`end_batch`."""
+
+        def command() -> tuple[str, int]:
+            self._require_idle("start a teacher batch")
+            self.mode, self.message = "batch", ""
+            self._publish()
+            return self.task, self.seed
+
+        return self.call(command)
+
+    def end_batch(self, next_seed: int) -> dict[str, Any]:
+        """The teacher batch is over: show the current task reset at ``next_seed`` (past its last episode)."""
+        next_seed = _check_seed(next_seed)
+
+        def command() -> dict[str, Any]:
+            if self.mode == "batch":
+                self.mode = "idle"
+                self._open(self.task, next_seed)
+            return self._publish()
+
+        return self.call(command)
+
     def stop(self) -> dict[str, Any]:
         """End the running episode now: a recording is kept (cut short), a playing policy just stops."""
 
         def command() -> dict[str, Any]:
+            self._refuse_in_batch("stop")
             if self.mode not in ACTIVE_MODES:
                 raise Conflict("nothing is running; press Record, Teacher or Play first")
             if self.mode in RECORDING_MODES and self._episode is not None and not self._episode.actions:
@@ -242,6 +268,7 @@ class LiveSession:
         """End the running episode without keeping anything."""
 
         def command() -> dict[str, Any]:
+            self._refuse_in_batch("discard")
             if self.mode not in ACTIVE_MODES:
                 raise Conflict("nothing is running to discard; the episode list deletes recorded episodes")
             self._finish(keep=False, note="episode discarded")
@@ -303,7 +330,12 @@ class LiveSession:
             except Empty:
                 return
 
+    def _refuse_in_batch(self, what: str) -> None:
+        if self.mode == "batch":
+            raise Conflict(f"cannot {what} while a teacher batch records; wait for it or press Cancel batch")
+
     def _require_idle(self, what: str) -> None:
+        self._refuse_in_batch(what)
         if self.mode != "idle":
             raise Conflict(f"cannot {what} while {self.mode}; press Stop or Discard first")
 
