@@ -153,6 +153,42 @@ def test_a_second_teach_while_one_runs_is_refused(client: TestClient, studio: St
     assert client.get("/api/runs", headers=AUTH).json()["runs"][0]["name"] == "first"
 
 
+def test_a_teacher_batch_records_into_the_episode_list_and_bad_requests_get_one_line_errors(
+    client: TestClient, studio: Studio
+) -> None:
+    assert client.get("/api/teacher/batch", headers=AUTH).json() == {"state": "none", "message": ""}
+    for body, code, error in (
+        ({"episodes": 0}, 400, "episodes must be an integer from 1 to 1000, got 0"),
+        ({"episodes": 1001}, 400, "episodes must be an integer from 1 to 1000, got 1001"),
+        ({"episodes": "2"}, 422, "malformed request: episodes: Input should be a valid integer"),
+        ({}, 422, "malformed request: episodes: Field required"),
+        ({"episodes": 2, "seed": 5}, 422, "malformed request: seed: Extra inputs are not permitted"),
+    ):
+        refused = client.post("/api/teacher/batch", headers=AUTH, json=body)
+        assert (refused.status_code, refused.json()) == (code, {"error": error})
+    nothing = client.post("/api/teacher/batch/cancel", headers=AUTH)
+    assert (nothing.status_code, nothing.json()) == (409, {"error": "no teacher batch is recording; nothing to cancel"})
+    client.post("/api/reset", headers=AUTH, json={"task": "moving", "seed": 20})
+    started = client.post("/api/teacher/batch", headers=AUTH, json={"episodes": 2}).json()
+    assert (started["state"], started["task"], started["seed"], started["episodes"]) == ("running", "moving", 20, 2)
+    second = client.post("/api/teacher/batch", headers=AUTH, json={"episodes": 2})
+    assert second.status_code == 409 and second.json()["error"].startswith("a teacher batch is recording (")
+    busy = client.post("/api/record", headers=AUTH)
+    assert busy.status_code == 409
+    assert busy.json()["error"] == "cannot start recording while a teacher batch records; wait for it or press Cancel batch"
+    wait_for(lambda: client.get("/api/teacher/batch", headers=AUTH).json()["state"] != "running", "the teacher batch")
+    final = client.get("/api/state", headers=AUTH).json()
+    assert (final["batch"]["state"], final["batch"]["done"], final["batch"]["episode_ids"]) == ("done", 2, [1, 2])
+    assert (final["live"]["mode"], final["live"]["seed"]) == ("idle", 22)
+    listed = client.get("/api/episodes/moving", headers=AUTH).json()["episodes"]
+    assert [(e["id"], e["source"], e["seed"], e["steps"]) for e in listed] == [(1, "teacher", 20, 200), (2, "teacher", 21, 200)]
+    # With the episodes recorded live (here the Teacher button's), they make one dataset.
+    assert client.post("/api/teacher", headers=AUTH).status_code == 200
+    wait_for(lambda: studio.session.status()["mode"] == "idle", "the teacher's episode")
+    saved = client.post("/api/datasets", headers=AUTH, json={"name": "mix", "task": "moving", "episodes": [1, 2, 3]})
+    assert (saved.status_code, saved.json()["recorded_episodes"]) == (200, 3)
+
+
 def test_loopback_and_binding() -> None:
     assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
     assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.4") and not is_loopback("example.org")
