@@ -6,7 +6,7 @@ saves the dataset, teaches a tiny run (refusing a second one meanwhile), waits
 for the learning curve to show two points, plays the taught policy, takes over
 from it (a correction) and starts teaching again from the next dataset version,
 checks the token guard and a path-escape attempt, restarts the studio to check
-that nothing recorded is lost, and saves the screenshots of docs/studio.md
+that nothing recorded is lost, records two teacher episodes with "Teacher x N", and saves the screenshots of docs/studio.md
 (``DGAC_STUDIO_SCREENSHOTS=docs`` puts them there; by default they stay in the
 test's temporary folder, so a test run leaves the tree as it was). It prints the view's
 frame rate as the page counted it and the tiny teach's time.
@@ -244,6 +244,16 @@ def test_a_person_demonstrates_teaches_and_watches_in_the_browser(browser: Any, 
         page.wait_for_function("document.getElementById('run-shown').textContent === 'tiny'", timeout=STEP_TIMEOUT_MS)
         assert page.text_content("#phase") == "done"
         assert page.locator("#comparison tbody tr").count() == 2
+        # Teacher x N: two scripted teacher episodes, recorded in another process, join the same list.
+        page.fill("#batch-episodes", "2")
+        page.click("#batch")
+        page.wait_for_function("document.getElementById('batch-status').dataset.state === 'done'", timeout=STEP_TIMEOUT_MS)
+        page.wait_for_function("document.querySelectorAll('#episodes tbody tr').length === 5", timeout=STEP_TIMEOUT_MS)
+        rows = page.locator("#episodes tbody tr")
+        assert rows.locator("td:nth-child(3)").all_text_contents() == ["person", "person", "correction", "teacher", "teacher"]
+        assert rows.locator("td:nth-child(4)").all_text_contents()[3:] == ["0", "1"]
+        assert (page.text_content("#batch-status") or "").startswith("2 of 2 teacher episodes recorded in ")
+        page.wait_for_function("document.getElementById('seed').value === '2'", timeout=STEP_TIMEOUT_MS)
     finally:
         assert again.stop() == 0
 
