@@ -7,7 +7,9 @@ view renders, JPEG-encodes and sends a frame after each env step) and counts the
 binary frames the client receives while each runs. Prints frames per second per
 episode, and their median, with the frame size. ``--busy N`` runs N processes of
 random-action env steps beside it (one torch thread each, like a teach run) to
-measure the view while training shares the machine.
+measure the view while training shares the machine. ``--batch N`` instead times
+a teacher batch of N episodes (:mod:`dgac.studio.batch`, from the start request
+to the last episode in the list) beside one Teacher-button episode at the pace.
 """
 
 from __future__ import annotations
@@ -105,16 +107,56 @@ def measure(*, episodes: int = 3, pace: float = 30.0, busy: int = 0) -> dict[str
     return {"rates": rates, "median": statistics.median(rates), "frame_bytes": size, "pace": pace, "busy": busy}
 
 
+def measure_batch(*, episodes: int = 20, pace: float = 30.0) -> dict[str, Any]:
+    """Seconds of one Teacher-button episode at ``pace`` and of a teacher batch of ``episodes`` after it.
+
+    Returns:
+        ``{"button_s": ..., "batch_s": ..., "episodes": ..., "successes": ..., "pace": ...}``.
+    """
+    from dgac.studio.server import Studio
+
+    workspace = tempfile.TemporaryDirectory(prefix="dgac-studio-measure-")
+    studio = Studio(workspace.name, pace=pace)
+    try:
+        start = time.perf_counter()
+        studio.session.teacher()
+        while studio.session.status()["mode"] != "idle":
+            time.sleep(0.01)
+        button = time.perf_counter() - start
+        start = time.perf_counter()
+        studio.batch.start(episodes)
+        while studio.batch.status()["state"] == "running":
+            time.sleep(0.01)
+        batch = time.perf_counter() - start
+        status = studio.batch.status()
+        if status["state"] != "done":
+            raise RuntimeError(f"the teacher batch ended {status['state']}: {status['message']}")
+        successes = sum(e.success for e in studio.workspace.episodes(studio.session.task)[1:])
+    finally:
+        studio.close()
+        workspace.cleanup()
+    return {"button_s": button, "batch_s": batch, "episodes": status["done"], "successes": successes, "pace": pace}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line."""
     parser = argparse.ArgumentParser(prog="python -m dgac.studio.measure", description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=3, help="teacher episodes to time (default: %(default)s)")
     parser.add_argument("--busy", type=int, default=0, help="env-stepping processes beside it (default: %(default)s)")
     parser.add_argument("--pace", type=float, default=30.0, help="env steps per second of the view (default: the studio's %(default)s)")
+    parser.add_argument("--batch", type=int, default=None, help="time a teacher batch of this many episodes instead")
     args = parser.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
+    if args.batch is not None:
+        timed = measure_batch(episodes=args.batch, pace=args.pace)
+        print(
+            f"one Teacher-button episode at {timed['pace']:.0f} steps/s: {timed['button_s']:.1f} s; teacher batch of "
+            f"{timed['episodes']} episodes ({timed['successes']} reached): {timed['batch_s']:.1f} s "
+            f"({timed['batch_s'] / timed['episodes']:.2f} s per episode)"
+        )
+        return 0
     result = measure(episodes=args.episodes, busy=args.busy, pace=args.pace)
     rates = ", ".join(f"{rate:.1f}" for rate in result["rates"])
     print(
