@@ -38,6 +38,7 @@ import numpy as np
 
 from dgac import _io
 from dgac.errors import DgacError
+from dgac.studio.jobs import _interrupt, _last_error
 from dgac.studio.workspace import TASKS, Conflict, Workspace, check_task
 
 if TYPE_CHECKING:
@@ -210,8 +211,6 @@ class TeacherBatch:
             self._cancelled = True
             process = self._process
         if process is not None:
-            from dgac.studio.jobs import _interrupt
-
             _interrupt(process)
         self._join()
         return self.status()
@@ -222,8 +221,6 @@ class TeacherBatch:
             process = self._process if self.active else None
             self._cancelled = True
         if process is not None:
-            from dgac.studio.jobs import _interrupt
-
             _interrupt(process)
         self._join()
 
@@ -275,13 +272,14 @@ class TeacherBatch:
                 # Ctrl-C reached the child too (the studio's terminal).
                 state, message = "cancelled", ""
             elif code != 0:
-                from dgac.studio.jobs import _last_error
-
                 state = "failed"
                 message = f"the teacher batch stopped: {_last_error(staging / 'batch.log')}"
         except Exception as exc:  # noqa: BLE001  (reported in the page; the finished episodes stay)
             state, message = "failed", f"the teacher batch stopped: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
         finally:
+            if self._process is not None and self._process.poll() is None:
+                # The studio could not take its episodes (say, a full disk): stop it recording more.
+                _interrupt(self._process)
             done = self._status.get("done", 0)
             if not self._staged(staging, task):
                 shutil.rmtree(staging, ignore_errors=True)
