@@ -17,6 +17,8 @@ demonstrations were recorded from seeds 0-19). Methods (:data:`METHODS`):
   standardised by the demonstrations' mean and std, MSE on actions scaled by half
   their range, Adam 1e-3, 10,000 minibatches of 256 (whole passes, so slightly
   more), no critic phase (bc leaves v' at its initialisation);
+- ``teach-median``: ``teach`` with the epochs chosen on the held-out frames' median
+  error instead of their mean (``--clone-holdout-statistic median``);
 - ``teach-256`` / ``bc-256``: the same on 256x256 ReLU networks (preset
   ``paper:net_arch=256x256,activation=relu``, which fine-tuning must then use too).
 
@@ -80,6 +82,9 @@ METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "teach": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
     "teach-full": lambda demos, seed: PretrainSettings(),
     "bc": _bc,
+    "teach-median": lambda demos, seed: PretrainSettings(
+        clone=CloneSettings(holdout_statistic="median"), critic=NO_CRITIC
+    ),
     "teach-256": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
     "bc-256": _bc,
 }

@@ -14,6 +14,7 @@ from dgac.pretraining import CriticPretrainSettings, PretrainSettings, build_pol
 from dgac.pretraining.bc import actor_parameters, mean_action
 from dgac.pretraining.clone import (
     ACTION_SCALES,
+    HOLDOUT_STATISTICS,
     CloneSettings,
     best_epoch,
     clone_policy,
@@ -51,6 +52,20 @@ def test_spread_scale_is_the_actions_std_floored_at_a_hundredth_of_half_the_rang
     np.testing.assert_allclose(ACTION_SCALES["spread"](demos), [0.5, 0.02])
 
 
+def test_holdout_statistics_on_known_errors() -> None:
+    # Three frames of two dimensions; per-frame means 0.5, 2.0 and 30.0 (one extrapolated frame).
+    squared = torch.tensor([[0.0, 1.0], [1.0, 3.0], [20.0, 40.0]])
+    assert HOLDOUT_STATISTICS["mean"](squared) == pytest.approx(65.0 / 6.0)
+    assert HOLDOUT_STATISTICS["median"](squared) == 2.0
+    # An even count takes the lower middle frame (torch.median's rule), not their average.
+    assert HOLDOUT_STATISTICS["median"](squared[:2]) == 0.5
+
+
+def test_an_unknown_holdout_statistic_is_refused_by_name() -> None:
+    with pytest.raises(DgacError, match="clone.holdout_statistic must be one of mean, median, got 'mode'"):
+        CloneSettings(holdout_statistic="mode")
+
+
 @pytest.mark.parametrize(("episodes", "held"), [(2, 1), (5, 1), (14, 1), (15, 2), (20, 2), (200, 20)])
 def test_holdout_is_a_tenth_of_the_episodes_rounded_at_least_one(episodes: int, held: int) -> None:
     assert holdout_count(episodes) == held
@@ -83,8 +98,11 @@ def _make(demos: Demonstrations, normalize: bool = True):  # noqa: ANN202
     return lambda: build_policy(demos, hp, kwargs, seed=3)
 
 
-def test_clone_chooses_epochs_on_held_out_episodes_then_refits_on_all(pendulum_demos: Demonstrations) -> None:
-    settings = CloneSettings(max_steps=60, patience_steps=20)
+@pytest.mark.parametrize("statistic", ["mean", "median"])
+def test_clone_chooses_epochs_on_held_out_episodes_then_refits_on_all(
+    pendulum_demos: Demonstrations, statistic: str
+) -> None:
+    settings = CloneSettings(max_steps=60, patience_steps=20, holdout_statistic=statistic)
     policy, report = clone_policy(_make(pendulum_demos), pendulum_demos, settings, epochs=None, seed=0)
     # 3 episodes: 1 held out, 400 frames fitted, 2 steps a pass: at most 30 passes, patience 10.
     assert len(report.holdout_episodes) == 1 and report.chosen
@@ -101,6 +119,23 @@ def test_clone_chooses_epochs_on_held_out_episodes_then_refits_on_all(pendulum_d
     with torch.no_grad():
         direct = float(torch.mean(((mean_action(policy, obs) - act) / 2.0) ** 2))
     assert report.final_loss == pytest.approx(direct, rel=1e-5)
+
+
+@pytest.mark.parametrize("statistic", ["mean", "median"])
+def test_the_held_out_error_is_the_statistic_of_the_per_frame_errors(
+    pendulum_demos: Demonstrations, statistic: str
+) -> None:
+    from dgac.pretraining.clone import _Regression
+
+    policy = _make(pendulum_demos)()
+    regression = _Regression(policy, pendulum_demos, CloneSettings(holdout_statistic=statistic), seed=0)
+    obs = torch.as_tensor(pendulum_demos.all_observations(), dtype=torch.float32)
+    act = torch.as_tensor(pendulum_demos.all_actions(), dtype=torch.float32)
+    with torch.no_grad():
+        per_frame = (((mean_action(policy, obs) - act) / 2.0) ** 2).reshape(len(obs), -1).mean(dim=1).numpy()
+    # 600 frames: the median is the lower middle one, the 300th smallest.
+    want = float(np.mean(per_frame)) if statistic == "mean" else float(np.sort(per_frame)[299])
+    assert regression.holdout_error(obs, act) == pytest.approx(want, rel=1e-5)
 
 
 def test_given_epochs_win_and_only_the_actor_moves(pendulum_demos: Demonstrations) -> None:

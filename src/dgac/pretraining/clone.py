@@ -21,6 +21,9 @@ depend on the data made from the data:
   it has not improved for ``patience_steps`` Adam steps. The policy is then
   fitted afresh on every episode for that many passes. An explicit number of
   epochs skips the choice.
+- **held-out error** (:data:`HOLDOUT_STATISTICS`, by name): how the held-out
+  frames' errors make the one number the choice minimises, ``mean`` or
+  ``median`` of the per-frame scaled-action MSE.
 
 Observations are standardised by the demonstrations' mean and std through the
 network's fixed normaliser (``PretrainSettings.normalize_observations``, which
@@ -71,6 +74,27 @@ ACTION_SCALES: dict[str, Callable[[Demonstrations], np.ndarray]] = {"bounds": _b
 """Per-dimension action scales by name: each maps the demonstrations to the divisor of every dimension's error."""
 
 
+def _mean_error(squared: torch.Tensor) -> float:
+    """The mean over every frame and dimension: the training loss, on the held-out frames."""
+    return float(torch.mean(squared))
+
+
+def _median_error(squared: torch.Tensor) -> float:
+    """The median over frames of each frame's mean over dimensions (the lower middle one of an even count).
+
+    Held-out frames in states the fitted episodes never reach are extrapolations
+    whose error can grow without bound as the fit sharpens, while the typical
+    frame's still falls; their mean then rises from the first pass and stops the
+    choice there (Ant-v5 on a 256x256 network: one pass, docs/teach-closely.md).
+    The median measures the typical frame.
+    """
+    return float(torch.median(squared.reshape(len(squared), -1).mean(dim=1)))
+
+
+HOLDOUT_STATISTICS: dict[str, Callable[[torch.Tensor], float]] = {"mean": _mean_error, "median": _median_error}
+"""Held-out errors by name: each maps the held-out frames' squared scaled errors (frames first) to one number."""
+
+
 @dataclass(frozen=True, kw_only=True)
 class CloneSettings:
     """Close imitation of the actor (the ``clone`` learner); the number of epochs is ``actor.epochs``."""
@@ -85,6 +109,8 @@ class CloneSettings:
     """Most Adam steps on the fitted episodes while the epochs are chosen (then the choice is the best pass so far)."""
     patience_steps: int = 2_000
     """Adam steps without a lower held-out error after which the choice stops."""
+    holdout_statistic: str = "mean"
+    """How the held-out frames' errors make the number the epoch choice minimises: ``mean`` or ``median``."""
     observation_noise: float = 0.0
     """Std of Gaussian noise added to the fitted observations, in units of each dimension's demonstration std.
 
@@ -95,6 +121,11 @@ class CloneSettings:
         if self.action_scale not in ACTION_SCALES:
             raise DgacError(
                 f"clone.action_scale must be one of {', '.join(ACTION_SCALES)}, got {self.action_scale!r}"
+            )
+        if self.holdout_statistic not in HOLDOUT_STATISTICS:
+            raise DgacError(
+                f"clone.holdout_statistic must be one of {', '.join(HOLDOUT_STATISTICS)}, "
+                f"got {self.holdout_statistic!r}"
             )
         for name in ("batch_size", "learning_rate", "max_steps", "patience_steps"):
             if not getattr(self, name) > 0:
@@ -115,7 +146,7 @@ class CloneReport:
         train_losses: Per pass of the final fit, its mean minibatch loss.
         final_loss: The scaled-action MSE over every demonstration frame after the final fit.
         holdout_episodes: Indices of the held-out episodes (empty when given).
-        holdout_losses: Per pass while choosing, the held-out scaled-action MSE.
+        holdout_losses: Per pass while choosing, the held-out error (``CloneSettings.holdout_statistic``).
     """
 
     epochs: int
@@ -166,9 +197,12 @@ class _Regression:
         self.factor = torch.as_tensor(1.0 / scale, dtype=torch.float32)
         self.optimizer = torch.optim.Adam(self.params, lr=settings.learning_rate)
 
+    def squared_errors(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Each frame's squared scaled-action errors, shaped like ``actions``."""
+        return ((deterministic_action(self.policy, observations) - actions) * self.factor) ** 2
+
     def loss(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        error = (deterministic_action(self.policy, observations) - actions) * self.factor
-        return torch.mean(error**2)
+        return torch.mean(self.squared_errors(observations, actions))
 
     def epoch(self, observations: torch.Tensor, actions: torch.Tensor, rng: np.random.Generator) -> tuple[float, int]:
         """One pass in a seeded shuffled order: its mean minibatch loss and its number of steps."""
@@ -191,8 +225,14 @@ class _Regression:
         return total / steps, steps
 
     def evaluate(self, observations: torch.Tensor, actions: torch.Tensor) -> float:
+        """The mean scaled-action MSE over the frames given."""
         with torch.no_grad():
             return float(self.loss(observations, actions))
+
+    def holdout_error(self, observations: torch.Tensor, actions: torch.Tensor) -> float:
+        """The held-out error the epoch choice minimises (``settings.holdout_statistic``)."""
+        with torch.no_grad():
+            return HOLDOUT_STATISTICS[self.settings.holdout_statistic](self.squared_errors(observations, actions))
 
 
 def _frames(demos: Demonstrations, episodes: Sequence[int]) -> tuple[torch.Tensor, torch.Tensor]:
@@ -229,7 +269,7 @@ def choose_epochs(
     losses: list[float] = []
     while len(losses) < most:
         regression.epoch(train_obs, train_act, rng)
-        losses.append(regression.evaluate(held_obs, held_act))
+        losses.append(regression.holdout_error(held_obs, held_act))
         if should_stop(losses, patience=patience):
             break
     return best_epoch(losses), held, losses, len(losses) * per_pass
