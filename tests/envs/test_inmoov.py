@@ -12,6 +12,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
+from dgac.envs import INMOOV_REACH_ID, INMOOV_REACH_MOVING_ID, INMOOV_REACH_MOVING_V0_ID, INMOOV_REACH_V0_ID
 from dgac.envs.inmoov import (
     FRUIT_BOX_HIGH,
     FRUIT_BOX_LOW,
@@ -22,6 +23,7 @@ from dgac.errors import DgacError
 from dgac.robot import FINGERTIP_LINK, JOINT_LIMITS, JOINT_NAMES, REST_POSITIONS
 from dgac.robot.kinematics import RobotKinematics, box_points, reach_errors
 
+REPO = Path(__file__).resolve().parents[2]
 LOWER = np.array([low for low, _ in JOINT_LIMITS])
 UPPER = np.array([high for _, high in JOINT_LIMITS])
 
@@ -214,3 +216,97 @@ def test_fruit_box_is_in_front_of_the_right_shoulder_and_reachable() -> None:
         # to be part of the reachable cloud rather than a thin sliver at its edge.
         cloud = kinematics.sample_fingertip_positions(2000, np.random.default_rng(1))
         assert np.mean(np.all((cloud >= low) & (cloud <= high), axis=1)) > 0.01
+
+
+@pytest.mark.parametrize(("v0", "v1"), [(INMOOV_REACH_V0_ID, INMOOV_REACH_ID), (INMOOV_REACH_MOVING_V0_ID, INMOOV_REACH_MOVING_ID)])
+def test_v0_observes_56_values_and_replays_its_shipped_dataset_exactly(v0: str, v1: str) -> None:
+    import dgac
+
+    demos = dgac.load_demonstrations(REPO / "data" / "demos" / v0 / "dataset", env=v0)
+    episode, seed = demos.episodes[0], int(demos.metadata["seed"])
+    observed = {}
+    for env_id in (v0, v1):
+        environment = gym.make(env_id)
+        try:
+            first, _ = environment.reset(seed=seed)
+            observed[env_id] = np.array([first, *(environment.step(a)[0] for a in episode.actions)])
+            observed.setdefault("spaces", []).append(environment.observation_space)
+        finally:
+            environment.close()
+    v0_space, v1_space = observed["spaces"]
+    assert v0_space.shape == (56,) and v1_space.shape == (59,)
+    assert np.array_equal(v1_space.low[:56], v0_space.low) and np.array_equal(v1_space.high[:56], v0_space.high)
+    assert demos.observation_space == v0_space
+    # v0 is the env its datasets were recorded on, to the bit; v1 adds three values after them.
+    assert np.array_equal(observed[v0], episode.observations)
+    assert np.array_equal(observed[v1][:, :56], episode.observations)
+
+
+@pytest.mark.parametrize("cls", [InMoovReachEnv, InMoovReachMovingEnv])
+def test_observe_fingertip_appends_fruit_minus_fingertip(cls: type[InMoovReachEnv]) -> None:
+    environment = cls(observe_fingertip=True)
+    try:
+        assert environment.observation_space.shape == (59,) and environment.observation_space.dtype == np.float32
+        obs, info = environment.reset(seed=5)
+        rng = np.random.default_rng(2)
+        for _ in range(30):
+            fruit, tip = environment.fruit_position, environment.fingertip_position()
+            assert obs.dtype == np.float32 and obs.shape == (59,)
+            assert np.array_equal(obs[:53], np.clip(environment.joint_positions(), LOWER, UPPER).astype(np.float32))
+            assert np.array_equal(obs[53:56], fruit.astype(np.float32))
+            assert np.array_equal(obs[56:], (fruit - tip).astype(np.float32))
+            assert np.linalg.norm(fruit - tip) == info["distance"]
+            obs, _, _, _, info = environment.step(rng.uniform(-1, 1, 53).astype(np.float32))
+    finally:
+        environment.close()
+    with pytest.raises(DgacError, match="observe_fingertip"):
+        InMoovReachEnv(observe_fingertip=1)  # type: ignore[arg-type]
+
+
+def test_registered_ids_pick_the_observation() -> None:
+    for env_id, size in ((INMOOV_REACH_V0_ID, 56), (INMOOV_REACH_MOVING_V0_ID, 56), (INMOOV_REACH_ID, 59), (INMOOV_REACH_MOVING_ID, 59)):
+        environment = gym.make(env_id)
+        try:
+            assert environment.observation_space.shape == (size,), env_id
+            assert environment.unwrapped.observe_fingertip == (size == 59)
+            assert environment.spec is not None and environment.spec.max_episode_steps == 200
+        finally:
+            environment.close()
+    assert gym.spec(INMOOV_REACH_V0_ID).kwargs == {} and gym.spec(INMOOV_REACH_MOVING_V0_ID).kwargs == {}
+
+
+def test_the_reach_ball_holds_every_fingertip_position() -> None:
+    environment = InMoovReachEnv(observe_fingertip=True)
+    try:
+        centre, radius = environment.reach_centre, environment.reach_radius
+        assert centre is not None and radius is not None and 0.5 < radius < 2.0
+    finally:
+        environment.close()
+    with RobotKinematics() as kinematics:
+        rng = np.random.default_rng(3)
+        # All 53 joints anywhere in their limits, and at their corners (the arm stretched).
+        poses = [rng.uniform(LOWER, UPPER) for _ in range(300)]
+        poses += [np.where(rng.random(53) < 0.5, LOWER, UPPER) for _ in range(100)]
+        distances = np.array([np.linalg.norm(kinematics.fingertip_position(q) - centre) for q in poses])
+    assert np.all(distances <= radius)
+    assert distances.max() > 0.5 * radius  # the bound is a bound on this robot, not on anything
+
+
+@pytest.mark.parametrize("cls", [InMoovReachEnv, InMoovReachMovingEnv])
+def test_v1_observations_stay_inside_their_bounds(cls: type[InMoovReachEnv]) -> None:
+    environment = cls(observe_fingertip=True)
+    space = environment.observation_space
+    assert np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high)) and np.all(space.low < space.high)
+    rng = np.random.default_rng(4)
+    try:
+        for seed in range(16):
+            obs, _ = environment.reset(seed=seed)
+            assert obs in space
+            # Half the episodes hold one random full push (the arm runs to its limits), half act at random.
+            held = np.where(rng.random(53) < 0.5, -1.0, 1.0).astype(np.float32)
+            for _ in range(25):
+                action = held if seed % 2 else rng.uniform(-1, 1, 53).astype(np.float32)
+                obs, *_ = environment.step(action)
+                assert obs in space, (seed, obs[56:], space.low[56:], space.high[56:])
+    finally:
+        environment.close()

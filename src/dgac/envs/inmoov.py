@@ -2,8 +2,11 @@
 
 :class:`InMoovReachEnv` simulates the generated 53-joint humanoid
 (:mod:`dgac.robot.urdf`) in PyBullet. The state is the 53 joint angles plus the
-fruit's position, the action is a 53-dimensional change of the joints' position
+fruit's position (with ``observe_fingertip``, also the vector from the fingertip
+to the fruit), the action is a 53-dimensional change of the joints' position
 targets, and the reward is minus the fingertip-to-fruit distance in metres.
+``dgac/InMoovReach-v1`` and ``dgac/InMoovReachMoving-v1`` observe the fingertip;
+``-v0`` are the same tasks without it.
 :class:`InMoovReachMovingEnv` moves the fruit along a smooth path during the
 episode. Neither ends an episode by itself unless ``terminate_on_success`` is set;
 the horizon comes from Gymnasium's ``max_episode_steps`` (200 at registration).
@@ -45,12 +48,57 @@ def _check_positive(name: str, value: float) -> None:
         raise DgacError(f"{name} must be a positive number, got {value!r}")
 
 
+def reach_ball(client: Any, body: int, tip_link: int) -> tuple[np.ndarray, float]:
+    """A ball that holds the link ``tip_link``'s frame origin in every pose of a fixed-base robot.
+
+    Walks the links from the base to ``tip_link``. The first moving joint's child
+    frame sits on that joint, whose place never changes (everything above it is
+    fixed): the ball's centre. A revolute or fixed joint keeps its child frame at a
+    fixed offset from its parent's frame, so the distance between consecutive frames
+    on the path is the same in every pose, and their sum bounds how far the tip can
+    be from the centre (the triangle inequality): the radius, plus 1 mm for rounding.
+
+    Args:
+        client: A ``BulletClient`` holding the body.
+        body: The robot's body id (loaded with ``useFixedBase=True``).
+        tip_link: The link index of the tip.
+
+    Returns:
+        ``(centre, radius)``: world position (m) and radius (m).
+    """
+    path = [tip_link]
+    while (parent := int(client.getJointInfo(body, path[-1])[16])) >= 0:
+        path.append(parent)
+    path.reverse()  # base side first
+    types = [int(client.getJointInfo(body, link)[2]) for link in path]
+    if any(kind not in (client.JOINT_REVOLUTE, client.JOINT_FIXED) for kind in types):
+        raise DgacError("observe_fingertip needs a robot whose joints are all revolute or fixed; this model has others")
+    moving = [i for i, kind in enumerate(types) if kind == client.JOINT_REVOLUTE]
+    first = moving[0] if moving else len(path) - 1
+    frames = np.array(
+        [client.getLinkState(body, link, computeForwardKinematics=True)[4] for link in path[first:]]
+    )
+    radius = float(np.sum(np.linalg.norm(np.diff(frames, axis=0), axis=1))) + 1e-3
+    return frames[0].copy(), radius
+
+
 class InMoovReachEnv(gym.Env[np.ndarray, np.ndarray]):
     """Reach a fruit with the right index fingertip of a 53-joint humanoid.
 
-    Observation (float32, 56 values): the 53 joint angles in ``JOINT_NAMES`` order
-    (clipped to the joint limits, which the soft limit constraints can overshoot by a
-    hair) followed by the fruit's world position. Action (float32, 53 values in
+    Observation (float32, 56 values, or 59 with ``observe_fingertip``), in this order:
+
+    * ``[0:53]``: the 53 joint angles (rad) in ``JOINT_NAMES`` order, clipped to the
+      joint limits (which the soft limit constraints can overshoot by a hair);
+      bounds: the joint limits.
+    * ``[53:56]``: the fruit's centre in world coordinates (m); bounds: the fruit box.
+    * ``[56:59]`` (``observe_fingertip`` only): fruit minus fingertip, the
+      ``right_index_tip`` frame's world position (:meth:`fingertip_position`), in
+      world coordinates (m), as a robot computes it from its joint angles by forward
+      kinematics; bounds: the fruit box minus every point the fingertip can reach
+      (:attr:`reach_centre`, :attr:`reach_radius`).
+
+    Every part is taken after the step (after the fruit moved, for the moving
+    variant), like the reward. Action (float32, 53 values in
     ``[-1, 1]``): each value times ``max_joint_delta`` is added to that joint's
     position target, which is clipped to the joint's limits and tracked by
     PyBullet's position motors for ``frame_skip`` simulation steps. Reward: minus the
@@ -71,6 +119,8 @@ class InMoovReachEnv(gym.Env[np.ndarray, np.ndarray]):
         render_width: Width of rendered images (pixels).
         render_height: Height of rendered images (pixels).
         urdf_path: The robot model; defaults to the cached generated URDF.
+        observe_fingertip: Append fruit minus fingertip (3 values) to the
+            observation; the ``-v1`` ids set it.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 60}
@@ -90,7 +140,10 @@ class InMoovReachEnv(gym.Env[np.ndarray, np.ndarray]):
         render_width: int = 320,
         render_height: int = 240,
         urdf_path: Path | None = None,
+        observe_fingertip: bool = False,
     ) -> None:
+        if not isinstance(observe_fingertip, bool):
+            raise DgacError(f"observe_fingertip must be True or False, got {observe_fingertip!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise DgacError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         for name, value in (
@@ -125,11 +178,7 @@ class InMoovReachEnv(gym.Env[np.ndarray, np.ndarray]):
         self.forces = np.array([spec.effort for spec in JOINT_SPECS])
         self.fruit_low = np.array(FRUIT_BOX_LOW)
         self.fruit_high = np.array(FRUIT_BOX_HIGH)
-        self.observation_space = gym.spaces.Box(
-            low=np.concatenate([self.lower, self.fruit_low]).astype(np.float32),
-            high=np.concatenate([self.upper, self.fruit_high]).astype(np.float32),
-            dtype=np.float32,
-        )
+        self.observe_fingertip = observe_fingertip
         self.action_space = gym.spaces.Box(-1.0, 1.0, (NUM_JOINTS,), np.float32)
 
         # One physics client per instance, so that vectorised copies never share state.
@@ -141,6 +190,19 @@ class InMoovReachEnv(gym.Env[np.ndarray, np.ndarray]):
         self.robot = load_robot(self.client, urdf_path, self_collision=self_collision)
         self.joint_indices, self.tip_link = joint_indices(self.client, self.robot)
         self._joint_list = list(self.joint_indices)
+        low, high = [self.lower, self.fruit_low], [self.upper, self.fruit_high]
+        self.reach_centre: np.ndarray | None = None
+        """Centre (m) of a ball holding every fingertip position (``observe_fingertip`` only; :func:`reach_ball`)."""
+        self.reach_radius: float | None = None
+        """Radius (m) of that ball (``observe_fingertip`` only)."""
+        if observe_fingertip:
+            self.reach_centre, self.reach_radius = reach_ball(self.client, self.robot, self.tip_link)
+            # fruit - tip with the fruit anywhere in its box and the tip anywhere in the reach ball.
+            low.append(self.fruit_low - self.reach_centre - self.reach_radius)
+            high.append(self.fruit_high - self.reach_centre + self.reach_radius)
+        self.observation_space = gym.spaces.Box(
+            low=np.concatenate(low).astype(np.float32), high=np.concatenate(high).astype(np.float32), dtype=np.float32
+        )
         visual = self.client.createVisualShape(
             self.client.GEOM_SPHERE, radius=FRUIT_RADIUS, rgbaColor=(0.85, 0.12, 0.10, 1.0)
         )
@@ -173,8 +235,10 @@ class InMoovReachEnv(gym.Env[np.ndarray, np.ndarray]):
         return np.array(self.client.getLinkState(self.robot, self.tip_link, computeForwardKinematics=True)[4])
 
     def _observation(self) -> np.ndarray:
-        joints = np.clip(self.joint_positions(), self.lower, self.upper)
-        return np.concatenate([joints, self._fruit_position]).astype(np.float32)
+        parts = [np.clip(self.joint_positions(), self.lower, self.upper), self._fruit_position]
+        if self.observe_fingertip:
+            parts.append(self._fruit_position - self.fingertip_position())
+        return np.concatenate(parts).astype(np.float32)
 
     def _place_fruit(self, position: np.ndarray) -> None:
         self._fruit_position = np.asarray(position, dtype=np.float64).copy()
