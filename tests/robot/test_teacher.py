@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -141,6 +143,23 @@ def test_recording_keeps_the_teachers_own_actions_while_the_env_executes_noisy_o
         env.close()
 
 
+@pytest.mark.parametrize(
+    ("v0", "v1"), [("dgac/InMoovReach-v0", "dgac/InMoovReach-v1"), ("dgac/InMoovReachMoving-v0", "dgac/InMoovReachMoving-v1")]
+)
+def test_teacher_records_the_same_actions_on_v0_and_v1(v0: str, v1: str, tmp_path: Path) -> None:
+    from dgac.experiments.demos.teachers import record_demonstrations
+
+    # What `dgac record --teacher ik --episodes 1 --seed 3` records (with its action noise) on each.
+    recorded = {
+        env_id: record_demonstrations(env_id, tmp_path / env_id.replace("/", "_"), teacher="ik", episodes=1, seed=3).episodes[0]
+        for env_id in (v0, v1)
+    }
+    assert recorded[v0].observations.shape == (201, 56) and recorded[v1].observations.shape == (201, 59)
+    np.testing.assert_array_equal(recorded[v1].actions, recorded[v0].actions)
+    np.testing.assert_array_equal(recorded[v1].observations[:, :56], recorded[v0].observations)
+    np.testing.assert_array_equal(recorded[v1].rewards, recorded[v0].rewards)
+
+
 def test_teacher_rejects_other_environments() -> None:
     with pytest.raises(DgacError):
         IKReachTeacher(gym.make("Pendulum-v1"))
@@ -148,7 +167,9 @@ def test_teacher_rejects_other_environments() -> None:
     try:
         with pytest.raises(DgacError):
             IKReachTeacher(env, gain=0.0)
-        with IKReachTeacher(env) as teacher, pytest.raises(DgacError):
-            teacher(np.zeros(10))
+        with IKReachTeacher(env) as teacher:
+            for size in (10, 55, 57, 60):
+                with pytest.raises(DgacError, match="56 or 59 values"):
+                    teacher(np.zeros(size))
     finally:
         env.close()

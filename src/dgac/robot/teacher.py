@@ -40,6 +40,9 @@ Measured on the static reach (docs/teach-closely.md, "The robot"): ``dgac
 pretrain``'s defaults on 100 episodes recorded at 0.3 succeeded on 18 of 20
 unseen reset seeds, on 100 noiseless episodes on none."""
 
+OBSERVATION_SHAPES: tuple[tuple[int], ...] = ((NUM_JOINTS + 3,), (NUM_JOINTS + 6,))
+"""The reaching observations a teacher reads: joint angles and fruit (``-v0``), plus fruit minus fingertip (``-v1``)."""
+
 NOISE_SEED_KEY = 0x0DA47
 """Mixed into each reset seed for the noise, so the noise draws are not the env's own (the fruit's)."""
 
@@ -84,7 +87,7 @@ def reach_env(env: Any, who: str) -> InMoovReachEnv:
     if not all(hasattr(base, name) for name in ("joint_targets", "max_joint_delta", "rest")):
         spec = getattr(getattr(env, "spec", None), "id", None)
         raise DgacError(
-            f"{who} needs a robot reaching env (dgac/InMoovReach-v0 or dgac/InMoovReachMoving-v0), "
+            f"{who} needs a robot reaching env (dgac/InMoovReach-v1 or dgac/InMoovReachMoving-v1, or their -v0), "
             f"got {spec or type(base).__name__}"
         )
     return base
@@ -163,10 +166,19 @@ class IKTeacher:
         return np.clip(self.gain * step, -1.0, 1.0).astype(np.float32)
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
-        """The action (float32, 53 values in ``[-1, 1]``) for this observation."""
+        """The action (float32, 53 values in ``[-1, 1]``) for this observation.
+
+        Args:
+            observation: The reaching env's observation: 53 joint angles, the fruit's
+                xyz, and (``-v1``) fruit minus fingertip, which the teacher does not
+                need: it solves the kinematics from the angles itself.
+        """
         observation = np.asarray(observation, dtype=np.float64)
-        if observation.shape != (NUM_JOINTS + 3,):
-            raise DgacError(f"expected an observation of {NUM_JOINTS + 3} values, got shape {observation.shape}")
+        if observation.shape not in OBSERVATION_SHAPES:
+            raise DgacError(
+                f"expected a reaching observation of {' or '.join(str(s[0]) for s in OBSERVATION_SHAPES)} values, "
+                f"got shape {observation.shape}"
+            )
         return self.action_toward(self._goal(observation), observation[:NUM_JOINTS])
 
     def _goal(self, observation: np.ndarray) -> np.ndarray:
@@ -203,7 +215,7 @@ class IKTeacher:
 
 
 class IKReachTeacher(IKTeacher):
-    """The scripted expert (registered as ``ik``): follow the fruit, the observation's last three values.
+    """The scripted expert (registered as ``ik``): follow the fruit, the observation's values 53 to 55.
 
     Recorded through :meth:`recording_env`, the env executes its actions with
     :class:`ActionNoise` of std ``action_noise``; anywhere else (rendering,
@@ -234,4 +246,4 @@ class IKReachTeacher(IKTeacher):
         return {**super().metadata, "action_noise": self.action_noise}
 
     def _goal(self, observation: np.ndarray) -> np.ndarray:
-        return observation[NUM_JOINTS:]
+        return observation[NUM_JOINTS : NUM_JOINTS + 3]
