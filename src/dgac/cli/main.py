@@ -550,7 +550,7 @@ def _add_robot(sub: argparse._SubParsersAction) -> None:
     urdf.add_argument("--out", required=True, help="URDF file to write")
     urdf.set_defaults(run=_robot_urdf)
     render = robot.add_parser("render", help="run one episode and write the camera image (.png) or animation (.gif)")
-    render.add_argument("--env", default="dgac/InMoovReach-v0", help="robot environment (default: %(default)s)")
+    render.add_argument("--env", default="dgac/InMoovReach-v1", help="robot environment (default: %(default)s)")
     who = render.add_mutually_exclusive_group()
     who.add_argument("--model", default=None, help="SB3 model zip to act (default: the robot holds its rest pose)")
     who.add_argument("--teacher", default=None, help="a registered teacher to act: 'ik' or 'keyboard'")

@@ -158,7 +158,7 @@ def render_robot(
     """Run one episode of a robot env and write its camera images: a ``.png`` still (the last frame) or a ``.gif``.
 
     Args:
-        env_id: A robot env id (``dgac/InMoovReach-v0`` or ``dgac/InMoovReachMoving-v0``).
+        env_id: A robot env id (``dgac/InMoovReach-v1``, ``dgac/InMoovReachMoving-v1`` or their ``-v0``).
         out: Image path; the suffix picks the format.
         model: An SB3 model zip to act (deterministic), or None.
         teacher: A teacher name in :data:`TEACHERS` to act, or None; with neither,
@@ -184,7 +184,8 @@ def render_robot(
         env = make_env(env_id, render_mode="rgb_array", render_width=width, render_height=height)
     except TypeError:  # an env without render_width: not one of the robot's
         raise DgacError(
-            f"dgac robot render needs a robot reaching env (dgac/InMoovReach-v0 or dgac/InMoovReachMoving-v0), got {env_id}"
+            f"dgac robot render needs a robot reaching env (dgac/InMoovReach-v1 or dgac/InMoovReachMoving-v1, "
+            f"or their -v0), got {env_id}"
         ) from None
     try:
         reach_env(env, "dgac robot render")
