@@ -143,8 +143,10 @@ def test_episodes_a_stopped_studio_left_in_staging_are_added_at_the_next_start(
     staging = Workspace(workspace.inside(BATCH_DIR, "static-5-1"))
     steps = 3
     for seed in (5, 6):
+        # Recorded on v0 by an older studio: the episode keeps its env when it moves to the list.
         staging.add_episode(
-            task="static", source="teacher", seed=seed, observations=np.full((steps + 1, 56), seed, np.float32),
+            task="static", env_id="dgac/InMoovReach-v0", source="teacher", seed=seed,
+            observations=np.full((steps + 1, 56), seed, np.float32),
             actions=np.zeros((steps, 53), np.float32), rewards=np.full(steps, -0.5), terminated=False,
             truncated=True, final_distance=0.01, success=True,
         )
@@ -157,6 +159,7 @@ def test_episodes_a_stopped_studio_left_in_staging_are_added_at_the_next_start(
     }
     (moved,) = workspace.episodes("static")
     assert (moved.id, moved.source, moved.seed, moved.steps, moved.episode_return) == (1, "teacher", 6, 3, -1.5)
+    assert moved.env_id == "dgac/InMoovReach-v0"
     np.testing.assert_array_equal(workspace.load_episode("static", 1).observations, np.full((4, 56), 6, np.float32))
     assert list((workspace.root / BATCH_DIR).iterdir()) == []
 

@@ -12,7 +12,7 @@ from dgac.studio.camera import MOVES, ViewCamera
 
 def test_the_fruit_projects_onto_fruit_coloured_pixels() -> None:
     camera = ViewCamera(320, 240)
-    env = make_env("dgac/InMoovReach-v0", render_mode="rgb_array")
+    env = make_env("dgac/InMoovReach-v1", render_mode="rgb_array")
     try:
         for seed in range(5):
             env.reset(seed=seed)

@@ -14,13 +14,13 @@ from dgac.studio.compare import compare, main
 
 
 def test_compare_evaluates_each_model_on_the_same_seeds(tmp_path: Path) -> None:
-    model = scratch_model("dgac/InMoovReach-v0", algo="ppo", preset=None, seed=0)
+    model = scratch_model("dgac/InMoovReach-v1", algo="ppo", preset=None, seed=0)
     path = tmp_path / "scratch.zip"
     model.save(path)
-    result = compare("dgac/InMoovReach-v0", {"scratch": path, "taught": tmp_path / "missing.zip"}, episodes=2)
+    result = compare("dgac/InMoovReach-v1", {"scratch": path, "taught": tmp_path / "missing.zip"}, episodes=2)
     assert set(result["models"]) == {"scratch"}
     assert result["seeds"] == [EVAL_SEED_OFFSET, EVAL_SEED_OFFSET + 1]
-    env = make_env("dgac/InMoovReach-v0")
+    env = make_env("dgac/InMoovReach-v1")
     expected = evaluate(model, env, episodes=2, seed=EVAL_SEED_OFFSET)
     env.close()
     scratch = result["models"]["scratch"]
@@ -31,7 +31,7 @@ def test_compare_evaluates_each_model_on_the_same_seeds(tmp_path: Path) -> None:
 
 def test_the_command_line_writes_json_and_refuses_bad_models(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "comparison.json"
-    assert main(["--env", "dgac/InMoovReach-v0", "--episodes", "1", "--out", str(out)]) == 0
+    assert main(["--env", "dgac/InMoovReach-v1", "--episodes", "1", "--out", str(out)]) == 0
     assert json.loads(out.read_text())["models"] == {}
-    assert main(["--env", "dgac/InMoovReach-v0", "--model", "no-equals-sign", "--out", str(out)]) == 2
+    assert main(["--env", "dgac/InMoovReach-v1", "--model", "no-equals-sign", "--out", str(out)]) == 2
     assert capsys.readouterr().err.strip() == "dgac: error: --model must be LABEL=MODEL.zip, got 'no-equals-sign'"

@@ -78,7 +78,7 @@ def test_a_run_goes_through_its_steps_and_shows_its_curves(workspace: Workspace,
     assert fake.ran() == ["teach", "scratch", "compare"]
     expected = [{"timesteps": 100 * i, "return": i - 50.0, "success": 0.5} for i in range(3)]
     assert status["curves"] == {"dgac": expected, "scratch": expected}
-    assert (status["task"], status["env_id"], status["dataset"]) == ("static", "dgac/InMoovReach-v0", dataset)
+    assert (status["task"], status["env_id"], status["dataset"]) == ("static", "dgac/InMoovReach-v1", dataset)
     assert status["steps"] == 200  # the last evaluation's steps (no monitor file here)
     assert isinstance(status["elapsed_s"], int) and status["elapsed_s"] >= 0
     assert status["request"]["steps"] == 300
@@ -164,16 +164,16 @@ def test_the_commands_are_dgac_teach_train_and_compare(tmp_path: Path) -> None:
     request = TeachRequest(
         run="r", dataset="d-v0", steps=4000, actor_epochs=3, critic_epochs=2, seeds=7, preset="paper:n_steps=512"
     )
-    commands = step_commands(request, env_id="dgac/InMoovReach-v0", demos=Path("datasets/d-v0/dataset"), run_dir=Path("runs/r"))
+    commands = step_commands(request, env_id="dgac/InMoovReach-v1", demos=Path("datasets/d-v0/dataset"), run_dir=Path("runs/r"))
     assert commands["teach"][1:] == [
         "-m", "dgac.cli.main", "--threads", "1", "teach", "--demos", "datasets/d-v0/dataset", "--out", "runs/r/dgac",
-        "--env", "dgac/InMoovReach-v0", "--steps", "4000", "--seed", "0", "--eval-every", "400", "--eval-episodes", "5",
+        "--env", "dgac/InMoovReach-v1", "--steps", "4000", "--seed", "0", "--eval-every", "400", "--eval-episodes", "5",
         "--preset", "paper:n_steps=512", "--actor-epochs", "3", "--critic-epochs", "2",
     ]
     assert commands["scratch"][-2:] == ["--preset", "paper:n_steps=512"]
     assert commands["scratch"][5:8] == ["train", "--out", "runs/r/scratch"]
     assert commands["compare"][1:] == [
-        "-m", "dgac.studio.compare", "--env", "dgac/InMoovReach-v0", "--episodes", "7", "--out", "runs/r/comparison.json",
+        "-m", "dgac.studio.compare", "--env", "dgac/InMoovReach-v1", "--episodes", "7", "--out", "runs/r/comparison.json",
         "--model", "pretrained=runs/r/dgac/pretrained.zip", "--model", "taught=runs/r/dgac/model.zip",
         "--model", "scratch=runs/r/scratch/model.zip",
     ]

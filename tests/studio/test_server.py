@@ -102,13 +102,16 @@ def test_recording_saving_and_names_that_escape(client: TestClient, studio: Stud
     conflict = client.post("/api/record", headers=AUTH)
     assert conflict.status_code == 409 and "while teacher" in conflict.json()["error"]
     wait_for(lambda: studio.session.status()["mode"] == "idle", "the teacher's episode")
-    (episode,) = client.get("/api/episodes/static", headers=AUTH).json()["episodes"]
+    listed = client.get("/api/episodes/static", headers=AUTH).json()
+    (episode,) = listed["episodes"]
     assert (episode["id"], episode["source"], episode["steps"], episode["success"]) == (1, "teacher", 200, True)
+    assert listed["env_id"] == episode["env_id"] == "dgac/InMoovReach-v1"
     for name in ("../../outside", "a/b", "..", ""):
         refused = client.post("/api/datasets", headers=AUTH, json={"name": name, "task": "static", "episodes": [1]})
         assert refused.status_code == 400 and "not allowed" in refused.json()["error"]
     saved = client.post("/api/datasets", headers=AUTH, json={"name": "mine", "task": "static", "episodes": [1]})
     assert saved.status_code == 200 and saved.json()["dataset_id"] == "studio/mine-v0"
+    assert saved.json()["env_id"] == "dgac/InMoovReach-v1"
     assert [d["name"] for d in client.get("/api/datasets", headers=AUTH).json()["datasets"]] == ["mine-v0"]
     outside = studio.workspace.root.parent
     assert sorted(p.name for p in outside.iterdir()) == ["studio"]
@@ -242,10 +245,12 @@ def test_play_runs_a_saved_policy_in_the_live_view_on_its_own_task(client: TestC
     assert wrong_task.status_code == 409 and "static task" in wrong_task.json()["error"]
     client.post("/api/reset", headers=AUTH, json={"task": "static", "seed": 0})
     playing = client.post("/api/play", headers=AUTH, json={"run": "r1"}).json()
-    assert (playing["mode"], playing["policy"]) == ("playing", "r1: taught")
+    # The run was taught on v0 (56 values), so it plays there; then the view is back on the task's v1.
+    assert (playing["mode"], playing["policy"], playing["env_id"]) == ("playing", "r1: taught", "dgac/InMoovReach-v0")
     wait_for(lambda: studio.session.status()["mode"] == "idle", "the policy's episode")
     result = studio.session.status()["last_result"]
     assert (result["mode"], result["steps"], result["kept"]) == ("playing", 200, False)
+    assert studio.session.status()["env_id"] == "dgac/InMoovReach-v1"
     assert studio.workspace.episodes("static") == []
 
 

@@ -32,7 +32,7 @@ def test_the_teacher_button_records_the_ik_teacher(session: LiveSession, workspa
     assert session.teacher()["mode"] == "teacher"
     final = wait_idle(session)
     (info,) = workspace.episodes("static")
-    assert (info.source, info.seed, info.steps) == ("teacher", 3, 200)
+    assert (info.source, info.seed, info.steps, info.env_id) == ("teacher", 3, 200, "dgac/InMoovReach-v1")
     # The scripted teacher reaches a static fruit (README: within 7 mm on seeds 0-29).
     assert info.success and info.final_distance < 0.03
     assert final["last_result"]["kept"] and final["last_result"]["episode"] == 1
@@ -41,9 +41,9 @@ def test_the_teacher_button_records_the_ik_teacher(session: LiveSession, workspa
     episode = workspace.load_episode("static", 1)
     # The teacher's actions are recorded; they were executed with dgac record's recording noise.
     np.testing.assert_allclose(
-        _replay("dgac/InMoovReach-v0", 3, episode.actions, action_noise=ACTION_NOISE), episode.observations, atol=1e-5
+        _replay("dgac/InMoovReach-v1", 3, episode.actions, action_noise=ACTION_NOISE), episode.observations, atol=1e-5
     )
-    assert not np.allclose(_replay("dgac/InMoovReach-v0", 3, episode.actions), episode.observations, atol=1e-3)
+    assert not np.allclose(_replay("dgac/InMoovReach-v1", 3, episode.actions), episode.observations, atol=1e-3)
 
 
 def test_held_keys_move_the_hand_and_the_recorded_actions_are_the_stepped_ones(workspace: Workspace) -> None:
@@ -69,7 +69,7 @@ def _held_keys(session: LiveSession, workspace: Workspace) -> None:
     assert info.source == "person" and info.seed == 0 and info.steps >= 20
     episode = workspace.load_episode("static", 1)
     assert episode.truncated and not episode.terminated
-    replayed = _replay("dgac/InMoovReach-v0", 0, episode.actions)
+    replayed = _replay("dgac/InMoovReach-v1", 0, episode.actions)
     np.testing.assert_allclose(replayed, episode.observations, atol=1e-5)
     assert np.abs(episode.actions).max() > 0.1
     # 1 cm up and 1 cm farther (horizontally) per step while both keys were held.
@@ -115,21 +115,36 @@ def test_a_click_sends_the_target_there(session: LiveSession) -> None:
     assert status["target_pixel"] == pytest.approx([200.0, 60.0], abs=0.5)
 
 
+@pytest.mark.parametrize(("env_id", "size"), [(None, 59), ("dgac/InMoovReachMoving-v0", 56)])
 def test_moving_the_hand_while_a_policy_plays_takes_over_and_records_a_correction(
-    session: LiveSession, workspace: Workspace
+    session: LiveSession, workspace: Workspace, env_id: str | None, size: int
 ) -> None:
+    seen: set[tuple[int, ...]] = set()
+
+    def zero(obs: np.ndarray) -> np.ndarray:
+        seen.add(obs.shape)
+        return np.zeros(53, dtype=np.float32)
+
     session.reset("moving", 5)
-    assert session.play(lambda obs: np.zeros(53, dtype=np.float32), "zero")["mode"] == "playing"
+    # A run taught on v0 plays on v0, where its observations are; its correction is recorded there.
+    assert session.play(zero, "zero", env_id=env_id)["mode"] == "playing"
+    assert session.status()["env_id"] == (env_id or "dgac/InMoovReachMoving-v1")
     wait_for(lambda: session.status()["step"] >= 10, "10 playing steps")
     session.set_keys(["left"])
     wait_for(lambda: session.status()["mode"] != "playing", "the take-over")
     session.set_keys([])
     final = wait_idle(session)
     (info,) = workspace.episodes("moving")
-    assert info.source == "correction" and info.seed == 5
+    assert info.source == "correction" and info.seed == 5 and info.env_id == (env_id or "dgac/InMoovReachMoving-v1")
+    assert seen == {(size,)} and workspace.load_episode("moving", 1).observations.shape[1] == size
     # The correction holds only the stretch after the take-over.
     assert 0 < info.steps < 200 - 10 + 1
     assert final["last_result"]["kept"] and final["seed"] == 6
+    assert final["env_id"] == "dgac/InMoovReachMoving-v1"  # the next episode is on the task's own env
+    with pytest.raises(Conflict, match="static task"):
+        session.play(zero, "zero", env_id="dgac/InMoovReach-v0")
+    with pytest.raises(DgacError, match="cannot play on 'Pendulum-v1'"):
+        session.play(zero, "zero", env_id="Pendulum-v1")
 
 
 def test_a_failing_policy_ends_its_episode_with_a_message(session: LiveSession) -> None:

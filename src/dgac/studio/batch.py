@@ -109,6 +109,7 @@ def record_teacher_episodes(
                 distance = _finite(info.get("distance"))
                 out.add_episode(
                     task=task,
+                    env_id=env_id,
                     source="teacher",
                     seed=episode_seed,
                     observations=np.stack(observations),
@@ -307,6 +308,7 @@ class TeacherBatch:
         episode = staging.load_episode(task, number)
         info = self.workspace.add_episode(
             task=task,
+            env_id=episode.info.env_id,
             source=episode.info.source,
             seed=episode.info.seed,
             observations=episode.observations,

@@ -32,7 +32,7 @@ from typing import Any
 
 from dgac import _io
 from dgac.errors import DgacError
-from dgac.studio.workspace import TASKS, Conflict, NotFound, Workspace, check_name
+from dgac.studio.workspace import ENV_TASKS, Conflict, NotFound, Workspace, check_name
 
 RUN_FILE = "studio_run.json"
 TEACH_DIR = "dgac"
@@ -183,7 +183,7 @@ class Jobs:
         dataset = self.workspace.dataset_dir(request.dataset)
         manifest = _read_json(dataset / "manifest.json")
         env_id = manifest.get("env_id")
-        if env_id not in TASKS.values():
+        if env_id not in ENV_TASKS:
             raise DgacError(f"dataset {request.dataset!r} has no studio task in its manifest; save it again")
         run_dir = self.workspace.run_dir(request.run)
         with self._lock:

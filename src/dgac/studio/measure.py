@@ -30,7 +30,7 @@ from typing import Any
 
 _BUSY = """
 import gymnasium as gym, dgac.envs
-env = gym.make("dgac/InMoovReach-v0")
+env = gym.make("dgac/InMoovReach-v1")
 env.reset(seed=0)
 while True:
     _, _, terminated, truncated, _ = env.step(env.action_space.sample())

@@ -218,8 +218,8 @@ def create_app(studio: Studio) -> FastAPI:
 
     @app.get("/api/episodes/{task}")
     def episodes(task: str) -> dict[str, Any]:
-        check_task(task)
-        return {"task": task, "episodes": [e.as_dict() for e in studio.workspace.episodes(task)]}
+        env_id = check_task(task)
+        return {"task": task, "env_id": env_id, "episodes": [e.as_dict() for e in studio.workspace.episodes(task)]}
 
     @app.delete("/api/episodes/{task}/{number}")
     def delete_episode(task: str, number: int) -> dict[str, Any]:
@@ -271,7 +271,8 @@ def create_app(studio: Studio) -> FastAPI:
             raise Conflict(
                 f"run {body.run!r} was taught on the {record.get('task')} task; switch the task to it and reset first"
             )
-        return studio.session.play(policy_from_model(path), f"{body.run}: {body.policy}")
+        # On the env the run was taught on: a run taught on a -v0 dataset observes no fingertip.
+        return studio.session.play(policy_from_model(path), f"{body.run}: {body.policy}", env_id=record.get("env_id"))
 
     @app.websocket("/api/live")
     async def live(websocket: WebSocket) -> None:

@@ -37,7 +37,7 @@ from dgac.errors import DgacError
 from dgac.robot.teacher import IKReachTeacher, IKTeacher
 from dgac.robot.teleop import TeleopSettings
 from dgac.studio.camera import MOVES, ViewCamera
-from dgac.studio.workspace import TASKS, Conflict, EpisodeInfo, Workspace, check_task
+from dgac.studio.workspace import ENV_TASKS, TASKS, Conflict, EpisodeInfo, Workspace, check_task
 
 T = TypeVar("T")
 
@@ -142,6 +142,8 @@ class LiveSession:
         self._policy: Callable[[np.ndarray], np.ndarray] | None = None
         self._policy_label = ""
         self.task = "static"
+        self.env_id = TASKS[self.task]
+        """The Gymnasium id the live view runs: its task's, or a ``-v0`` one while playing a run taught on it."""
         self.seed = 0
         self.mode = "idle"
         self._obs: np.ndarray | None = None
@@ -217,10 +219,25 @@ class LiveSession:
         """Start recording the scripted IK teacher's episode at the current seed."""
         return self.call(lambda: self._start("teacher"))
 
-    def play(self, policy: Callable[[np.ndarray], np.ndarray], label: str) -> dict[str, Any]:
-        """Start an episode at the current seed in which ``policy`` acts (taken over by any hand move)."""
+    def play(self, policy: Callable[[np.ndarray], np.ndarray], label: str, env_id: str | None = None) -> dict[str, Any]:
+        """Start an episode at the current seed in which ``policy`` acts (taken over by any hand move).
+
+        Args:
+            policy: Observation -> action.
+            label: What the status calls the policy.
+            env_id: The env the policy was taught on, of the current task (default: the
+                task's). The episode, and a take-over's recording, run on it; the next
+                episode is back on the task's env.
+        """
+        if env_id is not None and ENV_TASKS.get(env_id) is None:
+            raise DgacError(f"the studio cannot play on {env_id!r}; choose one of {sorted(ENV_TASKS)}")
 
         def command() -> dict[str, Any]:
+            self._require_idle("start playing")
+            if env_id is not None and ENV_TASKS[env_id] != self.task:
+                raise Conflict(f"{label} acts on the {ENV_TASKS[env_id]} task; switch the task to it and reset first")
+            if env_id is not None and env_id != self.env_id:
+                self._open(self.task, self.seed, env_id)
             self._policy, self._policy_label = policy, label
             return self._start("playing")
 
@@ -347,18 +364,18 @@ class LiveSession:
             self._env.close()
         self._env = self._hand = self._teacher = self._teacher_env = None
 
-    def _open(self, task: str, seed: int) -> None:
+    def _open(self, task: str, seed: int, env_id: str | None = None) -> None:
+        """Show ``task`` reset with ``seed``, on ``env_id`` (default: the task's), building that env if it is not the open one."""
         from dgac.experiments.runs.evaluation import make_env
 
-        if self._env is None or task != self.task:
+        env_id = env_id if env_id is not None else TASKS[task]
+        if self._env is None or env_id != self.env_id:
             self._close_env()
-            self._env = make_env(
-                TASKS[task], render_mode="rgb_array", render_width=self.width, render_height=self.height
-            )
+            self._env = make_env(env_id, render_mode="rgb_array", render_width=self.width, render_height=self.height)
             self._hand = StudioHand(self._env, self.settings)
             self._teacher = IKReachTeacher(self._env)
             self._teacher_env = self._teacher.recording_env(self._env)
-        self.task, self.seed = task, seed
+        self.task, self.env_id, self.seed = task, env_id, seed
         self._reset_env()
         self._render()
 
@@ -447,6 +464,7 @@ class LiveSession:
         if keep and episode is not None and episode.actions:
             self.last_episode = self.workspace.add_episode(
                 task=self.task,
+                env_id=self.env_id,
                 source=episode.source,
                 seed=episode.seed,
                 observations=np.stack(episode.observations),
@@ -463,10 +481,13 @@ class LiveSession:
         self.mode = "idle"
         self._policy = None
         if episode is not None or result["mode"] == "playing":
-            # Each finished episode moves on to a fresh fruit; the view shows it.
+            # Each finished episode moves on to a fresh fruit; the view shows it, on the task's own env.
             self.seed += 1
-            self._reset_env()
-            self._render()
+            if self.env_id != TASKS[self.task]:
+                self._open(self.task, self.seed)
+            else:
+                self._reset_env()
+                self._render()
 
     def _render(self) -> None:
         assert self._env is not None
@@ -510,6 +531,7 @@ class LiveSession:
         status = {
             "mode": self.mode,
             "task": self.task,
+            "env_id": self.env_id,
             "seed": self.seed,
             "step": self._step,
             "max_steps": int(getattr(getattr(self._env, "spec", None), "max_episode_steps", 0) or 0),

@@ -22,10 +22,25 @@ from typing import Any
 import numpy as np
 
 from dgac import _io
+from dgac.envs import INMOOV_REACH_ID, INMOOV_REACH_MOVING_ID, INMOOV_REACH_MOVING_V0_ID, INMOOV_REACH_V0_ID
 from dgac.errors import DgacError
 
-TASKS: dict[str, str] = {"static": "dgac/InMoovReach-v0", "moving": "dgac/InMoovReachMoving-v0"}
-"""Task name shown in the page -> Gymnasium id."""
+TASKS: dict[str, str] = {"static": INMOOV_REACH_ID, "moving": INMOOV_REACH_MOVING_ID}
+"""Task name shown in the page -> the Gymnasium id the live view runs and new episodes are recorded on."""
+
+ENV_TASKS: dict[str, str] = {
+    INMOOV_REACH_ID: "static",
+    INMOOV_REACH_MOVING_ID: "moving",
+    INMOOV_REACH_V0_ID: "static",
+    INMOOV_REACH_MOVING_V0_ID: "moving",
+}
+"""Every Gymnasium id a studio episode, dataset or run may be on -> its task.
+
+The ``-v0`` ids observe no fingertip; episodes, datasets and runs a studio made on
+them keep their id: they are saved, taught, compared and played on it."""
+
+UNLABELLED_ENV: dict[str, str] = {"static": INMOOV_REACH_V0_ID, "moving": INMOOV_REACH_MOVING_V0_ID}
+"""The env id of an episode file that names none: the studio recorded only on these before episodes named theirs."""
 
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,47}$")
 """What a dataset or run name may be: it names one folder directly inside the workspace."""
@@ -72,6 +87,8 @@ class EpisodeInfo:
     """Episode number within its task (from 1)."""
     task: str
     """``static`` or ``moving``."""
+    env_id: str
+    """The Gymnasium id it was recorded on (a key of :data:`ENV_TASKS` whose task is ``task``)."""
     source: str
     """Who acted: ``person``, ``teacher`` (the scripted IK teacher) or ``correction`` (a take-over)."""
     seed: int
@@ -88,6 +105,8 @@ class EpisodeInfo:
     def __post_init__(self) -> None:
         if self.task not in TASKS:
             raise DgacError(f"unknown task {self.task!r} in an episode record")
+        if ENV_TASKS.get(self.env_id) != self.task:
+            raise DgacError(f"env {self.env_id!r} of a {self.task} episode is not one of {sorted(ENV_TASKS)} for that task")
         if self.source not in ("person", "teacher", "correction"):
             raise DgacError(f"unknown episode source {self.source!r}")
         if self.steps < 1:
@@ -98,6 +117,7 @@ class EpisodeInfo:
         return {
             "id": self.id,
             "task": self.task,
+            "env_id": self.env_id,
             "source": self.source,
             "seed": self.seed,
             "steps": self.steps,
@@ -148,6 +168,7 @@ class Workspace:
         self,
         *,
         task: str,
+        env_id: str,
         source: str,
         seed: int,
         observations: np.ndarray,
@@ -158,7 +179,21 @@ class Workspace:
         final_distance: float,
         success: bool,
     ) -> EpisodeInfo:
-        """Write one finished episode atomically under the next free number; its :class:`EpisodeInfo`."""
+        """Write one finished episode atomically under the next free number; its :class:`EpisodeInfo`.
+
+        Args:
+            task: ``static`` or ``moving``.
+            env_id: The Gymnasium id it was recorded on (see :data:`ENV_TASKS`).
+            source: ``person``, ``teacher`` or ``correction``.
+            seed: Seed of the episode's reset.
+            observations: ``T + 1`` observations.
+            actions: ``T`` actions.
+            rewards: ``T`` rewards.
+            terminated: Whether the env ended the episode.
+            truncated: Whether it was cut (time limit or Stop).
+            final_distance: Fingertip-fruit distance at the last step (m).
+            success: Whether that distance was under the success distance.
+        """
         directory = self.episode_dir(task)
         with self._lock:
             taken = [int(p.stem) for p in directory.glob("*.npz") if p.stem.isdigit()] if directory.is_dir() else []
@@ -166,6 +201,7 @@ class Workspace:
             info = EpisodeInfo(
                 id=number,
                 task=task,
+                env_id=env_id,
                 source=source,
                 seed=int(seed),
                 steps=len(rewards),
@@ -205,6 +241,7 @@ class Workspace:
         info = EpisodeInfo(
             id=int(meta["id"]),
             task=meta["task"],
+            env_id=meta.get("env_id", UNLABELLED_ENV.get(meta["task"], "")),
             source=meta["source"],
             seed=int(meta["seed"]),
             steps=int(meta["steps"]),
@@ -277,6 +314,7 @@ class Workspace:
 def save_dataset(workspace: Workspace, *, name: str, task: str, numbers: list[int]) -> dict[str, Any]:
     """Write the chosen episodes of ``task`` as the Minari dataset ``studio/<name>-v<N>`` with a manifest.
 
+    The dataset is on the env the episodes were recorded on (all must share it).
     The dataset folder is ``datasets/<name>-v<N>/`` holding ``dataset/`` (what
     ``dgac teach --demos`` reads) and ``manifest.json`` (who acted, the returns, a
     sha256 of every file). Each save takes the next free version, so a dataset once
@@ -298,12 +336,22 @@ def save_dataset(workspace: Workspace, *, name: str, task: str, numbers: list[in
     from dgac.experiments.runs.evaluation import make_env
 
     check_name("dataset", name)
-    env_id = check_task(task)
+    check_task(task)
     if not isinstance(numbers, list) or not numbers:
         raise DgacError("choose at least one episode to save (tick it in the episode list)")
     if len(set(numbers)) != len(numbers):
         raise DgacError(f"episode numbers repeat in {numbers}; choose each episode once")
     recorded = [workspace.load_episode(task, number) for number in numbers]
+    env_ids = sorted({ep.info.env_id for ep in recorded})
+    if len(env_ids) > 1:
+        groups = "; ".join(
+            f"{', '.join(str(ep.info.id) for ep in recorded if ep.info.env_id == e)} on {e}" for e in env_ids
+        )
+        raise DgacError(
+            f"the chosen episodes were recorded on {len(env_ids)} envs whose observations differ ({groups}); "
+            "a dataset holds one: untick one group"
+        )
+    env_id = env_ids[0]
     env = make_env(env_id)
     try:
         observation_space, action_space = env.observation_space, env.action_space
