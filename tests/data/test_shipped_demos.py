@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from dgac.data import load_demonstrations
+from dgac.errors import DgacError
 from dgac.experiments.runs.evaluation import make_env
 
 DEMOS = Path(__file__).resolve().parents[2] / "data" / "demos"
@@ -63,3 +64,18 @@ def test_shipped_datasets_list_and_load_in_minari_once_linked_at_their_ids(
     listed = minari.list_local_datasets()
     assert {key: value["total_episodes"] for key, value in listed.items()} == ids
     assert load_demonstrations("dgac/hopper-v5-expert-v0").env_id == "Hopper-v5"
+
+
+@pytest.mark.parametrize("task", ["InMoovReach", "InMoovReachMoving"])
+def test_the_robots_v1_demonstrations_observe_fruit_minus_fingertip(task: str) -> None:
+    v0 = load_demonstrations(DEMOS / "dgac" / f"{task}-v0" / "dataset", env=make_env(f"dgac/{task}-v0"))
+    v1 = load_demonstrations(DEMOS / "dgac" / f"{task}-v1" / "dataset", env=make_env(f"dgac/{task}-v1"))
+    assert v0.observation_space.shape == (56,) and v1.observation_space.shape == (59,)
+    assert v1.metadata["teacher"] == "ik" and v1.metadata["action_noise"] == 0.3
+    for episode in v1.episodes:
+        # Each step's reward is minus the distance its next observation's last three values span.
+        distances = np.linalg.norm(episode.observations[1:, 56:].astype(np.float64), axis=1)
+        np.testing.assert_allclose(distances, -episode.rewards, rtol=0, atol=1e-6)
+    # A v0 dataset offered to v1 is refused in one line that names the env it was recorded in.
+    with pytest.raises(DgacError, match=rf"does not match dgac/{task}-v1's \(59,\); .*recorded in dgac/{task}-v0: pass that env"):
+        load_demonstrations(DEMOS / "dgac" / f"{task}-v0" / "dataset", env=make_env(f"dgac/{task}-v1"))

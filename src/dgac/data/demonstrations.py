@@ -177,9 +177,11 @@ class Demonstrations:
         ):
             if not isinstance(theirs, gym.spaces.Box) or theirs.shape != ours.shape:
                 shape = getattr(theirs, "shape", None)
+                # A dataset of another version of the task (dgac/InMoovReach-v0 for -v1, say) names its own env.
+                own = f" (these were recorded in {self.env_id}: pass that env)" if self.env_id not in (None, target) else ""
                 raise DgacError(
                     f"the demonstrations' {what} shape {ours.shape} does not match {name}'s {shape}; "
-                    f"use demonstrations recorded in {name}"
+                    f"use demonstrations recorded in {name}{own}"
                 )
         if not (
             np.allclose(self.action_space.low, env.action_space.low)
