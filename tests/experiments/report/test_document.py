@@ -146,6 +146,20 @@ def test_robot_section_reports_returns_and_success_rates(
     assert [p.read_bytes() for p in written] == first
 
 
+@pytest.mark.parametrize("version", ["v0", "v1"])
+def test_robot_section_names_the_tasks_its_results_ran_on(
+    tmp_path: Path, results: Path, monkeypatch: pytest.MonkeyPatch, version: str
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    robot = tmp_path / "robot"
+    for env in (f"dgac/InMoovReach-{version}", f"dgac/InMoovReachMoving-{version}"):
+        write_result(robot / env / "ppo-scratch-seed0.json", make_result(env, "scratch", 0, [-100.0, -90.0, -80.0, -70.0]))
+    out = tmp_path / "REPORT.md"
+    write_report(results, out, tmp_path / "figures", robot_results=robot)
+    assert (f"reaching for a fruit (`dgac/InMoovReach-{version}`, and `dgac/InMoovReachMoving-{version}` whose fruit "
+            "moves), from the 2 result files") in out.read_text()
+
+
 def test_report_names_the_presets_and_a_skipped_critic_phase(tmp_path: Path) -> None:
     """A grid run with other settings (an ablation) says so at the top of its report."""
     root = tmp_path / "results"

@@ -32,6 +32,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from dgac import _io
+from dgac.envs import INMOOV_REACH_ID, INMOOV_REACH_MOVING_ID, INMOOV_REACH_MOVING_V0_ID
 from dgac.experiments.bench.grid import METHODS, PIPELINE_METHODS
 from dgac.experiments.report.load import Run, load_runs, with_baseline
 from dgac.experiments.report.plots import ROBOT_ANIMATION, plot_curves, plot_robot
@@ -54,6 +55,9 @@ from dgac.experiments.report.tables import (
     timing_section,
 )
 
+_MOVING_FRUIT = (INMOOV_REACH_MOVING_ID, INMOOV_REACH_MOVING_V0_ID)
+"""The robot tasks whose fruit moves."""
+
 
 def _robot_section(results_dir: Path, out_path: Path, figures: Path) -> tuple[list[str], list[Path]]:
     """Section "Robot" (the paper's section 4.2, Fig. 6): PPO from scratch vs dgac on the reaching tasks."""
@@ -62,11 +66,16 @@ def _robot_section(results_dir: Path, out_path: Path, figures: Path) -> tuple[li
     def rel(path: str | os.PathLike[str]) -> str:
         return Path(os.path.relpath(Path(path).absolute(), out_path.absolute().parent)).as_posix()
 
+    # The tasks the result files were run on (a grid on the -v0 ids names those), else the current ones.
+    env_ids = sorted({r.env_id for r in runs}) or [INMOOV_REACH_ID, INMOOV_REACH_MOVING_ID]
+    moving = [e for e in env_ids if e in _MOVING_FRUIT]
+    tasks = ", ".join(f"`{e}`" for e in env_ids if e not in _MOVING_FRUIT)
+    if moving:
+        tasks += f"{', and ' if tasks else ''}{', '.join(f'`{e}`' for e in moving)} whose fruit moves"
     lines = [
         "## Robot",
         "",
-        (f"The 53-joint humanoid reaching for a fruit (`dgac/InMoovReach-v0`, and `dgac/InMoovReachMoving-v0` "
-         f"whose fruit moves), from the {len(runs)} result files in [{rel(results_dir)}]({rel(results_dir)}). "
+        (f"The 53-joint humanoid reaching for a fruit ({tasks}), from the {len(runs)} result files in [{rel(results_dir)}]({rel(results_dir)}). "
          "Return = sum over the 200-step episode of minus the fingertip-to-fruit distance (m); success = the "
          "fingertip within 3 cm of the fruit at the episode's last step. dgac pre-trains on the scripted IK "
          "teacher's 20 demonstrations (`data/demos/dgac/<task>/`)."),
