@@ -1,8 +1,10 @@
 """Record the IK teacher's demonstrations once and save their first N episodes as separate datasets.
 
-Usage (the demonstrations of benchmarks/results/teach-closely-robot/dart):
+Usage (the demonstrations of benchmarks/results/teach-closely-robot/dart, on the v0 envs that
+observe no fingertip; without ``--envs``, the v1 envs):
 
-    nice -n 10 .venv/bin/python benchmarks/robot_demos.py --out /tmp/robot-demos --episodes 100 --counts 20 50 100
+    nice -n 10 .venv/bin/python benchmarks/robot_demos.py --out /tmp/robot-demos --episodes 100 --counts 20 50 100 \
+        --envs dgac/InMoovReach-v0 dgac/InMoovReachMoving-v0
 
 writes ``OUT/n<N>/<env>/dataset`` for each count N and each ``--envs`` task, the
 layout ``benchmarks/teach_closely.py --demos-root OUT/n<N>`` reads. Episode ``i``
@@ -20,18 +22,18 @@ from pathlib import Path
 import gymnasium as gym
 import torch
 
-import dgac.envs  # noqa: F401  (registers the dgac/ environments)
 from dgac.data import save_demonstrations
 from dgac.data.recording import record_episodes
+from dgac.envs import INMOOV_REACH_ID, INMOOV_REACH_MOVING_ID  # (importing dgac.envs registers the dgac/ envs)
 from dgac.robot.teacher import ACTION_NOISE, IKReachTeacher
 
-ENVS = ("dgac/InMoovReach-v0", "dgac/InMoovReachMoving-v0")
+ENVS = (INMOOV_REACH_ID, INMOOV_REACH_MOVING_ID)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", required=True)
-    parser.add_argument("--envs", nargs="+", default=list(ENVS))
+    parser.add_argument("--envs", nargs="+", default=list(ENVS), help="robot tasks (default: %(default)s)")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--counts", nargs="+", type=int, default=[20, 50, 100])
     parser.add_argument("--seed", type=int, default=1000, help="first reset seed (evaluations use 1,000,000 and up)")
