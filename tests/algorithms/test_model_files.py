@@ -341,6 +341,25 @@ def test_a_space_that_is_not_the_envs_is_refused(saved: Path) -> None:
         load_model(saved, env=gym.make("CartPole-v1"))
 
 
+class _Boxed(gym.Env[np.ndarray, np.ndarray]):
+    """An env whose observation has other bounds in each dimension (as the robot's joint limits)."""
+
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def __init__(self, size: int) -> None:
+        self.observation_space = gym.spaces.Box(-np.arange(1.0, size + 1), np.arange(1.0, size + 1), dtype=np.float32)
+
+
+def test_a_refused_space_of_many_bounds_is_named_by_its_shape_in_one_line(tmp_path: Path) -> None:
+    PPO("MlpPolicy", _Boxed(56), n_steps=64, batch_size=64, device="cpu").save(tmp_path / "m.zip")
+    with pytest.raises(DgacError) as caught:
+        load_model(tmp_path / "m.zip", env=_Boxed(59))
+    assert str(caught.value) == (
+        f"{tmp_path / 'm.zip'} was saved for the observation_space Box(per-dimension bounds, (56,), float32), "
+        "the environment has Box(per-dimension bounds, (59,), float32); use the model trained on this environment"
+    )
+
+
 def _zip_of(path: Path, members: dict[str, bytes]) -> Path:
     with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
         for name, raw in members.items():

@@ -623,6 +623,16 @@ def _array(text: str, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray | N
     return values.astype(dtype).reshape(shape)
 
 
+def _short_space(space: gym.Space) -> str:
+    """``str(space)`` if it fits on a short line, else a Box's shape and dtype (a message stays one line)."""
+    text = str(space)
+    if "\n" not in text and len(text) <= 100:
+        return text
+    if isinstance(space, gym.spaces.Box):
+        return f"Box(per-dimension bounds, {space.shape}, {space.dtype})"
+    return type(space).__name__
+
+
 def _same_box(
     path: str, key: str, shape: tuple[int, ...], dtype: np.dtype, low: np.ndarray | None, high: np.ndarray | None,
     env_space: gym.Space,
@@ -635,9 +645,9 @@ def _same_box(
         and all(b is None or np.allclose(b, e, equal_nan=True) for b, e in ((low, env_space.low), (high, env_space.high)))
     )
     if not same:
-        saved = f"Box(shape {shape}, {dtype})" if low is None else str(gym.spaces.Box(low, high, shape, dtype))
+        saved = f"Box(shape {shape}, {dtype})" if low is None else _short_space(gym.spaces.Box(low, high, shape, dtype))
         raise DgacError(
-            f"{path} was saved for the {key} {saved}, the environment has {env_space}; "
+            f"{path} was saved for the {key} {saved}, the environment has {_short_space(env_space)}; "
             "use the model trained on this environment"
         )
     assert isinstance(env_space, gym.spaces.Box)
