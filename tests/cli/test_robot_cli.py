@@ -16,7 +16,7 @@ from dgac.data import load_demonstrations
 from dgac.robot import humanoid_urdf
 from dgac.robot.teacher import ACTION_NOISE
 
-ENV = "dgac/InMoovReach-v0"
+ENV = "dgac/InMoovReach-v1"
 
 
 def test_record_with_the_ik_teacher(tmp_path: Path) -> None:
@@ -108,7 +108,7 @@ def test_robot_urdf(tmp_path: Path) -> None:
     assert (tmp_path / "robot.urdf").read_text(encoding="utf-8") == humanoid_urdf()
 
 
-def test_robot_render_gif_is_deterministic_and_png_is_a_still(tmp_path: Path) -> None:
+def test_robot_render_gif_is_deterministic_and_png_is_a_still(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     small = ["--width", "64", "--height", "48", "--seed", "1"]
     for name in ("a.gif", "b.gif"):
         argv = ["robot", "render", "--teacher", "ik", "--out", str(tmp_path / name), "--steps", "8", "--every", "4", *small]
@@ -116,7 +116,9 @@ def test_robot_render_gif_is_deterministic_and_png_is_a_still(tmp_path: Path) ->
     assert (tmp_path / "a.gif").read_bytes() == (tmp_path / "b.gif").read_bytes()
     with Image.open(tmp_path / "a.gif") as image:
         assert image.n_frames == 3 and image.size == (64, 48)
+    capsys.readouterr()
     assert main(["robot", "render", "--out", str(tmp_path / "rest.png"), "--steps", "0", *small]) == 0
+    assert f"({ENV}, rest pose, 0 steps)" in " ".join(capsys.readouterr().out.split())  # the default env
     with Image.open(tmp_path / "rest.png") as image:
         assert image.format == "PNG" and image.size == (64, 48)
 
