@@ -196,7 +196,11 @@ class InMoovReachEnv(gym.Env[np.ndarray, np.ndarray]):
         self.reach_radius: float | None = None
         """Radius (m) of that ball (``observe_fingertip`` only)."""
         if observe_fingertip:
-            self.reach_centre, self.reach_radius = reach_ball(self.client, self.robot, self.tip_link)
+            try:
+                self.reach_centre, self.reach_radius = reach_ball(self.client, self.robot, self.tip_link)
+            except DgacError:
+                self.close()
+                raise
             # fruit - tip with the fruit anywhere in its box and the tip anywhere in the reach ball.
             low.append(self.fruit_low - self.reach_centre - self.reach_radius)
             high.append(self.fruit_high - self.reach_centre + self.reach_radius)
