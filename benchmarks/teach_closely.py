@@ -19,6 +19,8 @@ demonstrations were recorded from seeds 0-19). Methods (:data:`METHODS`):
   more), no critic phase (bc leaves v' at its initialisation);
 - ``teach-median``: ``teach`` with the epochs chosen on the held-out frames' median
   error instead of their mean (``--clone-holdout-statistic median``);
+- ``teach-median-full``: ``teach-median`` whose choice never stops early: it fits
+  for the whole ``--clone-max-steps`` and takes the best pass (patience = max steps);
 - ``teach-256`` / ``bc-256``: the same on 256x256 ReLU networks (preset
   ``paper:net_arch=256x256,activation=relu``, which fine-tuning must then use too).
 
@@ -84,6 +86,9 @@ METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "bc": _bc,
     "teach-median": lambda demos, seed: PretrainSettings(
         clone=CloneSettings(holdout_statistic="median"), critic=NO_CRITIC
+    ),
+    "teach-median-full": lambda demos, seed: PretrainSettings(
+        clone=CloneSettings(holdout_statistic="median", patience_steps=CloneSettings().max_steps), critic=NO_CRITIC
     ),
     "teach-256": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
     "bc-256": _bc,
