@@ -55,13 +55,16 @@ from dgac.experiments.bench.results import git_state  # noqa: E402
 from dgac.experiments.runs.evaluation import evaluate, make_env  # noqa: E402
 from dgac.experiments.runs.teach import load_for_env, pretrain_model, scratch_model  # noqa: E402
 from dgac.experiments.runs.training import EVAL_SEED_OFFSET, TrainSettings  # noqa: E402
-from dgac.pretraining import PretrainSettings  # noqa: E402
+from dgac.pretraining import CloneSettings, PretrainSettings  # noqa: E402
 
 SCHEMA = "dgac-unseen-tasks/1"
 
 PRETRAIN: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "teach-full": lambda demos, seed: PretrainSettings(),
     "teach": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
+    "teach-median-full": lambda demos, seed: PretrainSettings(
+        clone=CloneSettings(holdout_statistic="median", patience_steps=CloneSettings().max_steps), critic=NO_CRITIC
+    ),
     "bc": _bc,
     "paper": lambda demos, seed: PretrainSettings(method="paper"),
 }
