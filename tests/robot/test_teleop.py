@@ -105,6 +105,39 @@ def test_scripted_keys_steer_the_fingertip_onto_the_fruit() -> None:
     assert statuses[-1].success and statuses[-1].key == "q"
 
 
+def test_the_recording_env_keeps_the_persons_clean_actions_and_executes_them_with_the_seeded_noise() -> None:
+    from dgac.data.recording import record_episodes
+    from dgac.robot.teacher import ACTION_NOISE, ActionNoise
+
+    env = gym.wrappers.TimeLimit(InMoovReachEnv(), max_episode_steps=200)
+    try:
+        obs, _ = env.reset(seed=4)
+        start = env.unwrapped.fingertip_position()
+        script = [*keys_to(start, obs[53:], SETTINGS.step), *[None] * 10, "q"]
+        with Teleoperator(env, keys=ScriptedKeys(script), settings=SETTINGS, display=None) as teleop:
+            assert teleop.action_noise == ACTION_NOISE
+            demos = record_episodes(teleop, teleop.recording_env(env), metadata=teleop.metadata, episodes=1, seed=4)
+            episode = demos.episodes[0]
+            # The recorded actions are the clean IK actions toward the key-moved target.
+            target = np.clip(start, SETTINGS.workspace_low, SETTINGS.workspace_high)
+            clean = []
+            for key, observation in zip(script, episode.observations[:-1], strict=True):
+                target = move_target(target, key, SETTINGS)
+                clean.append(teleop.action_toward(target, observation[:53]))
+        np.testing.assert_array_equal(episode.actions, np.stack(clean))
+        # The env executed them through ActionNoise(env, 0.3) seeded by the reset seed.
+        noisy = ActionNoise(env, ACTION_NOISE)
+        replayed = [noisy.reset(seed=4)[0], *(noisy.step(action)[0] for action in episode.actions)]
+        np.testing.assert_array_equal(np.stack(replayed), episode.observations)
+        bare = [env.reset(seed=4)[0], *(env.step(action)[0] for action in episode.actions)]
+        assert np.abs(np.stack(bare) - episode.observations).max() > 1e-3
+    finally:
+        env.close()
+    assert demos.metadata["action_noise"] == ACTION_NOISE and demos.metadata["teacher"] == "keyboard"
+    with pytest.raises(DgacError, match="action_noise must be a number of 0 or more"):
+        Teleoperator(env, keys=ScriptedKeys([]), display=None, action_noise=float("nan"))
+
+
 def test_no_key_holds_the_robot_still_and_Q_stops_recording() -> None:
     env = gym.wrappers.TimeLimit(InMoovReachEnv(), max_episode_steps=200)
     try:

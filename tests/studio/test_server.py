@@ -264,3 +264,13 @@ def test_the_cli_refuses_a_bad_port_in_one_line(tmp_path: Path, capsys: pytest.C
 
     assert main(["studio", "--port", "70000", "--workspace", str(tmp_path / "w")]) == 2
     assert capsys.readouterr().err == "dgac: error: port must be from 0 to 65535, got 70000\n"
+
+
+def test_the_studio_command_refuses_a_bad_action_noise_before_listening(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from dgac.cli.main import main
+
+    assert main(["studio", "--workspace", str(tmp_path / "w"), "--action-noise", "-1"]) == 2
+    assert capsys.readouterr().err.strip().endswith("action_noise must be a number of 0 or more, got -1.0")
+    assert not (tmp_path / "w").exists()

@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from dgac.data import load_demonstrations
 from dgac.errors import DgacError
 from dgac.experiments.runs.evaluation import make_env
 from dgac.robot.teacher import ACTION_NOISE, ActionNoise
 from dgac.studio.session import LiveSession
-from dgac.studio.workspace import Conflict, Workspace
+from dgac.studio.workspace import Conflict, Workspace, save_dataset
 from tests.studio.conftest import wait_for, wait_idle
 
 
@@ -33,6 +34,7 @@ def test_the_teacher_button_records_the_ik_teacher(session: LiveSession, workspa
     final = wait_idle(session)
     (info,) = workspace.episodes("static")
     assert (info.source, info.seed, info.steps, info.env_id) == ("teacher", 3, 200, "dgac/InMoovReach-v1")
+    assert info.action_noise == ACTION_NOISE
     # The scripted teacher reaches a static fruit (README: within 7 mm on seeds 0-29).
     assert info.success and info.final_distance < 0.03
     assert final["last_result"]["kept"] and final["last_result"]["episode"] == 1
@@ -67,15 +69,66 @@ def _held_keys(session: LiveSession, workspace: Workspace) -> None:
     assert status["mode"] == "idle" and status["last_result"]["kept"]
     (info,) = workspace.episodes("static")
     assert info.source == "person" and info.seed == 0 and info.steps >= 20
+    assert info.action_noise == ACTION_NOISE == session.status()["action_noise"]
     episode = workspace.load_episode("static", 1)
     assert episode.truncated and not episode.terminated
-    replayed = _replay("dgac/InMoovReach-v1", 0, episode.actions)
+    # The hand's actions are recorded; the env executed them with the recording noise seeded by the reset seed.
+    replayed = _replay("dgac/InMoovReach-v1", 0, episode.actions, action_noise=ACTION_NOISE)
     np.testing.assert_allclose(replayed, episode.observations, atol=1e-5)
     assert np.abs(episode.actions).max() > 0.1
     # 1 cm up and 1 cm farther (horizontally) per step while both keys were held.
     held_steps = round(moved[2] / 0.01)
     assert held_steps >= 10 and moved[2] == pytest.approx(0.01 * held_steps)
     assert np.linalg.norm(moved[:2]) == pytest.approx(0.01 * held_steps)
+
+
+def _hold_still(workspace: Workspace, action_noise: float, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A person's episode with no input (the target stays where the fingertip started): actions, observations, target."""
+    session = LiveSession(workspace, pace=1000.0, action_noise=action_noise)
+    try:
+        target = np.array(session.reset("static", seed)["target"])
+        session.record()
+        wait_for(lambda: session.status()["step"] >= 30, "30 steps")
+        session.stop()
+        (info,) = [e for e in workspace.episodes("static") if e.seed == seed and e.action_noise == action_noise]
+        episode = workspace.load_episode("static", info.id)
+        return episode.actions, episode.observations, target
+    finally:
+        session.close()
+
+
+def test_a_persons_recording_keeps_the_clean_ik_actions_and_executes_them_with_the_seeded_noise(
+    workspace: Workspace,
+) -> None:
+    from dgac.robot.teleop import TeleopSettings
+    from dgac.studio.session import StudioHand
+
+    actions, observations, target = _hold_still(workspace, ACTION_NOISE, 7)
+    env = make_env("dgac/InMoovReach-v1")
+    try:
+        with StudioHand(env, TeleopSettings(), action_noise=0.0) as hand:
+            # Each recorded action is the hand's own, clean IK action toward the (unmoved) target.
+            clean = np.stack([hand.action_toward(target, obs[:53]) for obs in observations[:-1]])
+    finally:
+        env.close()
+    np.testing.assert_array_equal(actions, clean)
+    # The episode is the env wrapped in ActionNoise(env, 0.3) stepped with those clean actions, seeded by the reset seed.
+    np.testing.assert_array_equal(_replay("dgac/InMoovReach-v1", 7, actions, action_noise=ACTION_NOISE), observations)
+    # The noise pushes the arm off the target, and the hand's actions steer it back (noiselessly, it would hold still).
+    assert np.abs(actions).max() > 0.1
+    quiet_actions, quiet_observations, quiet_target = _hold_still(workspace, 0.0, 7)
+    np.testing.assert_array_equal(quiet_target, target)
+    assert np.abs(quiet_actions).max() < 0.01
+    # Noise 0 is the noiseless recording, bit for bit: the stored actions replayed in the bare env.
+    np.testing.assert_array_equal(_replay("dgac/InMoovReach-v1", 7, quiet_actions), quiet_observations)
+    saved = save_dataset(workspace, name="held", task="static", numbers=[1])
+    assert saved["episode_action_noise"] == [ACTION_NOISE]
+    assert load_demonstrations(workspace.inside("datasets", saved["name"], "dataset")).metadata["action_noise"] == ACTION_NOISE
+    mixed = save_dataset(workspace, name="mixed", task="static", numbers=[1, 2])
+    assert mixed["episode_action_noise"] == [ACTION_NOISE, 0.0]
+    assert "action_noise" not in load_demonstrations(workspace.inside("datasets", mixed["name"], "dataset")).metadata
+    with pytest.raises(DgacError, match="action_noise must be a number of 0 or more, got -0.1"):
+        LiveSession(workspace, action_noise=-0.1)
 
 
 def test_discard_keeps_nothing_and_commands_out_of_turn_are_refused(session: LiveSession, workspace: Workspace) -> None:
@@ -137,6 +190,21 @@ def test_moving_the_hand_while_a_policy_plays_takes_over_and_records_a_correctio
     (info,) = workspace.episodes("moving")
     assert info.source == "correction" and info.seed == 5 and info.env_id == (env_id or "dgac/InMoovReachMoving-v1")
     assert seen == {(size,)} and workspace.load_episode("moving", 1).observations.shape[1] == size
+    # The corrected stretch executes the hand's actions with the recording noise: its stream, seeded by the reset
+    # seed, starts at the take-over (the policy's steps drew none).
+    assert info.action_noise == ACTION_NOISE
+    episode = workspace.load_episode("moving", 1)
+    noisy = ActionNoise(make_env(info.env_id), ACTION_NOISE)
+    try:
+        obs, _ = noisy.reset(seed=5)
+        for _ in range(200):
+            if np.array_equal(obs, episode.observations[0]):
+                break
+            obs, *_ = noisy.env.step(np.zeros(53, dtype=np.float32))  # the zero policy, stepped without noise
+        replayed = np.stack([obs, *(noisy.step(action)[0] for action in episode.actions)])
+    finally:
+        noisy.close()
+    np.testing.assert_array_equal(replayed, episode.observations)
     # The correction holds only the stretch after the take-over.
     assert 0 < info.steps < 200 - 10 + 1
     assert final["last_result"]["kept"] and final["seed"] == 6

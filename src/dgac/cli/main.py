@@ -81,8 +81,8 @@ def _add_record(sub: argparse._SubParsersAction) -> None:
         "--action-noise",
         type=float,
         default=None,
-        help="--teacher ik: std of the action noise its recording executes, share of half the action range; "
-        "0: none (default: 0.3)",
+        help="--teacher ik or keyboard: std of the action noise its recording executes (the dataset keeps the "
+        "clean actions), share of half the action range; 0: none (default: 0.3)",
     )
     teleop = p.add_argument_group("keyboard teacher")
     spec = _teleop_arguments()
@@ -97,8 +97,8 @@ def _record(args: argparse.Namespace) -> int:
     from dgac.experiments.demos.teachers import record_demonstrations
 
     teleop = args.teleop_spec.build(args)
-    if args.action_noise is not None and args.teacher != "ik":
-        raise DgacError("--action-noise is for --teacher ik, which records with it; drop it")
+    if args.action_noise is not None and args.teacher is None:
+        raise DgacError("--action-noise is for a --teacher (ik or keyboard), which records with it; drop it")
     out, dataset_id = dataset_location(args.out, args.dataset_id)
     common: dict[str, Any] = {
         "expert": args.expert,
@@ -597,6 +597,13 @@ def _add_studio(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--host", default="127.0.0.1", help="interface to listen on (default: %(default)s, this machine only)")
     p.add_argument("--port", type=int, default=0, help="port to listen on (default: 0, a free one; the URL says which)")
     p.add_argument("--workspace", default="studio", help="folder for episodes, datasets and runs (default: %(default)s)")
+    p.add_argument(
+        "--action-noise",
+        type=float,
+        default=None,
+        help="std of the DART noise the env adds to a person's recorded actions (the episode keeps the clean ones), "
+        "share of half the action range; 0: none (default: 0.3, the IK teacher's; docs/studio.md)",
+    )
     p.set_defaults(run=_studio)
 
 
@@ -607,7 +614,8 @@ def _studio(args: argparse.Namespace) -> int:
         raise DgacError(f"the studio needs FastAPI and uvicorn ({exc}); pip install fastapi uvicorn websockets") from None
 
     try:
-        serve(host=args.host, port=args.port, workspace=args.workspace)
+        noise = {} if args.action_noise is None else {"action_noise": args.action_noise}
+        serve(host=args.host, port=args.port, workspace=args.workspace, **noise)
     except KeyboardInterrupt:
         # Ctrl-C is how the studio is stopped; every episode and run is already on disk.
         pass

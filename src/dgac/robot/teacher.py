@@ -8,14 +8,15 @@ hook): :class:`IKReachTeacher` follows the fruit read from the observation;
 :class:`dgac.robot.teleop.Teleoperator` follows a target a person moves with the
 keyboard.
 
-:class:`IKReachTeacher` records with injected action noise
-(:class:`ActionNoise`, DART: Laskey et al. 2017, "DART: Noise Injection for
-Robust Imitation Learning"): the environment executes the teacher's action plus
-Gaussian noise while the recording keeps the teacher's own action. A noiseless
-teacher's episodes all run from the rest pose straight to the goal, so they never
-show what to do a little off that path, and a policy fitted to them has no
-reason to steer back when its own small errors put it there (measured in
-docs/teach-closely.md, "The robot").
+Every variant records with injected action noise (:class:`ActionNoise`, DART:
+Laskey et al. 2017, "DART: Noise Injection for Robust Imitation Learning"): the
+environment executes the teacher's action plus Gaussian noise while the
+recording keeps the teacher's own action. A noiseless teacher's episodes all run
+from the rest pose straight to the goal, so they never show what to do a little
+off that path, and a policy fitted to them has no reason to steer back when its
+own small errors put it there (measured in docs/teach-closely.md, "The robot").
+A person steering the target is no exception: their hand follows the same IK
+core, so a noiseless recording of it shows the same single path.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ if TYPE_CHECKING:
     from dgac.envs.inmoov import InMoovReachEnv
 
 ACTION_NOISE = 0.3
-"""Std of the noise :class:`IKReachTeacher` adds to the actions it records, as a share of half the action range.
+"""Std of the noise an :class:`IKTeacher` recording adds to the executed actions, as a share of half the action range.
 
 Measured on the static reach (docs/teach-closely.md, "The robot"): ``dgac
 pretrain``'s defaults on 100 episodes recorded at 0.3 succeeded on 18 of 20
@@ -64,21 +65,37 @@ class ActionNoise(gym.ActionWrapper):
         space = env.action_space
         if not isinstance(space, gym.spaces.Box) or not np.all(np.isfinite(space.low) & np.isfinite(space.high)):
             raise DgacError(f"action noise needs a bounded Box action space, got {space}")
-        if not (isinstance(std, (int, float)) and math.isfinite(std) and std >= 0):
-            raise DgacError(f"action_noise must be a number of 0 or more, got {std!r}")
-        self.std = float(std)
+        self.std = check_action_noise(std)
         self._half = (space.high.astype(np.float64) - space.low.astype(np.float64)) / 2
         self._rng = np.random.default_rng()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         if seed is not None:
-            self._rng = np.random.default_rng((seed, NOISE_SEED_KEY))
+            self.reseed(seed)
         return super().reset(seed=seed, options=options)
+
+    def reseed(self, seed: int) -> None:
+        """Start the noise stream of an episode reset with ``seed`` (for an env reset by someone else)."""
+        self._rng = np.random.default_rng((seed, NOISE_SEED_KEY))
 
     def action(self, action: np.ndarray) -> np.ndarray:
         space = self.action_space
         noisy = np.asarray(action, dtype=np.float64) + self.std * self._half * self._rng.standard_normal(space.shape)
         return np.clip(noisy, space.low, space.high).astype(space.dtype)
+
+
+def check_action_noise(action_noise: Any) -> float:
+    """``action_noise`` as a float if it is a finite number of 0 or more, else a one-line DgacError."""
+    if isinstance(action_noise, bool) or not (
+        isinstance(action_noise, (int, float)) and math.isfinite(action_noise) and action_noise >= 0
+    ):
+        raise DgacError(f"action_noise must be a number of 0 or more, got {action_noise!r}")
+    return float(action_noise)
+
+
+def with_action_noise(env: Any, action_noise: float) -> Any:
+    """``env`` executing its actions with :class:`ActionNoise` of std ``action_noise`` (``env`` itself at 0)."""
+    return ActionNoise(env, action_noise) if check_action_noise(action_noise) > 0 else env
 
 
 def reach_env(env: Any, who: str) -> InMoovReachEnv:
@@ -111,8 +128,14 @@ class IKTeacher:
     accumulate the actions, steering the angles is an integral controller, which
     also removes the motors' steady sag under gravity.
 
+    Recorded through :meth:`recording_env`, the env executes the teacher's actions
+    with :class:`ActionNoise` of std ``action_noise`` while the recording keeps the
+    clean ones; anywhere else (rendering, evaluation, the live view's teacher) it
+    acts without noise.
+
     Args:
         env: The environment (wrappers are looked through with ``.unwrapped``).
+        action_noise: Std of the noise the recording env adds (share of half the action range; 0: none).
         chain: Joints the inverse kinematics may move.
         gain: Fraction of the remaining joint error to close per step (before
             clipping). 0.5: the angles lag the targets, so closing all of it each
@@ -128,10 +151,12 @@ class IKTeacher:
         self,
         env: Any,
         *,
+        action_noise: float = ACTION_NOISE,
         chain: tuple[str, ...] = RIGHT_ARM_CHAIN,
         gain: float = 0.5,
         ik_rounds: int = 5,
     ) -> None:
+        self.action_noise = check_action_noise(action_noise)
         base = reach_env(env, type(self).__name__)
         if not gain > 0:
             raise DgacError(f"gain must be positive, got {gain!r}")
@@ -190,8 +215,8 @@ class IKTeacher:
         return env
 
     def recording_env(self, env: Any) -> Any:
-        """The environment to record this teacher's demonstrations in: :meth:`wrap`'s, plus any recording noise."""
-        return self.wrap(env)
+        """:meth:`wrap`'s environment executing actions with :class:`ActionNoise` (without it at ``action_noise`` 0)."""
+        return with_action_noise(self.wrap(env), self.action_noise)
 
     @property
     def stop_requested(self) -> bool:
@@ -200,8 +225,8 @@ class IKTeacher:
 
     @property
     def metadata(self) -> dict[str, object]:
-        """Facts about this teacher to store with its recordings (``teacher``: its name)."""
-        return {"teacher": self.name}
+        """Facts about this teacher to store with its recordings (``teacher``: its name; ``action_noise``)."""
+        return {"teacher": self.name, "action_noise": self.action_noise}
 
     def close(self) -> None:
         """Release the private kinematics client."""
@@ -217,33 +242,12 @@ class IKTeacher:
 class IKReachTeacher(IKTeacher):
     """The scripted expert (registered as ``ik``): follow the fruit, the observation's values 53 to 55.
 
-    Recorded through :meth:`recording_env`, the env executes its actions with
-    :class:`ActionNoise` of std ``action_noise``; anywhere else (rendering,
-    evaluation, the studio's teacher) it acts without noise.
-
     Args:
         env: The environment (wrappers are looked through with ``.unwrapped``).
-        action_noise: Std of the noise the recording env adds (share of half the action range; 0: none).
-        **ik: ``chain``, ``gain``, ``ik_rounds`` of :class:`IKTeacher`.
+        **options: ``action_noise``, ``chain``, ``gain``, ``ik_rounds`` of :class:`IKTeacher`.
     """
 
     name = "ik"
-
-    def __init__(self, env: Any, *, action_noise: float = ACTION_NOISE, **ik: Any) -> None:
-        if not (isinstance(action_noise, (int, float)) and math.isfinite(action_noise) and action_noise >= 0):
-            raise DgacError(f"action_noise must be a number of 0 or more, got {action_noise!r}")
-        super().__init__(env, **ik)
-        self.action_noise = float(action_noise)
-
-    def recording_env(self, env: Any) -> Any:
-        """``env`` executing actions with :class:`ActionNoise` (``env`` itself without noise)."""
-        base = self.wrap(env)
-        return ActionNoise(base, self.action_noise) if self.action_noise > 0 else base
-
-    @property
-    def metadata(self) -> dict[str, object]:
-        """``teacher: ik`` and the recording's action noise (``action_noise``)."""
-        return {**super().metadata, "action_noise": self.action_noise}
 
     def _goal(self, observation: np.ndarray) -> np.ndarray:
         return observation[NUM_JOINTS : NUM_JOINTS + 3]

@@ -8,6 +8,10 @@ the target — the same IK-following core as the scripted
 actions are the environment's own 53-dim joint-target changes, so a recording
 (``dgac record --teacher keyboard``, through
 :func:`dgac.data.recording.record_episodes`) is a dataset like any other.
+As for the scripted teacher, the recording env executes each action plus seeded
+DART noise (:class:`~dgac.robot.teacher.ActionNoise`) and the dataset keeps the
+person's clean action: the arm wobbles a little off the person's path and the
+recording shows how the IK steers back, which a policy needs to learn.
 
 Keys (``KEY_HELP``): ``w``/``s`` move the target forward/back (+x/-x), ``a``/``d``
 left/right (+y/-y), ``r``/``f`` up/down (+z/-z); space or enter holds (so does no
@@ -261,7 +265,9 @@ class Teleoperator(IKTeacher):
         settings: Step size, workspace, key timeout, view image.
         display: Called with a :class:`TeleopStatus` after reset and each step; the
             default rewrites a status line on standard error; None shows nothing.
-        **ik: ``chain``, ``gain``, ``ik_rounds`` of :class:`~dgac.robot.teacher.IKTeacher`.
+        **ik: ``action_noise`` (the recording's DART noise, default
+            :data:`~dgac.robot.teacher.ACTION_NOISE`), ``chain``, ``gain``, ``ik_rounds`` of
+            :class:`~dgac.robot.teacher.IKTeacher`.
     """
 
     name = "keyboard"
@@ -295,7 +301,7 @@ class Teleoperator(IKTeacher):
 
     @property
     def metadata(self) -> dict[str, object]:
-        """``teacher: keyboard`` and the step size (``teleop_step_m``)."""
+        """``teacher: keyboard``, the recording's ``action_noise`` and the step size (``teleop_step_m``)."""
         return {**super().metadata, "teleop_step_m": self.settings.step}
 
     def start_episode(self) -> None:

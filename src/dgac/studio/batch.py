@@ -119,6 +119,7 @@ def record_teacher_episodes(
                     truncated=bool(truncated) or not terminated,
                     final_distance=distance if distance is not None else float("inf"),
                     success=bool(info.get("is_success", False)),
+                    action_noise=teacher.action_noise,
                 )
                 written += 1
     finally:
@@ -318,6 +319,7 @@ class TeacherBatch:
             truncated=episode.truncated,
             final_distance=episode.info.final_distance,
             success=episode.info.success,
+            action_noise=episode.info.action_noise,
         )
         staging.delete_episode(task, number)
         return info.id

@@ -36,6 +36,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from dgac.errors import DgacError, DgacWarning
+from dgac.robot.teacher import ACTION_NOISE
 from dgac.studio.batch import TeacherBatch
 from dgac.studio.jobs import Jobs, TeachRequest
 from dgac.studio.session import LiveSession, policy_from_model
@@ -51,9 +52,12 @@ class Studio:
         workspace: The workspace directory (created if missing).
         token: The access token; a fresh random one by default.
         pace: Env steps per second of the live view while an episode runs.
+        action_noise: Std of the DART noise the person's recordings execute (see :class:`LiveSession`).
     """
 
-    def __init__(self, workspace: str | Path, *, token: str | None = None, pace: float = 30.0) -> None:
+    def __init__(
+        self, workspace: str | Path, *, token: str | None = None, pace: float = 30.0, action_noise: float = ACTION_NOISE
+    ) -> None:
         import filelock
 
         self.token = token if token is not None else secrets.token_urlsafe(24)
@@ -71,7 +75,7 @@ class Studio:
             ) from None
         try:
             self.jobs = Jobs(self.workspace)
-            self.session = LiveSession(self.workspace, pace=pace)
+            self.session = LiveSession(self.workspace, pace=pace, action_noise=action_noise)
             self.batch = TeacherBatch(self.workspace, self.session)
         except BaseException:
             if hasattr(self, "session"):
@@ -367,7 +371,14 @@ def bind(host: str, port: int) -> socket.socket:
     return sock
 
 
-def serve(*, host: str = "127.0.0.1", port: int = 0, workspace: str | Path = "studio", pace: float = 30.0) -> None:
+def serve(
+    *,
+    host: str = "127.0.0.1",
+    port: int = 0,
+    workspace: str | Path = "studio",
+    pace: float = 30.0,
+    action_noise: float = ACTION_NOISE,
+) -> None:
     """Run the studio until interrupted, printing its URL (with the token) first.
 
     Args:
@@ -375,9 +386,13 @@ def serve(*, host: str = "127.0.0.1", port: int = 0, workspace: str | Path = "st
         port: Port; 0 picks a free one.
         workspace: The workspace directory.
         pace: Env steps per second of the live view while an episode runs.
+        action_noise: Std of the DART noise the person's recordings execute (share of half the action range; 0: none).
     """
     import uvicorn
 
+    from dgac.robot.teacher import check_action_noise
+
+    check_action_noise(action_noise)  # before the port is bound, so a bad value is one line and nothing else
     if not is_loopback(host):
         warnings.warn(
             f"the studio listens on {host}, so other machines can reach it; anyone with the printed URL (its token) "
@@ -386,7 +401,7 @@ def serve(*, host: str = "127.0.0.1", port: int = 0, workspace: str | Path = "st
             stacklevel=2,
         )
     sock = bind(host, port)
-    studio = Studio(workspace, pace=pace)
+    studio = Studio(workspace, pace=pace, action_noise=action_noise)
     try:
         bound = sock.getsockname()[1]
         shown = f"[{host}]" if ":" in host else host

@@ -16,6 +16,13 @@ hand acts and the rest of the episode is recorded as a ``correction``);
 from the current seed in another process; the live view waits). An
 episode ends at the env's time limit (200 steps) or when the person stops it, and
 is written to the workspace at once (:meth:`Workspace.add_episode`, atomic).
+
+Every recording is stepped with DART action noise (:class:`~dgac.robot.teacher.ActionNoise`,
+seeded by the episode's reset seed) while the episode keeps the clean action: the
+person's at ``action_noise`` (:data:`~dgac.robot.teacher.ACTION_NOISE` by default,
+``dgac studio --action-noise``), the teacher's at its own, as ``dgac record`` does.
+Noiseless recordings all follow one path from the rest pose, and a policy taught
+on them fails once its own errors take it off that path (docs/studio.md).
 """
 
 from __future__ import annotations
@@ -34,7 +41,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from dgac.errors import DgacError
-from dgac.robot.teacher import IKReachTeacher, IKTeacher
+from dgac.robot.teacher import ACTION_NOISE, ActionNoise, IKReachTeacher, IKTeacher, check_action_noise
 from dgac.robot.teleop import TeleopSettings
 from dgac.studio.camera import MOVES, ViewCamera
 from dgac.studio.workspace import ENV_TASKS, TASKS, Conflict, EpisodeInfo, Workspace, check_task
@@ -54,12 +61,13 @@ class StudioHand(IKTeacher):
     Args:
         env: The reaching env.
         settings: The target's step per key (``step``) and the box it is kept in.
+        action_noise: Std of the noise the person's recordings execute (see :class:`~dgac.robot.teacher.IKTeacher`).
     """
 
     name = "studio"
 
-    def __init__(self, env: Any, settings: TeleopSettings) -> None:
-        super().__init__(env)
+    def __init__(self, env: Any, settings: TeleopSettings, *, action_noise: float = ACTION_NOISE) -> None:
+        super().__init__(env, action_noise=action_noise)
         self.settings = settings
         self.target = self.env.fingertip_position()
         self.start()
@@ -82,6 +90,7 @@ class _Episode:
 
     source: str
     seed: int
+    action_noise: float
     observations: list[np.ndarray]
     actions: list[np.ndarray]
     rewards: list[float]
@@ -106,6 +115,8 @@ class LiveSession:
         width: Frame width (pixels).
         height: Frame height (pixels).
         settings: The hand's step per key press and target box.
+        action_noise: Std of the DART noise the person's recordings (Record, and a
+            correction's stretch) execute, as a share of half the action range; 0: none.
     """
 
     def __init__(
@@ -116,9 +127,11 @@ class LiveSession:
         width: int = 320,
         height: int = 240,
         settings: TeleopSettings | None = None,
+        action_noise: float = ACTION_NOISE,
     ) -> None:
         if not (isinstance(pace, (int, float)) and 0 < pace <= 1000):
             raise DgacError(f"pace must be in (0, 1000] steps per second, got {pace!r}")
+        self.action_noise = check_action_noise(action_noise)
         self.workspace = workspace
         self.pace = float(pace)
         self.camera = ViewCamera(width, height)
@@ -139,6 +152,8 @@ class LiveSession:
         # The env the teacher's episodes are stepped in: ``_env`` with the teacher's recording noise, so
         # that the Teacher button records what ``dgac record --teacher ik`` does.
         self._teacher_env: Any = None
+        # The env the person's recordings are stepped in: ``_env`` with the hand's recording noise.
+        self._person_env: Any = None
         self._policy: Callable[[np.ndarray], np.ndarray] | None = None
         self._policy_label = ""
         self.task = "static"
@@ -362,7 +377,7 @@ class LiveSession:
                 resource.close()
         if self._env is not None:
             self._env.close()
-        self._env = self._hand = self._teacher = self._teacher_env = None
+        self._env = self._hand = self._teacher = self._teacher_env = self._person_env = None
 
     def _open(self, task: str, seed: int, env_id: str | None = None) -> None:
         """Show ``task`` reset with ``seed``, on ``env_id`` (default: the task's), building that env if it is not the open one."""
@@ -372,17 +387,21 @@ class LiveSession:
         if self._env is None or env_id != self.env_id:
             self._close_env()
             self._env = make_env(env_id, render_mode="rgb_array", render_width=self.width, render_height=self.height)
-            self._hand = StudioHand(self._env, self.settings)
+            self._hand = StudioHand(self._env, self.settings, action_noise=self.action_noise)
             self._teacher = IKReachTeacher(self._env)
             self._teacher_env = self._teacher.recording_env(self._env)
+            self._person_env = self._hand.recording_env(self._env)
         self.task, self.env_id, self.seed = task, env_id, seed
         self._reset_env()
         self._render()
 
     def _reset_env(self) -> None:
         assert self._env is not None and self._hand is not None and self._teacher_env is not None
-        # Through the teacher's env, which resets ``_env`` and seeds its noise by the episode's seed.
+        # Through the teacher's env, which resets ``_env`` and seeds its noise by the episode's seed;
+        # the person's noise starts the same seed's stream (a correction draws from it at the take-over).
         self._obs, self._info = self._teacher_env.reset(seed=self.seed)
+        if isinstance(self._person_env, ActionNoise):
+            self._person_env.reseed(self.seed)
         self._hand.start()
         self._step, self._return = 0, 0.0
         with self._lock:
@@ -400,7 +419,11 @@ class LiveSession:
 
     def _begin_episode(self, source: str) -> None:
         assert self._obs is not None
-        self._episode = _Episode(source=source, seed=self.seed, observations=[self._obs], actions=[], rewards=[])
+        assert self._teacher is not None
+        noise = self._teacher.action_noise if source == "teacher" else self.action_noise
+        self._episode = _Episode(
+            source=source, seed=self.seed, action_noise=noise, observations=[self._obs], actions=[], rewards=[]
+        )
 
     def _hand_input(self) -> bool:
         """Apply the held keys and the last click to the hand's target; whether there was any input."""
@@ -432,8 +455,8 @@ class LiveSession:
             self._hand.start()
         space = self._env.action_space
         action = np.clip(np.asarray(action, dtype=np.float32), space.low, space.high)
-        # The teacher's own action is recorded; its env executes it with the recording noise.
-        stepped = self._teacher_env if self.mode == "teacher" else self._env
+        # The teacher's or the hand's own action is recorded; its env executes it with the recording noise.
+        stepped = {"teacher": self._teacher_env, "playing": self._env}.get(self.mode, self._person_env)
         obs, reward, terminated, truncated, info = stepped.step(action)
         self._obs, self._info = obs, info
         self._step += 1
@@ -467,6 +490,7 @@ class LiveSession:
                 env_id=self.env_id,
                 source=episode.source,
                 seed=episode.seed,
+                action_noise=episode.action_noise,
                 observations=np.stack(episode.observations),
                 actions=np.stack(episode.actions),
                 rewards=np.asarray(episode.rewards),
@@ -553,6 +577,7 @@ class LiveSession:
             "fruit_box": [self._top_view(corner) for corner in self._box_corners],
             "frame_rate": rate if recent else 0.0,
             "pace": self.pace,
+            "action_noise": self.action_noise,
             "policy": self._policy_label if self.mode in ("playing", "correcting") else None,
             "last_result": self.last_result,
             "message": self.message,

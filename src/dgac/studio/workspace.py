@@ -24,6 +24,7 @@ import numpy as np
 from dgac import _io
 from dgac.envs import INMOOV_REACH_ID, INMOOV_REACH_MOVING_ID, INMOOV_REACH_MOVING_V0_ID, INMOOV_REACH_V0_ID
 from dgac.errors import DgacError
+from dgac.robot.teacher import check_action_noise
 
 TASKS: dict[str, str] = {"static": INMOOV_REACH_ID, "moving": INMOOV_REACH_MOVING_ID}
 """Task name shown in the page -> the Gymnasium id the live view runs and new episodes are recorded on."""
@@ -101,6 +102,8 @@ class EpisodeInfo:
     """Whether the fingertip was within the success distance at the last step."""
     final_distance: float
     """Fingertip-fruit distance at the last step (m)."""
+    action_noise: float | None = None
+    """Std of the DART noise the env executed the recorded actions with (share of half the action range); None: not stored."""
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -111,6 +114,8 @@ class EpisodeInfo:
             raise DgacError(f"unknown episode source {self.source!r}")
         if self.steps < 1:
             raise DgacError(f"an episode needs at least one step, got {self.steps}")
+        if self.action_noise is not None:
+            check_action_noise(self.action_noise)
 
     def as_dict(self) -> dict[str, Any]:
         """The JSON form sent to the page."""
@@ -124,6 +129,7 @@ class EpisodeInfo:
             "return": self.episode_return,
             "success": self.success,
             "final_distance": self.final_distance,
+            "action_noise": self.action_noise,
         }
 
 
@@ -178,6 +184,7 @@ class Workspace:
         truncated: bool,
         final_distance: float,
         success: bool,
+        action_noise: float | None = None,
     ) -> EpisodeInfo:
         """Write one finished episode atomically under the next free number; its :class:`EpisodeInfo`.
 
@@ -193,6 +200,7 @@ class Workspace:
             truncated: Whether it was cut (time limit or Stop).
             final_distance: Fingertip-fruit distance at the last step (m).
             success: Whether that distance was under the success distance.
+            action_noise: Std of the DART noise the env executed ``actions`` with (None: not known).
         """
         directory = self.episode_dir(task)
         with self._lock:
@@ -208,6 +216,7 @@ class Workspace:
                 episode_return=float(np.sum(rewards)),
                 success=bool(success),
                 final_distance=float(final_distance),
+                action_noise=None if action_noise is None else float(action_noise),
             )
             meta = {**info.as_dict(), "terminated": bool(terminated), "truncated": bool(truncated)}
             with _io.atomic_path(directory / f"{number:06d}.npz", suffix=".npz") as tmp:
@@ -248,6 +257,7 @@ class Workspace:
             episode_return=float(meta["return"]),
             success=bool(meta["success"]),
             final_distance=float(meta["final_distance"]),
+            action_noise=None if meta.get("action_noise") is None else float(meta["action_noise"]),
         )
         return RecordedEpisode(
             info=info,
@@ -370,6 +380,9 @@ def save_dataset(workspace: Workspace, *, name: str, task: str, numbers: list[in
     )
     returns = np.array([ep.info.episode_return for ep in recorded])
     sources = sorted({ep.info.source for ep in recorded})
+    noises = {ep.info.action_noise for ep in recorded}
+    # One value, as ``dgac record`` stores it, when the episodes share it; each episode's is in the manifest.
+    noise_meta = {"action_noise": noises.pop()} if len(noises) == 1 and None not in noises else {}
     demos = Demonstrations(
         episodes=episodes,
         observation_space=observation_space,
@@ -382,6 +395,7 @@ def save_dataset(workspace: Workspace, *, name: str, task: str, numbers: list[in
             "expert_mean_return": float(returns.mean()),
             "expert_std_return": float(returns.std()),
             "episodes": len(episodes),
+            **noise_meta,
         },
     )
     with workspace._lock:
@@ -413,6 +427,7 @@ def save_dataset(workspace: Workspace, *, name: str, task: str, numbers: list[in
         "expert_std_return": float(returns.std()),
         "episode_returns": [round(float(r), 3) for r in returns],
         "episode_seeds": [ep.info.seed for ep in recorded],
+        "episode_action_noise": [ep.info.action_noise for ep in recorded],
         "created": time.time(),
         "sha256": {str(p.relative_to(out)): sha256(p) for p in files},
     }
