@@ -158,7 +158,7 @@ def make_report(out: Path, command: str) -> str:
     for (env_id, method), rs in records.items():
         if method in ("teach", "teach-full"):
             pooled.setdefault((env_id, DEFAULTS), []).extend(rs)
-    columns = [m for m in (*REFERENCES, DEFAULTS, "bc", "paper") if any(k[1] == m for k in pooled)]
+    columns = [m for m in (*REFERENCES, DEFAULTS, "teach-median-full", "bc", "paper") if any(k[1] == m for k in pooled)]
     commits = sorted({(r["git"] or {"commit": "unknown"})["commit"][:10] for rs in records.values() for r in rs})
     lines = [
         "# Pre-training's defaults on unseen tasks: return before any target-env step",
