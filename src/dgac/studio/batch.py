@@ -38,8 +38,8 @@ import numpy as np
 
 from dgac import _io
 from dgac.errors import DgacError
-from dgac.studio.jobs import _interrupt, _last_error
-from dgac.studio.workspace import TASKS, Conflict, Workspace, check_task
+from dgac.studio.jobs import interrupt_child, last_error_line
+from dgac.studio.workspace import TASKS, Conflict, Workspace, check_task, finite_or_none
 
 if TYPE_CHECKING:
     from dgac.studio.session import LiveSession
@@ -106,7 +106,7 @@ def record_teacher_episodes(
                     observations.append(obs)
                     actions.append(action)
                     rewards.append(float(reward))
-                distance = _finite(info.get("distance"))
+                distance = finite_or_none(info.get("distance"))
                 out.add_episode(
                     task=task,
                     env_id=env_id,
@@ -125,14 +125,6 @@ def record_teacher_episodes(
     finally:
         env.close()
     return written
-
-
-def _finite(value: Any) -> float | None:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        return None
-    return number if np.isfinite(number) else None
 
 
 def batch_command(*, task: str, seed: int, episodes: int, out: Path) -> list[str]:
@@ -213,7 +205,7 @@ class TeacherBatch:
             self._cancelled = True
             process = self._process
         if process is not None:
-            _interrupt(process)
+            interrupt_child(process)
         self._join()
         return self.status()
 
@@ -223,7 +215,7 @@ class TeacherBatch:
             process = self._process if self.active else None
             self._cancelled = True
         if process is not None:
-            _interrupt(process)
+            interrupt_child(process)
         self._join()
 
     def status(self) -> dict[str, Any]:
@@ -275,13 +267,13 @@ class TeacherBatch:
                 state, message = "cancelled", ""
             elif code != 0:
                 state = "failed"
-                message = f"the teacher batch stopped: {_last_error(staging / 'batch.log')}"
+                message = f"the teacher batch stopped: {last_error_line(staging / 'batch.log')}"
         except Exception as exc:  # noqa: BLE001  (reported in the page; the finished episodes stay)
             state, message = "failed", f"the teacher batch stopped: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
         finally:
             if self._process is not None and self._process.poll() is None:
                 # The studio could not take its episodes (say, a full disk): stop it recording more.
-                _interrupt(self._process)
+                interrupt_child(self._process)
             done = self._status.get("done", 0)
             if not self._staged(staging, task):
                 shutil.rmtree(staging, ignore_errors=True)

@@ -238,7 +238,7 @@ class Jobs:
             self._cancelled = True
             process = self._process
         if process is not None:
-            _interrupt(process)
+            interrupt_child(process)
         thread = self._thread
         if thread is not None:
             thread.join(timeout=_STOP_SECONDS + 5)
@@ -251,7 +251,7 @@ class Jobs:
         if name is None:
             return
         if process is not None:
-            _interrupt(process)
+            interrupt_child(process)
         if self._thread is not None:
             self._thread.join(timeout=_STOP_SECONDS + 5)
         path = self.workspace.run_dir(name) / RUN_FILE
@@ -297,7 +297,7 @@ class Jobs:
                     state, message = "interrupted", f"interrupted during {step}; press Resume to go on"
                     break
                 if code != 0:
-                    state, message = "failed", f"{step} failed: {_last_error(run_dir / f'{step}.log')}"
+                    state, message = "failed", f"{step} failed: {last_error_line(run_dir / f'{step}.log')}"
                     break
                 record["done"].append(step)
                 _io.write_json(path, {**record, "state": "running"})
@@ -443,7 +443,7 @@ def _read_json(path: Path) -> dict[str, Any]:
     return data
 
 
-def _interrupt(process: subprocess.Popen[bytes]) -> None:
+def interrupt_child(process: subprocess.Popen[bytes]) -> None:
     """Ctrl-C for the child (it saves nothing half-written), then kill it if it does not stop."""
     if process.poll() is not None:
         return
@@ -456,7 +456,7 @@ def _interrupt(process: subprocess.Popen[bytes]) -> None:
         process.wait()
 
 
-def _last_error(log: Path) -> str:
+def last_error_line(log: Path) -> str:
     """The ``dgac: error:`` line of a step's log, else its last line."""
     try:
         lines = [line.strip() for line in log.read_text(errors="replace").splitlines() if line.strip()]

@@ -44,7 +44,7 @@ from dgac.errors import DgacError
 from dgac.robot.teacher import ACTION_NOISE, ActionNoise, IKReachTeacher, IKTeacher, check_action_noise
 from dgac.robot.teleop import TeleopSettings
 from dgac.studio.camera import MOVES, ViewCamera
-from dgac.studio.workspace import ENV_TASKS, TASKS, Conflict, EpisodeInfo, Workspace, check_task
+from dgac.studio.workspace import ENV_TASKS, TASKS, Conflict, EpisodeInfo, Workspace, check_task, finite_or_none
 
 T = TypeVar("T")
 
@@ -472,7 +472,7 @@ class LiveSession:
     def _finish(self, *, keep: bool, terminated: bool = False, truncated: bool = False, note: str = "") -> None:
         """End the episode: write a recording (if kept), note the result, go idle at the next seed."""
         success = bool(self._info.get("is_success", False))
-        distance = _finite(self._info.get("distance"))
+        distance = finite_or_none(self._info.get("distance"))
         result = {
             "mode": self.mode,
             "policy": self._policy_label if self.mode in ("playing", "correcting") else None,
@@ -560,7 +560,7 @@ class LiveSession:
             "step": self._step,
             "max_steps": int(getattr(getattr(self._env, "spec", None), "max_episode_steps", 0) or 0),
             "return": self._return,
-            "distance": _finite(self._info.get("distance")),
+            "distance": finite_or_none(self._info.get("distance")),
             "success": bool(self._info.get("is_success", False)),
             "target": [float(v) for v in self._hand.target],
             "target_pixel": None if target_pixel is None else [float(target_pixel[0]), float(target_pixel[1])],
@@ -589,13 +589,6 @@ class LiveSession:
         return status
 
 
-def _finite(value: Any) -> float | None:
-    """``value`` as a float, or None where it is missing or not finite (JSON has no NaN)."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        return None
-    return number if np.isfinite(number) else None
 
 
 def _pixel(pixel: tuple[float, float] | None) -> list[float] | None:

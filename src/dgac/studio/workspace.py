@@ -433,3 +433,12 @@ def save_dataset(workspace: Workspace, *, name: str, task: str, numbers: list[in
     }
     _io.write_json(out / "manifest.json", manifest)
     return {"name": versioned, **manifest}
+
+
+def finite_or_none(value: Any) -> float | None:
+    """``value`` as a float, or None where it is missing or not finite (JSON has no NaN)."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return number if np.isfinite(number) else None
