@@ -17,11 +17,11 @@ demonstrations were recorded from seeds 0-19). Methods (:data:`METHODS`):
   standardised by the demonstrations' mean and std, MSE on actions scaled by half
   their range, Adam 1e-3, 10,000 minibatches of 256 (whole passes, so slightly
   more), no critic phase (bc leaves v' at its initialisation);
-- ``teach-median``: ``teach`` with the epochs chosen on the held-out frames' median
-  error instead of their mean (``--clone-holdout-statistic median``);
-- ``teach-median-full``: ``teach-median`` whose choice never stops early: it fits
-  for the whole ``--clone-max-steps`` and takes the best pass (patience = max steps);
-- ``teach-256`` / ``bc-256``: the same on 256x256 ReLU networks (preset
+- ``teach-mean`` / ``teach-mean-full``: ``teach`` with the epochs chosen on the
+  held-out frames' mean error and a patience of 2,000 Adam steps
+  (``--clone-holdout-statistic mean --clone-patience-steps 2000``);
+- ``teach-median``: the median error with that patience;
+- ``teach-mean-256`` / ``bc-256``: ``teach-mean`` and ``bc`` on 256x256 ReLU networks (preset
   ``paper:net_arch=256x256,activation=relu``, which fine-tuning must then use too).
 
 Normalised return: 0 is the mean first evaluation of the ``scratch`` runs of
@@ -69,7 +69,9 @@ BC_STEPS = 10_000
 
 
 def _bc(demos: Demonstrations, seed: int) -> PretrainSettings:
-    settings = PretrainSettings(clone=CloneSettings(action_scale="bounds"), critic=CriticPretrainSettings(epochs=0))
+    # The epochs are given, so the choice's statistic and patience do not apply; pinned to
+    # the values every committed bc record holds, so that those records stay finished runs.
+    settings = PretrainSettings(clone=MEAN_CHOICE, critic=CriticPretrainSettings(epochs=0))
     # The fewest whole passes that make BC_STEPS minibatches.
     passes = BCSettings(steps=BC_STEPS, batch_size=settings.clone.batch_size)  # type: ignore[union-attr]
     epochs = passes.passes(demos.num_transitions)
@@ -77,6 +79,8 @@ def _bc(demos: Demonstrations, seed: int) -> PretrainSettings:
 
 
 NO_CRITIC = CriticPretrainSettings(epochs=0)
+MEAN_CHOICE = CloneSettings(action_scale="bounds", holdout_statistic="mean", patience_steps=2_000)
+"""The epoch choice on the held-out frames' mean error with a patience of 2,000 steps (``teach-mean``)."""
 
 METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     # The critic phase does not touch the actor (tests/pretraining/test_clone.py), so the
@@ -84,17 +88,16 @@ METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "teach": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
     "teach-full": lambda demos, seed: PretrainSettings(),
     "bc": _bc,
+    "teach-mean": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE, critic=NO_CRITIC),
+    "teach-mean-full": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE),
     "teach-median": lambda demos, seed: PretrainSettings(
-        clone=CloneSettings(holdout_statistic="median"), critic=NO_CRITIC
+        clone=CloneSettings(holdout_statistic="median", patience_steps=2_000), critic=NO_CRITIC
     ),
-    "teach-median-full": lambda demos, seed: PretrainSettings(
-        clone=CloneSettings(holdout_statistic="median", patience_steps=CloneSettings().max_steps), critic=NO_CRITIC
-    ),
-    "teach-256": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
+    "teach-mean-256": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE, critic=NO_CRITIC),
     "bc-256": _bc,
 }
 """Pre-training of each method, by name, from the demonstrations and the seed."""
-PRESETS = {"teach-256": WIDE, "bc-256": WIDE}
+PRESETS = {"teach-mean-256": WIDE, "bc-256": WIDE}
 """The PPO preset of the methods that do not pre-train for the default one."""
 
 
@@ -157,12 +160,14 @@ def _agrees(want: Any, got: Any) -> bool:
 
     The recorded settings are those after pre-training resolved them, so an unset (None)
     setting of ``want`` agrees with any recorded value (the learner, the preset, the kernel
-    width), and a recorded key ``want`` lacks is one no setting names any more.
+    width); a recorded key ``want`` lacks is one no setting names any more, and a setting
+    the record lacks is one that did not exist when it ran.
     """
     if want is None:
         return True
     if isinstance(want, dict):
-        return isinstance(got, dict) and all(_agrees(v, got.get(k)) for k, v in want.items())
+        # A setting the record lacks is newer than the record, whose commit says what ran.
+        return isinstance(got, dict) and all(_agrees(v, got[k]) for k, v in want.items() if k in got)
     return want == got
 
 

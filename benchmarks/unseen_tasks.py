@@ -46,7 +46,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from teach_closely import NO_CRITIC, _bc, recorded_settings, write_result  # noqa: E402
+from teach_closely import MEAN_CHOICE, NO_CRITIC, _bc, recorded_settings, write_result  # noqa: E402
 
 from dgac import io as _io  # noqa: E402  (dgac.io: the atomic writers)
 from dgac.algorithms.model_files import load_model  # noqa: E402
@@ -55,16 +55,15 @@ from dgac.experiments.bench.results import git_state  # noqa: E402
 from dgac.experiments.runs.evaluation import evaluate, make_env  # noqa: E402
 from dgac.experiments.runs.teach import load_for_env, pretrain_model, scratch_model  # noqa: E402
 from dgac.experiments.runs.training import EVAL_SEED_OFFSET, TrainSettings  # noqa: E402
-from dgac.pretraining import CloneSettings, PretrainSettings  # noqa: E402
+from dgac.pretraining import PretrainSettings  # noqa: E402
 
 SCHEMA = "dgac-unseen-tasks/1"
 
 PRETRAIN: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "teach-full": lambda demos, seed: PretrainSettings(),
     "teach": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
-    "teach-median-full": lambda demos, seed: PretrainSettings(
-        clone=CloneSettings(holdout_statistic="median", patience_steps=CloneSettings().max_steps), critic=NO_CRITIC
-    ),
+    "teach-mean-full": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE),
+    "teach-mean": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE, critic=NO_CRITIC),
     "bc": _bc,
     "paper": lambda demos, seed: PretrainSettings(method="paper"),
 }
@@ -154,11 +153,13 @@ def make_report(out: Path, command: str) -> str:
     methods = [m for m in METHODS if any(k[1] == m for k in records)]
     # teach is teach-full without the critic phase, which leaves the actor as it is: the
     # same policy, so the summary pools them as one column of dgac pretrain's defaults.
-    pooled = {k: v for k, v in records.items() if k[1] not in ("teach", "teach-full")}
+    pooled = {k: v for k, v in records.items() if k[1] not in ("teach", "teach-full", "teach-mean", "teach-mean-full")}
     for (env_id, method), rs in records.items():
         if method in ("teach", "teach-full"):
             pooled.setdefault((env_id, DEFAULTS), []).extend(rs)
-    columns = [m for m in (*REFERENCES, DEFAULTS, "teach-median-full", "bc", "paper") if any(k[1] == m for k in pooled)]
+        elif method in ("teach-mean", "teach-mean-full"):
+            pooled.setdefault((env_id, "teach-mean"), []).extend(rs)
+    columns = [m for m in (*REFERENCES, DEFAULTS, "teach-mean", "bc", "paper") if any(k[1] == m for k in pooled)]
     commits = sorted({(r["git"] or {"commit": "unknown"})["commit"][:10] for rs in records.values() for r in rs})
     lines = [
         "# Pre-training's defaults on unseen tasks: return before any target-env step",

@@ -121,6 +121,23 @@ def test_clone_chooses_epochs_on_held_out_episodes_then_refits_on_all(
     assert report.final_loss == pytest.approx(direct, rel=1e-5)
 
 
+def test_by_default_the_choice_fits_the_whole_budget_and_takes_the_lowest_median(
+    pendulum_demos: Demonstrations,
+) -> None:
+    defaults = CloneSettings()
+    assert defaults.holdout_statistic == "median" and defaults.patience_steps is None
+    # 3 episodes: 1 held out, 400 frames fitted, 2 steps a pass: 60 steps are 30 passes, none skipped.
+    settings = CloneSettings(max_steps=60)
+    _, report = clone_policy(_make(pendulum_demos), pendulum_demos, settings, epochs=None, seed=0)
+    assert len(report.holdout_losses) == 30 and report.choice_steps == 60
+    assert report.epochs == int(np.argmin(report.holdout_losses)) + 1
+    # A patience ends the same fit once that many steps bring no lower error.
+    patient = CloneSettings(max_steps=60, patience_steps=2)
+    _, early = clone_policy(_make(pendulum_demos), pendulum_demos, patient, epochs=None, seed=0)
+    stops = next(i for i in range(2, 31) if i - (int(np.argmin(report.holdout_losses[:i])) + 1) >= 1)
+    assert stops < 30 and early.holdout_losses == report.holdout_losses[:stops]
+
+
 @pytest.mark.parametrize("statistic", ["mean", "median"])
 def test_the_held_out_error_is_the_statistic_of_the_per_frame_errors(
     pendulum_demos: Demonstrations, statistic: str
@@ -163,7 +180,7 @@ def test_clone_is_deterministic(pendulum_demos: Demonstrations) -> None:
 
 @pytest.mark.parametrize("field", ["batch_size", "learning_rate", "max_steps", "patience_steps"])
 def test_clone_settings_are_validated(field: str) -> None:
-    with pytest.raises(DgacError, match=f"clone.{field} must be positive, got 0"):
+    with pytest.raises(DgacError, match=f"clone.{field} must be positive.*, got 0"):
         CloneSettings(**{field: 0})
     with pytest.raises(DgacError, match="clone.action_scale must be one of bounds, spread, got 'x'"):
         CloneSettings(action_scale="x")

@@ -17,13 +17,17 @@ depend on the data made from the data:
   on held-out episodes (:func:`choose_epochs`): some whole episodes (their
   number derived from the dataset's size, :func:`holdout_count`) are set
   aside, the policy is fitted on the rest while its error on them is measured
-  after every pass, and the pass with the lowest held-out error is chosen once
-  it has not improved for ``patience_steps`` Adam steps. The policy is then
-  fitted afresh on every episode for that many passes. An explicit number of
-  epochs skips the choice.
+  after every pass for ``max_steps`` Adam steps, and the pass with the lowest
+  held-out error is chosen. The fit does not stop early by default: held-out
+  curves fall, rise for a hundred passes and fall again (the robot's reach), so
+  a patience ends the choice in the bump; ``patience_steps`` stops it after that
+  many Adam steps without a lower error. The policy is then fitted afresh on
+  every episode for the chosen passes. An explicit number of epochs skips the
+  choice.
 - **held-out error** (:data:`HOLDOUT_STATISTICS`, by name): how the held-out
-  frames' errors make the one number the choice minimises, ``mean`` or
-  ``median`` of the per-frame scaled-action MSE.
+  frames' errors make the one number the choice minimises, the ``median``
+  (default) or the ``mean`` of the per-frame scaled-action MSE
+  (docs/teach-closely.md measures both).
 
 Observations are standardised by the demonstrations' mean and std through the
 network's fixed normaliser (``PretrainSettings.normalize_observations``, which
@@ -107,9 +111,9 @@ class CloneSettings:
     """Adam learning rate."""
     max_steps: int = 20_000
     """Most Adam steps on the fitted episodes while the epochs are chosen (then the choice is the best pass so far)."""
-    patience_steps: int = 2_000
-    """Adam steps without a lower held-out error after which the choice stops."""
-    holdout_statistic: str = "mean"
+    patience_steps: int | None = None
+    """Adam steps without a lower held-out error after which the choice stops; None: it never stops early."""
+    holdout_statistic: str = "median"
     """How the held-out frames' errors make the number the epoch choice minimises: ``mean`` or ``median``."""
     observation_noise: float = 0.0
     """Std of Gaussian noise added to the fitted observations, in units of each dimension's demonstration std.
@@ -127,9 +131,11 @@ class CloneSettings:
                 f"clone.holdout_statistic must be one of {', '.join(HOLDOUT_STATISTICS)}, "
                 f"got {self.holdout_statistic!r}"
             )
-        for name in ("batch_size", "learning_rate", "max_steps", "patience_steps"):
+        for name in ("batch_size", "learning_rate", "max_steps"):
             if not getattr(self, name) > 0:
                 raise DgacError(f"clone.{name} must be positive, got {getattr(self, name)}")
+        if self.patience_steps is not None and not self.patience_steps > 0:
+            raise DgacError(f"clone.patience_steps must be positive or None, got {self.patience_steps}")
         if not self.observation_noise >= 0:
             raise DgacError(f"clone.observation_noise must be 0 or more, got {self.observation_noise}")
 
@@ -264,8 +270,11 @@ def choose_epochs(
     policy = make_policy()
     regression = _Regression(policy, demos, settings, seed=seed)
     per_pass = math.ceil(len(train_obs) / settings.batch_size)
-    patience = passes_for(settings.patience_steps, len(train_obs), settings.batch_size)
     most = passes_for(settings.max_steps, len(train_obs), settings.batch_size)
+    # No patience: a patience as long as the whole budget never ends the fit early.
+    patience = most if settings.patience_steps is None else passes_for(
+        settings.patience_steps, len(train_obs), settings.batch_size
+    )
     losses: list[float] = []
     while len(losses) < most:
         regression.epoch(train_obs, train_act, rng)
