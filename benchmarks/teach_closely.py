@@ -21,6 +21,7 @@ demonstrations were recorded from seeds 0-19). Methods (:data:`METHODS`):
   held-out frames' mean error and a patience of 2,000 Adam steps
   (``--clone-holdout-statistic mean --clone-patience-steps 2000``);
 - ``teach-median``: the median error with that patience;
+- ``teach-floor``: the default median choice, among the passes that make at least 10,000 Adam steps;
 - ``teach-mean-256`` / ``bc-256``: ``teach-mean`` and ``bc`` on 256x256 ReLU networks (preset
   ``paper:net_arch=256x256,activation=relu``, which fine-tuning must then use too).
 
@@ -82,6 +83,9 @@ NO_CRITIC = CriticPretrainSettings(epochs=0)
 MEAN_CHOICE = CloneSettings(action_scale="bounds", holdout_statistic="mean", patience_steps=2_000)
 """The epoch choice on the held-out frames' mean error with a patience of 2,000 steps (``teach-mean``)."""
 
+FLOOR_CHOICE = CloneSettings(min_steps=10_000)
+"""The median choice among the passes that make at least 10,000 Adam steps, careful bc's budget (``teach-floor``)."""
+
 METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     # The critic phase does not touch the actor (tests/pretraining/test_clone.py), so the
     # return before any step is the same without it; teach-full times the whole defaults.
@@ -93,6 +97,7 @@ METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "teach-median": lambda demos, seed: PretrainSettings(
         clone=CloneSettings(holdout_statistic="median", patience_steps=2_000), critic=NO_CRITIC
     ),
+    "teach-floor": lambda demos, seed: PretrainSettings(clone=FLOOR_CHOICE, critic=NO_CRITIC),
     "teach-mean-256": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE, critic=NO_CRITIC),
     "bc-256": _bc,
 }

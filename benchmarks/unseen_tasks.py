@@ -46,7 +46,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from teach_closely import MEAN_CHOICE, NO_CRITIC, _bc, recorded_settings, write_result  # noqa: E402
+from teach_closely import FLOOR_CHOICE, MEAN_CHOICE, NO_CRITIC, _bc, recorded_settings, write_result  # noqa: E402
 
 from dgac import io as _io  # noqa: E402  (dgac.io: the atomic writers)
 from dgac.algorithms.model_files import load_model  # noqa: E402
@@ -64,6 +64,7 @@ PRETRAIN: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "teach": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
     "teach-mean-full": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE),
     "teach-mean": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE, critic=NO_CRITIC),
+    "teach-floor": lambda demos, seed: PretrainSettings(clone=FLOOR_CHOICE, critic=NO_CRITIC),
     "bc": _bc,
     "paper": lambda demos, seed: PretrainSettings(method="paper"),
 }

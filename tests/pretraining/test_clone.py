@@ -84,6 +84,17 @@ def test_best_epoch_is_the_earliest_lowest_and_stopping_waits_for_patience() -> 
     assert not should_stop([5.0, 4.0, 3.0], patience=1)
 
 
+def test_a_floor_leaves_the_earlier_passes_out_of_the_choice_and_the_stop() -> None:
+    losses = [4.0, 1.0, 3.0, 2.0, 2.5]
+    assert best_epoch(losses, first=3) == 4
+    assert best_epoch(losses, first=5) == 5
+    # Pass 2 is lowest, but from pass 3 on only pass 5 failed to beat pass 4.
+    assert should_stop(losses, patience=1, first=3) and not should_stop(losses, patience=2, first=3)
+    assert not should_stop(losses[:2], patience=1, first=3)  # the floor is not reached yet
+    with pytest.raises(ValueError, match="2 held-out losses, none from pass 3 on"):
+        best_epoch(losses[:2], first=3)
+
+
 def test_passes_for_rounds_up_to_whole_passes() -> None:
     assert passes_for(10_000, 20_000, 256) == 127  # 79 steps a pass: 127 passes = 10,033 steps
     assert passes_for(5, 6, 256) == 5  # one step a pass
@@ -153,6 +164,27 @@ def test_the_held_out_error_is_the_statistic_of_the_per_frame_errors(
     # 600 frames: the median is the lower middle one, the 300th smallest.
     want = float(np.mean(per_frame)) if statistic == "mean" else float(np.sort(per_frame)[299])
     assert regression.holdout_error(obs, act) == pytest.approx(want, rel=1e-5)
+
+
+def test_a_floor_in_steps_of_the_final_fit_bounds_the_chosen_passes(pendulum_demos: Demonstrations) -> None:
+    _, free = clone_policy(_make(pendulum_demos), pendulum_demos, CloneSettings(max_steps=60), epochs=None, seed=0)
+    floored = CloneSettings(max_steps=60, min_steps=30)
+    _, report = clone_policy(_make(pendulum_demos), pendulum_demos, floored, epochs=None, seed=0)
+    # The same fit; the final fit on all 600 frames makes 3 steps a pass, so 30 steps are 10 passes.
+    assert report.holdout_losses == free.holdout_losses
+    assert report.epochs == int(np.argmin(report.holdout_losses[9:])) + 10 and report.steps >= 30
+    # A floor of the whole budget: 60 steps of the final fit are 20 passes, of the choice's 30.
+    _, whole = clone_policy(
+        _make(pendulum_demos), pendulum_demos, CloneSettings(max_steps=60, min_steps=60), epochs=None, seed=0
+    )
+    assert whole.epochs == int(np.argmin(free.holdout_losses[19:])) + 20 and whole.steps >= 60
+
+
+def test_the_floor_is_within_the_budget() -> None:
+    with pytest.raises(DgacError, match=r"clone.min_steps must be from 0 to max_steps \(100\), got 101"):
+        CloneSettings(max_steps=100, min_steps=101)
+    with pytest.raises(DgacError, match=r"clone.min_steps must be from 0 to max_steps \(20000\), got -1"):
+        CloneSettings(min_steps=-1)
 
 
 def test_given_epochs_win_and_only_the_actor_moves(pendulum_demos: Demonstrations) -> None:

@@ -113,6 +113,8 @@ class CloneSettings:
     """Most Adam steps on the fitted episodes while the epochs are chosen (then the choice is the best pass so far)."""
     patience_steps: int | None = None
     """Adam steps without a lower held-out error after which the choice stops; None: it never stops early."""
+    min_steps: int = 0
+    """Fewest Adam steps the chosen passes make: only passes from there on are candidates (0: any pass)."""
     holdout_statistic: str = "median"
     """How the held-out frames' errors make the number the epoch choice minimises: ``mean`` or ``median``."""
     observation_noise: float = 0.0
@@ -134,6 +136,8 @@ class CloneSettings:
         for name in ("batch_size", "learning_rate", "max_steps"):
             if not getattr(self, name) > 0:
                 raise DgacError(f"clone.{name} must be positive, got {getattr(self, name)}")
+        if not 0 <= self.min_steps <= self.max_steps:
+            raise DgacError(f"clone.min_steps must be from 0 to max_steps ({self.max_steps}), got {self.min_steps}")
         if self.patience_steps is not None and not self.patience_steps > 0:
             raise DgacError(f"clone.patience_steps must be positive or None, got {self.patience_steps}")
         if not self.observation_noise >= 0:
@@ -175,16 +179,16 @@ def holdout_count(num_episodes: int) -> int:
     return min(num_episodes - 1, max(1, round(HOLDOUT_FRACTION * num_episodes)))
 
 
-def best_epoch(losses: Sequence[float]) -> int:
-    """The pass (1-based) with the lowest held-out loss; the earliest among equals."""
-    if not losses:
-        raise ValueError("no held-out losses")
-    return int(np.argmin(np.asarray(losses))) + 1
+def best_epoch(losses: Sequence[float], *, first: int = 1) -> int:
+    """The pass (1-based, ``first`` or later) with the lowest held-out loss; the earliest among equals."""
+    if len(losses) < first:
+        raise ValueError(f"{len(losses)} held-out losses, none from pass {first} on")
+    return int(np.argmin(np.asarray(losses[first - 1 :]))) + first
 
 
-def should_stop(losses: Sequence[float], *, patience: int) -> bool:
-    """Whether the last ``patience`` passes all failed to lower the best held-out loss."""
-    return len(losses) - best_epoch(losses) >= patience
+def should_stop(losses: Sequence[float], *, patience: int, first: int = 1) -> bool:
+    """Whether ``first`` passes are done and the last ``patience`` all failed to lower the best held-out loss."""
+    return len(losses) >= first and len(losses) - best_epoch(losses, first=first) >= patience
 
 
 class _Regression:
@@ -275,13 +279,15 @@ def choose_epochs(
     patience = most if settings.patience_steps is None else passes_for(
         settings.patience_steps, len(train_obs), settings.batch_size
     )
+    # The floor counts Adam steps of the final fit on every episode, whose passes are longer.
+    first = min(most, passes_for(settings.min_steps, len(train_obs) + len(held_obs), settings.batch_size))
     losses: list[float] = []
     while len(losses) < most:
         regression.epoch(train_obs, train_act, rng)
         losses.append(regression.holdout_error(held_obs, held_act))
-        if should_stop(losses, patience=patience):
+        if should_stop(losses, patience=patience, first=first):
             break
-    return best_epoch(losses), held, losses, len(losses) * per_pass
+    return best_epoch(losses, first=first), held, losses, len(losses) * per_pass
 
 
 def clone_policy(
