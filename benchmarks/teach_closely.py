@@ -21,7 +21,7 @@ demonstrations were recorded from seeds 0-19). Methods (:data:`METHODS`):
   held-out frames' mean error and a patience of 2,000 Adam steps
   (``--clone-holdout-statistic mean --clone-patience-steps 2000``);
 - ``teach-median``: the median error with that patience;
-- ``teach-floor``: the default median choice, among the passes that make at least 10,000 Adam steps;
+- ``teach-nofloor``: the default median choice among every pass (``--clone-min-steps 0``);
 - ``teach-mean-256`` / ``bc-256``: ``teach-mean`` and ``bc`` on 256x256 ReLU networks (preset
   ``paper:net_arch=256x256,activation=relu``, which fine-tuning must then use too).
 
@@ -80,11 +80,11 @@ def _bc(demos: Demonstrations, seed: int) -> PretrainSettings:
 
 
 NO_CRITIC = CriticPretrainSettings(epochs=0)
-MEAN_CHOICE = CloneSettings(action_scale="bounds", holdout_statistic="mean", patience_steps=2_000)
-"""The epoch choice on the held-out frames' mean error with a patience of 2,000 steps (``teach-mean``)."""
+MEAN_CHOICE = CloneSettings(action_scale="bounds", holdout_statistic="mean", patience_steps=2_000, min_steps=0)
+"""The epoch choice on the held-out frames' mean error with a patience of 2,000 steps and no floor (``teach-mean``)."""
 
-FLOOR_CHOICE = CloneSettings(min_steps=10_000)
-"""The median choice among the passes that make at least 10,000 Adam steps, careful bc's budget (``teach-floor``)."""
+NO_FLOOR = CloneSettings(min_steps=0)
+"""The default median choice among every pass, without the floor of 10,000 Adam steps (``teach-nofloor``)."""
 
 METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     # The critic phase does not touch the actor (tests/pretraining/test_clone.py), so the
@@ -95,9 +95,9 @@ METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "teach-mean": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE, critic=NO_CRITIC),
     "teach-mean-full": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE),
     "teach-median": lambda demos, seed: PretrainSettings(
-        clone=CloneSettings(holdout_statistic="median", patience_steps=2_000), critic=NO_CRITIC
+        clone=CloneSettings(holdout_statistic="median", patience_steps=2_000, min_steps=0), critic=NO_CRITIC
     ),
-    "teach-floor": lambda demos, seed: PretrainSettings(clone=FLOOR_CHOICE, critic=NO_CRITIC),
+    "teach-nofloor": lambda demos, seed: PretrainSettings(clone=NO_FLOOR, critic=NO_CRITIC),
     "teach-mean-256": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE, critic=NO_CRITIC),
     "bc-256": _bc,
 }

@@ -17,6 +17,9 @@ demonstrations were recorded from seeds 0-19, ``dgac record``'s default). Method
 (:data:`METHODS`):
 
 - ``teach-full``: ``dgac pretrain``'s defaults as they are (the ``teach`` method, critic phase included);
+  ``teach``: the same without the critic phase, which does not touch the actor;
+- ``teach-nofloor``: ``teach`` with the median choice among every pass (``--clone-min-steps 0``);
+  ``teach-mean`` / ``teach-mean-full``: with the mean held-out error, a 2,000-step patience and no floor;
 - ``bc``: careful plain behaviour cloning on the same network, as ``benchmarks/teach_closely.py`` makes it;
 - ``paper``: the paper's method (``--method paper``: Algorithm 1, PPO on E_pi, 50 actor epochs);
 - ``untrained``: the untrained model that training from scratch starts with (0 of the normalised return);
@@ -46,7 +49,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from teach_closely import FLOOR_CHOICE, MEAN_CHOICE, NO_CRITIC, _bc, recorded_settings, write_result  # noqa: E402
+from teach_closely import MEAN_CHOICE, NO_CRITIC, NO_FLOOR, _bc, recorded_settings, write_result  # noqa: E402
 
 from dgac import io as _io  # noqa: E402  (dgac.io: the atomic writers)
 from dgac.algorithms.model_files import load_model  # noqa: E402
@@ -64,7 +67,7 @@ PRETRAIN: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "teach": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
     "teach-mean-full": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE),
     "teach-mean": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE, critic=NO_CRITIC),
-    "teach-floor": lambda demos, seed: PretrainSettings(clone=FLOOR_CHOICE, critic=NO_CRITIC),
+    "teach-nofloor": lambda demos, seed: PretrainSettings(clone=NO_FLOOR, critic=NO_CRITIC),
     "bc": _bc,
     "paper": lambda demos, seed: PretrainSettings(method="paper"),
 }
@@ -160,7 +163,7 @@ def make_report(out: Path, command: str) -> str:
             pooled.setdefault((env_id, DEFAULTS), []).extend(rs)
         elif method in ("teach-mean", "teach-mean-full"):
             pooled.setdefault((env_id, "teach-mean"), []).extend(rs)
-    columns = [m for m in (*REFERENCES, DEFAULTS, "teach-mean", "bc", "paper") if any(k[1] == m for k in pooled)]
+    columns = [m for m in (*REFERENCES, DEFAULTS, "teach-nofloor", "teach-mean", "bc", "paper") if any(k[1] == m for k in pooled)]
     commits = sorted({(r["git"] or {"commit": "unknown"})["commit"][:10] for rs in records.values() for r in rs})
     lines = [
         "# Pre-training's defaults on unseen tasks: return before any target-env step",

@@ -113,7 +113,7 @@ def _make(demos: Demonstrations, normalize: bool = True):  # noqa: ANN202
 def test_clone_chooses_epochs_on_held_out_episodes_then_refits_on_all(
     pendulum_demos: Demonstrations, statistic: str
 ) -> None:
-    settings = CloneSettings(max_steps=60, patience_steps=20, holdout_statistic=statistic)
+    settings = CloneSettings(max_steps=60, patience_steps=20, holdout_statistic=statistic, min_steps=0)
     policy, report = clone_policy(_make(pendulum_demos), pendulum_demos, settings, epochs=None, seed=0)
     # 3 episodes: 1 held out, 400 frames fitted, 2 steps a pass: at most 30 passes, patience 10.
     assert len(report.holdout_episodes) == 1 and report.chosen
@@ -137,13 +137,14 @@ def test_by_default_the_choice_fits_the_whole_budget_and_takes_the_lowest_median
 ) -> None:
     defaults = CloneSettings()
     assert defaults.holdout_statistic == "median" and defaults.patience_steps is None
+    assert defaults.min_steps == 10_000
     # 3 episodes: 1 held out, 400 frames fitted, 2 steps a pass: 60 steps are 30 passes, none skipped.
-    settings = CloneSettings(max_steps=60)
+    settings = CloneSettings(max_steps=60, min_steps=0)
     _, report = clone_policy(_make(pendulum_demos), pendulum_demos, settings, epochs=None, seed=0)
     assert len(report.holdout_losses) == 30 and report.choice_steps == 60
     assert report.epochs == int(np.argmin(report.holdout_losses)) + 1
     # A patience ends the same fit once that many steps bring no lower error.
-    patient = CloneSettings(max_steps=60, patience_steps=2)
+    patient = CloneSettings(max_steps=60, patience_steps=2, min_steps=0)
     _, early = clone_policy(_make(pendulum_demos), pendulum_demos, patient, epochs=None, seed=0)
     stops = next(i for i in range(2, 31) if i - (int(np.argmin(report.holdout_losses[:i])) + 1) >= 1)
     assert stops < 30 and early.holdout_losses == report.holdout_losses[:stops]
@@ -167,7 +168,8 @@ def test_the_held_out_error_is_the_statistic_of_the_per_frame_errors(
 
 
 def test_a_floor_in_steps_of_the_final_fit_bounds_the_chosen_passes(pendulum_demos: Demonstrations) -> None:
-    _, free = clone_policy(_make(pendulum_demos), pendulum_demos, CloneSettings(max_steps=60), epochs=None, seed=0)
+    free_settings = CloneSettings(max_steps=60, min_steps=0)
+    _, free = clone_policy(_make(pendulum_demos), pendulum_demos, free_settings, epochs=None, seed=0)
     floored = CloneSettings(max_steps=60, min_steps=30)
     _, report = clone_policy(_make(pendulum_demos), pendulum_demos, floored, epochs=None, seed=0)
     # The same fit; the final fit on all 600 frames makes 3 steps a pass, so 30 steps are 10 passes.
@@ -178,12 +180,13 @@ def test_a_floor_in_steps_of_the_final_fit_bounds_the_chosen_passes(pendulum_dem
         _make(pendulum_demos), pendulum_demos, CloneSettings(max_steps=60, min_steps=60), epochs=None, seed=0
     )
     assert whole.epochs == int(np.argmin(free.holdout_losses[19:])) + 20 and whole.steps >= 60
+    # The default floor, 10,000 steps, is past this 60-step budget: the choice takes its last pass.
+    _, capped = clone_policy(_make(pendulum_demos), pendulum_demos, CloneSettings(max_steps=60), epochs=None, seed=0)
+    assert capped.epochs == 30 and capped.holdout_losses == free.holdout_losses
 
 
-def test_the_floor_is_within_the_budget() -> None:
-    with pytest.raises(DgacError, match=r"clone.min_steps must be from 0 to max_steps \(100\), got 101"):
-        CloneSettings(max_steps=100, min_steps=101)
-    with pytest.raises(DgacError, match=r"clone.min_steps must be from 0 to max_steps \(20000\), got -1"):
+def test_a_negative_floor_is_refused() -> None:
+    with pytest.raises(DgacError, match="clone.min_steps must be 0 or more, got -1"):
         CloneSettings(min_steps=-1)
 
 

@@ -18,12 +18,16 @@ depend on the data made from the data:
   number derived from the dataset's size, :func:`holdout_count`) are set
   aside, the policy is fitted on the rest while its error on them is measured
   after every pass for ``max_steps`` Adam steps, and the pass with the lowest
-  held-out error is chosen. The fit does not stop early by default: held-out
-  curves fall, rise for a hundred passes and fall again (the robot's reach), so
-  a patience ends the choice in the bump; ``patience_steps`` stops it after that
-  many Adam steps without a lower error. The policy is then fitted afresh on
-  every episode for the chosen passes. An explicit number of epochs skips the
-  choice.
+  held-out error is chosen among those that make at least ``min_steps`` Adam
+  steps in the final fit (capped at the last pass). The floor is careful plain
+  BC's 10,000 steps: on a small dataset a few held-out episodes are a noisy
+  judge (Reacher-v5's 1,000 frames: lowest after 54-138 passes, where 2,500
+  passes returned more, docs/teach-closely.md). The fit does not stop early by
+  default: held-out curves fall, rise for a hundred passes and fall again (the
+  robot's reach), so a patience ends the choice in the bump; ``patience_steps``
+  stops it after that many Adam steps without a lower error. The policy is then
+  fitted afresh on every episode for the chosen passes. An explicit number of
+  epochs skips the choice.
 - **held-out error** (:data:`HOLDOUT_STATISTICS`, by name): how the held-out
   frames' errors make the one number the choice minimises, the ``median``
   (default) or the ``mean`` of the per-frame scaled-action MSE
@@ -113,8 +117,8 @@ class CloneSettings:
     """Most Adam steps on the fitted episodes while the epochs are chosen (then the choice is the best pass so far)."""
     patience_steps: int | None = None
     """Adam steps without a lower held-out error after which the choice stops; None: it never stops early."""
-    min_steps: int = 0
-    """Fewest Adam steps the chosen passes make: only passes from there on are candidates (0: any pass)."""
+    min_steps: int = 10_000
+    """Fewest Adam steps of the final fit that the chosen passes make (capped at the last pass); 0: any pass."""
     holdout_statistic: str = "median"
     """How the held-out frames' errors make the number the epoch choice minimises: ``mean`` or ``median``."""
     observation_noise: float = 0.0
@@ -136,8 +140,8 @@ class CloneSettings:
         for name in ("batch_size", "learning_rate", "max_steps"):
             if not getattr(self, name) > 0:
                 raise DgacError(f"clone.{name} must be positive, got {getattr(self, name)}")
-        if not 0 <= self.min_steps <= self.max_steps:
-            raise DgacError(f"clone.min_steps must be from 0 to max_steps ({self.max_steps}), got {self.min_steps}")
+        if not self.min_steps >= 0:
+            raise DgacError(f"clone.min_steps must be 0 or more, got {self.min_steps}")
         if self.patience_steps is not None and not self.patience_steps > 0:
             raise DgacError(f"clone.patience_steps must be positive or None, got {self.patience_steps}")
         if not self.observation_noise >= 0:
@@ -280,7 +284,8 @@ def choose_epochs(
         settings.patience_steps, len(train_obs), settings.batch_size
     )
     # The floor counts Adam steps of the final fit on every episode, whose passes are longer.
-    first = min(most, passes_for(settings.min_steps, len(train_obs) + len(held_obs), settings.batch_size))
+    floor = passes_for(settings.min_steps, len(train_obs) + len(held_obs), settings.batch_size)
+    first = min(most, floor)
     losses: list[float] = []
     while len(losses) < most:
         regression.epoch(train_obs, train_act, rng)
