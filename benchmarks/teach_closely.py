@@ -227,12 +227,13 @@ def make_report(out: Path, baseline: Path, command: str) -> str:
         for method in methods:
             rs = records.get((env_id, method), [])
             expert = rs[0]["demos"]["expert_mean_return"] if rs else None
+            success = [r["success_rate"] for r in rs if r.get("success_rate") is not None]
             if not rs or zero is None or expert is None:
-                cells.append("")
+                # Without a baseline grid for the task (the robot's -v1) the success rate still says it.
+                cells.append(f"success {np.mean(success):.2f} ± {np.std(success):.2f} ({len(success)})" if success else "")
                 continue
             norm = np.array([(r["mean_return"] - zero) / (expert - zero) for r in rs])
             summary.setdefault(env_id, {})[method] = float(norm.mean())
-            success = [r["success_rate"] for r in rs if r.get("success_rate") is not None]
             rate = f"; success {np.mean(success):.2f}" if success else ""
             cells.append(f"{norm.mean():.2f} ± {norm.std():.2f} ({len(rs)}){rate}")
         expert = next((rs[0]["demos"]["expert_mean_return"] for (e, _), rs in records.items() if e == env_id), None)
