@@ -22,7 +22,7 @@ demonstrations were recorded from seeds 0-19). Methods (:data:`METHODS`):
   (``--clone-holdout-statistic mean --clone-patience-steps 2000``);
 - ``teach-median``: the median error with that patience;
 - ``teach-nofloor``: the default median choice among every pass (``--clone-min-steps 0``);
-- ``teach-mean-256`` / ``bc-256``: ``teach-mean`` and ``bc`` on 256x256 ReLU networks (preset
+- ``teach-256`` / ``teach-mean-256`` / ``bc-256``: ``teach``, ``teach-mean`` and ``bc`` on 256x256 ReLU networks (preset
   ``paper:net_arch=256x256,activation=relu``, which fine-tuning must then use too).
 
 Normalised return: 0 is the mean first evaluation of the ``scratch`` runs of
@@ -98,11 +98,12 @@ METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
         clone=CloneSettings(holdout_statistic="median", patience_steps=2_000, min_steps=0), critic=NO_CRITIC
     ),
     "teach-nofloor": lambda demos, seed: PretrainSettings(clone=NO_FLOOR, critic=NO_CRITIC),
+    "teach-256": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
     "teach-mean-256": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE, critic=NO_CRITIC),
     "bc-256": _bc,
 }
 """Pre-training of each method, by name, from the demonstrations and the seed."""
-PRESETS = {"teach-mean-256": WIDE, "bc-256": WIDE}
+PRESETS = {"teach-256": WIDE, "teach-mean-256": WIDE, "bc-256": WIDE}
 """The PPO preset of the methods that do not pre-train for the default one."""
 
 
