@@ -55,6 +55,11 @@ def test_a_pretrained_model_is_reused_only_with_its_settings_and_dataset(
     record = json.loads((out / PRETRAINED_RECORD).read_text())
     assert record["settings"]["actor"]["epochs"] == 1 and record["settings"]["preset"] == "sb3"
     assert len(record["demos_sha256"]) == 64
+    # Each phase's cost: the clone learner steps no E_pi; the critic regressed 1 epoch of 256 frames.
+    assert record["cost"]["actor"]["steps"] == 0 and record["cost"]["critic"]["steps"] == 256
+    assert all(record["cost"][phase][key] >= 0 for phase in ("actor", "critic") for key in ("wall_s", "cpu_s"))
+    summary = json.loads((out / "teach_summary.json").read_text())
+    assert summary["pretrain_cost"] == record["cost"]
     model_bytes = (out / PRETRAINED).read_bytes()
     # The same settings and data: the finished run is simply returned.
     assert teach(demos, SETTINGS, out).train.progress == first

@@ -10,7 +10,6 @@ from __future__ import annotations
 import os
 import time
 import traceback
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -57,7 +56,7 @@ def _initial_model(spec: RunSpec, run_dir: Path) -> str | None:
     init = run_dir / "init.zip"
     if init.exists():
         return os.fspath(init)
-    from dgac.experiments.runs.teach import load_for_env, pretrain_model, scratch_model
+    from dgac.experiments.runs.teach import load_for_env, pretrain_cost, pretrain_model, scratch_model
 
     assert spec.demos is not None
     ts = spec.train
@@ -71,7 +70,7 @@ def _initial_model(spec: RunSpec, run_dir: Path) -> str | None:
         )
         info["critic_losses"] = [list(pair) for pair in nets.critic_losses]
         # Each phase's wall and CPU seconds, E_pi steps and E_v frames (the pre-training cost, per run).
-        info["cost"] = {"actor": asdict(nets.actor_cost), "critic": asdict(nets.critic_cost)}
+        info["cost"] = pretrain_cost(nets)
         if nets.actor_losses:
             info["bc_losses"] = nets.actor_losses
     else:

@@ -139,6 +139,11 @@ def pretrain_record(settings: PretrainSettings, train: TrainSettings, demos_sour
     }
 
 
+def pretrain_cost(nets: PretrainedNets) -> dict[str, dict[str, float]]:
+    """Each pre-training phase's wall and CPU seconds and steps (E_pi steps, E_v frames), as JSON."""
+    return {"actor": asdict(nets.actor_cost), "critic": asdict(nets.critic_cost)}
+
+
 def check_pretrained(out: Path, record: dict[str, Any]) -> None:
     """Refuse ``out``'s pre-trained model unless it was made with ``record``'s settings and data.
 
@@ -276,13 +281,14 @@ def _teach(
                 f"{out} holds a training run but not the {PRETRAINED} it started from; "
                 "use another --out directory, or delete it to start over"
             )
-        model, _ = pretrain_model(
+        model, nets = pretrain_model(
             demos, ts.env_id, settings.pretrain, ts.hyperparams, seed=ts.seed, progress_bar=progress_bar,
             tensorboard_log=str(out / "tb"),
         )
         # The record first: the model's arrival is what makes the pair count, so a
         # kill in between leaves no model, and a rerun pre-trains (and records) again.
-        _io.write_json(out / PRETRAINED_RECORD, record)
+        # The cost rides in the record, so that a resumed run still reports it.
+        _io.write_json(out / PRETRAINED_RECORD, {**record, "cost": pretrain_cost(nets)})
         _io.save_zip(pretrained_path, model.save)
     replay = dataset_on_disk(demos_source) if settings.replay_demos else None
     # Anchors that clone the demonstrations take the ones the policy was taught from.
@@ -316,6 +322,7 @@ def _teach(
             "final_mean_return": final["eval_mean_return"],
             "final_std_return": final["eval_std_return"],
             "wall_time_s": final["wall_time_s"],
+            "pretrain_cost": json.loads((out / PRETRAINED_RECORD).read_text()).get("cost"),
         },
     )
     return TeachResult(
