@@ -1,6 +1,6 @@
-"""Record a scripted stand-in for a person's keyboard demonstrations of the robot reach, with the recording noise.
+"""Record a scripted stand-in for a person's demonstrations of the robot reach, with the recording noise.
 
-A person at the keyboard (``dgac record --teacher keyboard``, or the studio's
+Two persons (``--person``, :data:`PERSONS`). ``keys``: a person at the keyboard (``dgac record --teacher keyboard``, or the studio's
 held keys) moves the fingertip's target one ``--teleop-step`` (1 cm) per step
 along one axis at a time, and the arm follows by the IK core. This script plays
 that person: every step it looks at where the fruit is now and presses the key
@@ -10,6 +10,13 @@ moving task it keeps chasing the fruit. It is recorded exactly as
 ``dgac record --teacher keyboard`` records (:class:`dgac.robot.teleop.Teleoperator`'s
 ``recording_env``: the env executes each action plus the seeded DART noise,
 ``--action-noise``, the dataset keeps the clean action).
+
+``mouse``: a person who drags the studio's hand target onto the fruit
+(:class:`FollowingPointer`): every step the target is where the fruit was
+``--lag-steps`` steps before (a person's reaction time: 8 steps are 0.27 s at the
+studio's pace of 30 steps/s) plus a seeded tremor of ``--tremor`` metres per axis,
+in 3-D (the studio's drag sets the target on the view's plane, and Q/E its depth;
+the stand-in is as good at depth as at the rest).
 
 Usage (the demonstrations of benchmarks/results/teach-closely-robot/person-proxy):
 
@@ -26,7 +33,10 @@ seed ``--seed + i`` (1000 and up; the evaluations use 1,000,000 and up).
 from __future__ import annotations
 
 import argparse
+from collections import deque
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -64,30 +74,87 @@ class ChasingKeys(KeySource):
         return self._keys[tuple(move)]  # type: ignore[index]
 
 
-def record(env_id: str, out: Path, *, episodes: int, seed: int, action_noise: float, step: float) -> None:
-    """Record ``episodes`` scripted-person episodes of ``env_id`` into ``out/<env_id>/dataset``."""
+class NoKeys(KeySource):
+    """No key is ever pressed (the mouse person steers with the pointer only)."""
+
+    def _read(self, timeout: float) -> str | None:
+        return None
+
+
+class FollowingPointer(Teleoperator):
+    """A person who keeps the hand target on the fruit with the mouse, ``lag`` steps late and with a tremor.
+
+    Args:
+        env: The reaching environment.
+        lag: Steps between where the fruit is and where the target is put (reaction time).
+        tremor: Std of the hand's tremor per axis (m), seeded.
+        seed: Seed of the tremor.
+        **kwargs: :class:`~dgac.robot.teleop.Teleoperator`'s.
+    """
+
+    def __init__(self, env: Any, *, lag: int, tremor: float, seed: int, **kwargs: Any) -> None:
+        super().__init__(env, keys=NoKeys(), **kwargs)
+        self._seen: deque[np.ndarray] = deque(maxlen=lag + 1)
+        self._tremor = tremor
+        self._rng = np.random.default_rng(seed)
+
+    def start_episode(self) -> None:
+        super().start_episode()
+        self._seen.clear()
+
+    def _goal(self, observation: np.ndarray) -> np.ndarray:
+        self._seen.append(np.asarray(self.env.fruit_position, dtype=np.float64))
+        aim = self._seen[0] + self._rng.normal(0.0, self._tremor, 3)
+        self.target = np.clip(aim, self.settings.workspace_low, self.settings.workspace_high)
+        return self.target
+
+
+def _keys_person(env: Any, args: argparse.Namespace, settings: TeleopSettings) -> tuple[Teleoperator, str]:
+    keys = ChasingKeys(settings.step)
+    teleop = Teleoperator(env, keys=keys, settings=settings, display=None, action_noise=args.action_noise)
+    keys.teleop = teleop
+    return teleop, "one key per step toward the fruit"
+
+
+def _mouse_person(env: Any, args: argparse.Namespace, settings: TeleopSettings) -> tuple[Teleoperator, str]:
+    teleop = FollowingPointer(
+        env, lag=args.lag_steps, tremor=args.tremor, seed=args.seed, settings=settings, display=None,
+        action_noise=args.action_noise,
+    )
+    return teleop, f"the target dragged onto the fruit, {args.lag_steps} steps late, tremor {args.tremor} m"
+
+
+PERSONS: dict[str, Callable[[Any, argparse.Namespace, TeleopSettings], tuple[Teleoperator, str]]] = {
+    "keys": _keys_person,
+    "mouse": _mouse_person,
+}
+"""The scripted persons by name: each makes the teleoperator that records, and says what the person does."""
+
+
+def record(env_id: str, out: Path, args: argparse.Namespace) -> None:
+    """Record ``args.episodes`` scripted-person episodes of ``env_id`` into ``out/<env_id>/dataset``."""
     env = make_env(env_id)
-    keys = ChasingKeys(step)
     try:
-        settings = TeleopSettings(step=step, key_timeout=0.0)
-        with Teleoperator(env, keys=keys, settings=settings, display=None, action_noise=action_noise) as teleop:
-            keys.teleop = teleop
+        settings = TeleopSettings(step=args.teleop_step, key_timeout=0.0)
+        teleop, does = PERSONS[args.person](env, args, settings)
+        with teleop:
             demos = record_episodes(
                 teleop,
                 teleop.recording_env(env),
-                episodes=episodes,
-                seed=seed,
+                episodes=args.episodes,
+                seed=args.seed,
                 env_id=env_id,
-                metadata={**teleop.metadata, "person": "benchmarks/person_proxy.py: one key per step toward the fruit"},
+                metadata={**teleop.metadata, "person": f"benchmarks/person_proxy.py --person {args.person}: {does}"},
             )
     finally:
         env.close()
     name = env_id.split("/")[-1].lower()
+    suffix = "" if args.person == "keys" else f"-{args.person}"
     save_demonstrations(
         demos,
         out / env_id / "dataset",
-        dataset_id=f"person-proxy/{name}",
-        algorithm_name="dgac keyboard teleoperation (benchmarks/person_proxy.py)",
+        dataset_id=f"person-proxy{suffix}/{name}",
+        algorithm_name=f"dgac teleoperation, scripted {args.person} person (benchmarks/person_proxy.py)",
     )
     finals = np.array([-e.rewards[-1] for e in demos.episodes])
     print(
@@ -105,13 +172,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1000, help="first reset seed (evaluations use 1,000,000 and up)")
     parser.add_argument("--action-noise", type=float, default=ACTION_NOISE, help="recording noise (default: %(default)s)")
     parser.add_argument("--teleop-step", type=float, default=TeleopSettings().step, help="m per key (default: %(default)s)")
+    parser.add_argument("--person", choices=list(PERSONS), default="keys", help="who demonstrates (default: %(default)s)")
+    parser.add_argument("--lag-steps", type=int, default=8, help="mouse: reaction time in steps (default: %(default)s)")
+    parser.add_argument("--tremor", type=float, default=0.005, help="mouse: tremor std per axis, m (default: %(default)s)")
     args = parser.parse_args(argv)
+    if args.lag_steps < 0 or not args.tremor >= 0:
+        parser.error(f"--lag-steps and --tremor must be 0 or more, got {args.lag_steps} and {args.tremor}")
     torch.set_num_threads(1)
     for env_id in args.envs:
-        record(
-            env_id, Path(args.out), episodes=args.episodes, seed=args.seed, action_noise=args.action_noise,
-            step=args.teleop_step,
-        )
+        record(env_id, Path(args.out), args)
     return 0
 
 
