@@ -57,7 +57,7 @@ def test_a_pretrained_model_is_reused_only_with_its_settings_and_dataset(
     assert len(record["demos_sha256"]) == 64
     # Each phase's cost: the clone learner steps no E_pi; the critic regressed 1 epoch of 256 frames.
     assert record["cost"]["actor"]["steps"] == 0 and record["cost"]["critic"]["steps"] == 256
-    assert all(record["cost"][phase][key] >= 0 for phase in ("actor", "critic") for key in ("wall_s", "cpu_s"))
+    assert record["cost"]["actor"]["wall_s"] > 0 and record["cost"]["critic"]["wall_s"] > 0  # measured, not left at 0
     summary = json.loads((out / "teach_summary.json").read_text())
     assert summary["pretrain_cost"] == record["cost"]
     model_bytes = (out / PRETRAINED).read_bytes()
