@@ -50,6 +50,20 @@ def test_moves_are_screen_relative_and_depth_is_horizontal() -> None:
         camera.move("jump")
 
 
+def test_a_ray_hits_a_ball_it_passes_within_the_radius_of() -> None:
+    camera = ViewCamera(320, 240)
+    centre = np.array([0.0, -0.1, 1.1])
+    u, v = camera.project(centre)
+    assert camera.hits(u, v, centre, 0.04)
+    # 0.039 m and 0.041 m from the centre, across the view at the ball's depth.
+    for offset, hit in ((0.039, True), (0.041, False)):
+        edge = camera.project(centre + offset * camera.right)
+        assert camera.hits(*edge, centre, 0.04) is hit
+    # A ball behind the eye is not hit, even on the line of the ray.
+    behind = camera.eye - 0.5 * camera.ray(u, v)
+    assert not camera.hits(u, v, behind, 0.04)
+
+
 @pytest.mark.parametrize(("u", "v"), [(-1, 0), (0, 241), (float("nan"), 3), ("1", 2), (None, 0)])
 def test_pointer_outside_the_image_is_refused(u: object, v: object) -> None:
     with pytest.raises(DgacError, match="pointer"):

@@ -168,6 +168,19 @@ def test_a_click_sends_the_target_there(session: LiveSession) -> None:
     assert status["target_pixel"] == pytest.approx([200.0, 60.0], abs=0.5)
 
 
+def test_a_click_on_the_fruit_sends_the_target_to_its_centre(session: LiveSession) -> None:
+    session.reset("static", 3)
+    fruit_pixel = session.status()["fruit_pixel"]
+    session.record()
+    # 3 pixels off the fruit's centre is still on the fruit (radius 4 cm, about 9 pixels here).
+    session.set_pointer(fruit_pixel[0] + 3.0, fruit_pixel[1])
+    wait_for(lambda: session.status()["step"] >= 2, "a step")
+    status = session.status()
+    session.discard()
+    assert status["top_view"]["target"] == pytest.approx(status["top_view"]["fruit"], abs=1e-9)
+    assert status["target_pixel"] == pytest.approx(fruit_pixel, abs=1e-6)
+
+
 @pytest.mark.parametrize(("env_id", "size"), [(None, 59), ("dgac/InMoovReachMoving-v0", 56)])
 def test_moving_the_hand_while_a_policy_plays_takes_over_and_records_a_correction(
     session: LiveSession, workspace: Workspace, env_id: str | None, size: int

@@ -6,7 +6,8 @@ The reaching env renders from a fixed camera (``InMoovReachEnv.render``: eye
 hand's target where it is and a click on the image can become a point in the world:
 the click's ray meets the vertical plane through the current target that faces the
 camera, so a click moves the target across the screen and keeps its depth (the two
-depth keys change that). tests/studio/test_camera.py checks the model against the
+depth keys change that); :meth:`ViewCamera.hits` tells whether a click's ray passes
+through a ball (the fruit), whose centre the session then takes as the target. tests/studio/test_camera.py checks the model against the
 renderer's own image (the fruit's projected centre is fruit-coloured).
 """
 
@@ -81,6 +82,13 @@ class ViewCamera:
         # ray of the image meets it in front of the eye.
         distance = float((np.asarray(through, dtype=np.float64) - self.eye) @ self.depth) / facing
         return self.eye + distance * direction
+
+    def hits(self, u: float, v: float, centre: np.ndarray, radius: float) -> bool:
+        """Whether pixel ``(u, v)``'s ray passes within ``radius`` of ``centre``, in front of the eye."""
+        direction = self.ray(float(u), float(v))
+        rel = np.asarray(centre, dtype=np.float64) - self.eye
+        along = float(rel @ direction)
+        return along > 0 and float(np.linalg.norm(rel - along * direction)) <= radius
 
     def move(self, name: str) -> np.ndarray:
         """The unit world direction of hand move ``name`` (one of :data:`MOVES`)."""

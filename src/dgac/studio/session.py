@@ -40,6 +40,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from dgac.envs.inmoov import FRUIT_RADIUS
 from dgac.errors import DgacError
 from dgac.robot.teacher import ACTION_NOISE, ActionNoise, IKReachTeacher, IKTeacher, check_action_noise
 from dgac.robot.teleop import TeleopSettings
@@ -190,7 +191,7 @@ class LiveSession:
             self._held = frozenset(held)
 
     def set_pointer(self, u: float, v: float) -> None:
-        """Send the hand's target to image pixel ``(u, v)`` (at the target's current depth)."""
+        """Send the hand's target to image pixel ``(u, v)``: the fruit's centre if on it, else at the target's depth."""
         # Validates now, so a malformed message is answered at once.
         self.camera.point_at(u, v, np.zeros(3))
         with self._lock:
@@ -431,7 +432,15 @@ class LiveSession:
         with self._lock:
             held, pointer, self._pointer = self._held, self._pointer, None
         if pointer is not None:
-            self._hand.target = self._hand.clip(self.camera.point_at(*pointer, self._hand.target))
+            fruit = self._env.unwrapped.fruit_position
+            if self.camera.hits(*pointer, fruit, FRUIT_RADIUS):
+                # Pointing at the fruit means reaching for it. The image cannot tell its depth, and a
+                # point on its surface is FRUIT_RADIUS from the centre, farther than the 3 cm of a
+                # reach: a drag kept on the fruit would teach the arm to stop short of it.
+                target = fruit
+            else:
+                target = self.camera.point_at(*pointer, self._hand.target)
+            self._hand.target = self._hand.clip(target)
         if held:
             move = sum(self.camera.move(name) for name in held)
             self._hand.target = self._hand.clip(self._hand.target + self.settings.step * np.asarray(move))
