@@ -142,7 +142,8 @@ def test_a_person_demonstrates_teaches_and_watches_in_the_browser(browser: Any, 
         page.wait_for_function("document.getElementById('mode').textContent === 'recording'", timeout=STEP_TIMEOUT_MS)
         page.reload()
         page.wait_for_function("document.getElementById('mode').textContent === 'recording'", timeout=STEP_TIMEOUT_MS)
-        page.click("#view")  # a click sends the hand to that point of the image
+        page.click("#view")  # a click sends the hand to that point of the image, and starts the episode
+        page.wait_for_function("Number(document.getElementById('step').textContent) >= 1", timeout=STEP_TIMEOUT_MS)
         page.click("#stop")
         page.wait_for_function("document.querySelectorAll('#episodes tbody tr').length === 2", timeout=STEP_TIMEOUT_MS)
         page.once("dialog", lambda dialog: dialog.accept())  # "Delete episode 2?"

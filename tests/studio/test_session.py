@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -83,12 +85,16 @@ def _held_keys(session: LiveSession, workspace: Workspace) -> None:
 
 
 def _hold_still(workspace: Workspace, action_noise: float, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A person's episode with no input (the target stays where the fingertip started): actions, observations, target."""
+    """A person's episode whose one input is a click on the target's own pixel: actions, observations, target."""
     session = LiveSession(workspace, pace=1000.0, action_noise=action_noise)
     try:
-        target = np.array(session.reset("static", seed)["target"])
+        start = session.reset("static", seed)
         session.record()
+        # The click starts the episode and leaves the target where the fingertip started (at its depth).
+        session.set_pointer(*start["target_pixel"])
         wait_for(lambda: session.status()["step"] >= 30, "30 steps")
+        target = np.array(session.status()["target"])
+        assert target == pytest.approx(start["target"], abs=1e-9)
         session.stop()
         (info,) = [e for e in workspace.episodes("static") if e.seed == seed and e.action_noise == action_noise]
         episode = workspace.load_episode("static", info.id)
@@ -129,6 +135,26 @@ def test_a_persons_recording_keeps_the_clean_ik_actions_and_executes_them_with_t
     assert "action_noise" not in load_demonstrations(workspace.inside("datasets", mixed["name"], "dataset")).metadata
     with pytest.raises(DgacError, match="action_noise must be a number of 0 or more, got -0.1"):
         LiveSession(workspace, action_noise=-0.1)
+
+
+def test_a_recording_waits_unstepped_for_the_persons_first_move(session: LiveSession, workspace: Workspace) -> None:
+    session.reset("static", 4)
+    session.record()
+    time.sleep(0.2)  # 200 steps' time at the test's pace: none is stepped without a move
+    waiting = session.status()
+    assert (waiting["mode"], waiting["step"], waiting["awaiting_move"]) == ("recording", 0, True)
+    assert session.stop()["last_result"]["kept"] is False
+    session.record()
+    session.set_keys(["up"])
+    wait_for(lambda: session.status()["step"] >= 3, "3 steps")
+    session.set_keys([])
+    assert session.status()["awaiting_move"] is False
+    status = session.stop()
+    assert status["awaiting_move"] is False and status["last_result"]["kept"]
+    (info,) = workspace.episodes("static")
+    # The episode holds the steps from the move on, and the waiting before it is not in it.
+    episode = workspace.load_episode("static", info.id)
+    assert len(episode.actions) == info.steps >= 3
 
 
 def test_discard_keeps_nothing_and_commands_out_of_turn_are_refused(session: LiveSession, workspace: Workspace) -> None:

@@ -13,7 +13,9 @@ teacher, recorded too); ``playing`` (a saved policy acts, nothing is recorded);
 ``correcting`` (the person took over a playing policy: from that step on the
 hand acts and the rest of the episode is recorded as a ``correction``);
 ``batch`` (a teacher batch, :mod:`dgac.studio.batch`, records the current task
-from the current seed in another process; the live view waits). An
+from the current seed in another process; the live view waits). A
+person's recording starts at their first move (a held key or a click): until then
+the robot waits and nothing is stepped. An
 episode ends at the env's time limit (200 steps) or when the person stops it, and
 is written to the workspace at once (:meth:`Workspace.add_episode`, atomic).
 
@@ -167,6 +169,8 @@ class LiveSession:
         self._step = 0
         self._return = 0.0
         self._episode: _Episode | None = None
+        # A person's recording starts at their first move: until then the robot waits unstepped.
+        self._awaiting_move = False
         self.last_result: dict[str, Any] | None = None
         self.last_episode: EpisodeInfo | None = None
         self.message = ""
@@ -413,6 +417,7 @@ class LiveSession:
         self._reset_env()
         self.mode = mode
         self.message = ""
+        self._awaiting_move = mode == "recording"
         if mode in RECORDING_MODES:
             self._begin_episode("person" if mode == "recording" else "teacher")
         self._render()
@@ -449,6 +454,13 @@ class LiveSession:
     def _tick(self) -> None:
         assert self._env is not None and self._hand is not None and self._teacher is not None and self._obs is not None
         touched = self._hand_input()
+        if self._awaiting_move:
+            if not touched:
+                # The person is still finding the fruit. Stepped, these frames would show the
+                # policy a hand held still at the rest pose, which it then copies there for
+                # good (docs/studio.md#the-episode-starts-at-your-first-move).
+                return
+            self._awaiting_move = False
         if self.mode == "playing" and touched:
             # The person takes over: from this state on, the hand acts and is recorded.
             self.mode = "correcting"
@@ -512,6 +524,7 @@ class LiveSession:
         self.last_result = result
         self.message = note
         self.mode = "idle"
+        self._awaiting_move = False
         self._policy = None
         if episode is not None or result["mode"] == "playing":
             # Each finished episode moves on to a fresh fruit; the view shows it, on the task's own env.
@@ -585,6 +598,7 @@ class LiveSession:
             },
             "fruit_box": [self._top_view(corner) for corner in self._box_corners],
             "frame_rate": rate if recent else 0.0,
+            "awaiting_move": self._awaiting_move,
             "pace": self.pace,
             "action_noise": self.action_noise,
             "policy": self._policy_label if self.mode in ("playing", "correcting") else None,
