@@ -35,7 +35,6 @@ page's 30 steps per second) plus the teach.
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import shutil
 import signal
