@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from dgac._io import write_json
+from dgac.io import write_json
 
 TASKS = ("static", "moving")
 
