@@ -7,8 +7,9 @@ hand's target where it is and a click on the image can become a point in the wor
 the click's ray meets the vertical plane through the current target that faces the
 camera, so a click moves the target across the screen and keeps its depth (the two
 depth keys change that); :meth:`ViewCamera.hits` tells whether a click's ray passes
-through a ball (the fruit), whose centre the session then takes as the target. tests/studio/test_camera.py checks the model against the
-renderer's own image (the fruit's projected centre is fruit-coloured).
+through a ball (the fruit), whose centre the session then takes as the target.
+tests/studio/test_camera.py checks the model against the renderer's own image (the
+fruit's projected centre is fruit-coloured).
 """
 
 from __future__ import annotations

@@ -458,7 +458,7 @@ class LiveSession:
             if not touched:
                 # The person is still finding the fruit. Stepped, these frames would show the
                 # policy a hand held still at the rest pose, which it then copies there for
-                # good (docs/studio.md#the-episode-starts-at-your-first-move).
+                # good (measured in docs/studio.md, "A scripted person on the page").
                 return
             self._awaiting_move = False
         if self.mode == "playing" and touched:
