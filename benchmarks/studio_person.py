@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from dgac.experiments.bench.results import git_state
 from dgac.io import write_json
 
 TASKS = ("static", "moving")
@@ -198,13 +199,11 @@ def teach_task(page: Any, studio: Studio, task: str, args: argparse.Namespace) -
 
 
 def _commit() -> str:
-    """The commit this script runs at ('unknown' outside a git checkout)."""
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True).stdout
-        return head + ("-dirty" if dirty.strip() else "")
-    except (OSError, subprocess.CalledProcessError):
+    """The commit of the dgac code the studio runs, ``-dirty`` if ``src/`` has changes ('unknown' outside git)."""
+    state = git_state()
+    if state is None:
         return "unknown"
+    return state["commit"] + ("-dirty" if state["modified"] else "")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -152,7 +152,7 @@ def test_a_recording_waits_unstepped_for_the_persons_first_move(session: LiveSes
     status = session.stop()
     assert status["awaiting_move"] is False and status["last_result"]["kept"]
     (info,) = workspace.episodes("static")
-    # The episode holds the steps from the move on, and the waiting before it is not in it.
+    # The kept episode is the steps stepped after the move.
     episode = workspace.load_episode("static", info.id)
     assert len(episode.actions) == info.steps >= 3
 
