@@ -164,6 +164,38 @@ def test_episodes_a_stopped_studio_left_in_staging_are_added_at_the_next_start(
     assert list((workspace.root / BATCH_DIR).iterdir()) == []
 
 
+def test_an_episode_whose_move_was_cut_short_is_not_added_twice(
+    workspace: Workspace, session: LiveSession, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    running = TeacherBatch(workspace, session)
+    staging = Workspace(workspace.inside(BATCH_DIR, "static-5-1"))
+    steps = 2
+    for seed in (5, 6):
+        staging.add_episode(
+            task="static", env_id="dgac/InMoovReach-v1", source="teacher", seed=seed,
+            observations=np.full((steps + 1, 59), seed, np.float32),
+            actions=np.zeros((steps, 53), np.float32), rewards=np.full(steps, -0.25), terminated=False,
+            truncated=True, final_distance=0.01, success=True,
+        )
+
+    def stopped(self: Workspace, task: str, number: int) -> None:
+        raise KeyboardInterrupt  # the studio is stopped after the list's copy is written
+
+    with monkeypatch.context() as patched:
+        patched.setattr(Workspace, "delete_episode", stopped)
+        with pytest.raises(KeyboardInterrupt):
+            running._move(staging, "static", 1)
+    running.close()
+    assert [e.seed for e in workspace.episodes("static")] == [5]
+    assert workspace.origins("static") == {"static-5-1/static/000001"}
+    batch = TeacherBatch(workspace, session)
+    assert batch.status()["imported"] == 1
+    assert [(e.id, e.seed) for e in workspace.episodes("static")] == [(1, 5), (2, 6)]
+    assert workspace.origins("static") == {"static-5-1/static/000001", "static-5-1/static/000002"}
+    assert list((workspace.root / BATCH_DIR).iterdir()) == []
+    batch.close()
+
+
 def test_the_child_writes_each_episode_and_an_orphan_stops(tmp_path: Path) -> None:
     out = Workspace(tmp_path / "staging")
     asked = []

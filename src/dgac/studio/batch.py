@@ -297,7 +297,13 @@ class TeacherBatch:
                 self._status.setdefault("episode_ids", []).append(info)
         return moved
 
+    @staticmethod
+    def _origin(staging: Workspace, task: str, number: int) -> str:
+        """What the list's copy of a staged episode names as its origin (unique: the folder ends in its start time)."""
+        return f"{staging.root.name}/{task}/{number:06d}"
+
     def _move(self, staging: Workspace, task: str, number: int) -> int:
+        """Move one staged episode into the list; its new number."""
         episode = staging.load_episode(task, number)
         info = self.workspace.add_episode(
             task=task,
@@ -312,6 +318,7 @@ class TeacherBatch:
             final_distance=episode.info.final_distance,
             success=episode.info.success,
             action_noise=episode.info.action_noise,
+            origin=self._origin(staging, task, number),
         )
         staging.delete_episode(task, number)
         return info.id
@@ -327,15 +334,23 @@ class TeacherBatch:
         """Move the episodes of batches that a stopped studio left in staging; how many moved."""
         root = self.workspace.inside(BATCH_DIR)
         moved = 0
+        stagings = sorted(root.iterdir(), key=lambda p: p.name.rsplit("-", 1)[-1]) if root.is_dir() else []
+        # A studio stopped between a move's write and the staging file's removal left an
+        # episode that is in the list already: its copy there names it, and it is not added twice.
+        moved_already = {task: self.workspace.origins(task) for task in TASKS} if stagings else {}
         # Oldest batch first (the folder names end in their start time).
-        for staging in sorted(root.iterdir(), key=lambda p: p.name.rsplit("-", 1)[-1]) if root.is_dir() else []:
+        for staging in stagings:
             if not staging.is_dir():
                 continue
+            staged = Workspace(staging)
             for task in TASKS:
                 for number in self._staged(staging, task):
                     try:
-                        self._move(Workspace(staging), task, number)
-                        moved += 1
+                        if self._origin(staged, task, number) in moved_already[task]:
+                            staged.delete_episode(task, number)
+                        else:
+                            self._move(staged, task, number)
+                            moved += 1
                     except DgacError:
                         continue  # a damaged file stays in staging, where it harms nothing
             if not any(self._staged(staging, task) for task in TASKS):

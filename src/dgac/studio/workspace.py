@@ -185,6 +185,7 @@ class Workspace:
         final_distance: float,
         success: bool,
         action_noise: float | None = None,
+        origin: str | None = None,
     ) -> EpisodeInfo:
         """Write one finished episode atomically under the next free number; its :class:`EpisodeInfo`.
 
@@ -201,6 +202,8 @@ class Workspace:
             final_distance: Fingertip-fruit distance at the last step (m).
             success: Whether that distance was under the success distance.
             action_noise: Std of the DART noise the env executed ``actions`` with (None: not known).
+            origin: Where the episode was moved from (a teacher batch's staging file), so that a move
+                interrupted after this write is not made twice (:meth:`origins`); None: recorded here.
         """
         directory = self.episode_dir(task)
         with self._lock:
@@ -219,6 +222,8 @@ class Workspace:
                 action_noise=None if action_noise is None else float(action_noise),
             )
             meta = {**info.as_dict(), "terminated": bool(terminated), "truncated": bool(truncated)}
+            if origin is not None:
+                meta["origin"] = origin
             with _io.atomic_path(directory / f"{number:06d}.npz", suffix=".npz") as tmp:
                 np.savez(
                     tmp,
@@ -273,6 +278,20 @@ class Workspace:
             return []
         numbers = sorted(int(p.stem) for p in directory.glob("*.npz") if p.stem.isdigit())
         return [self.load_episode(task, number).info for number in numbers]
+
+    def origins(self, task: str) -> set[str]:
+        """The ``origin`` of every episode of ``task`` that was moved in with one (see :meth:`add_episode`)."""
+        directory = self.episode_dir(task)
+        found: set[str] = set()
+        for path in directory.glob("*.npz") if directory.is_dir() else []:
+            try:
+                with np.load(path, allow_pickle=False) as data:
+                    origin = json.loads(str(data["meta"])).get("origin")
+            except (OSError, ValueError, KeyError):
+                continue  # a damaged file is reported where it is listed
+            if isinstance(origin, str):
+                found.add(origin)
+        return found
 
     def delete_episode(self, task: str, number: int) -> None:
         """Remove one recorded episode."""
