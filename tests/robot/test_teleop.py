@@ -24,6 +24,7 @@ from dgac.robot.teleop import (
     TeleopStatus,
     TerminalKeys,
     move_target,
+    terminal_display,
 )
 
 SETTINGS = TeleopSettings(step=0.02, key_timeout=0.0)
@@ -140,16 +141,37 @@ def test_the_recording_env_keeps_the_persons_clean_actions_and_executes_them_wit
 
 def test_no_key_holds_the_robot_still_and_Q_stops_recording() -> None:
     env = gym.wrappers.TimeLimit(InMoovReachEnv(), max_episode_steps=200)
+    script = [None, None, " ", None, "\r", "Q"]
     try:
-        with Teleoperator(env, keys=ScriptedKeys([None, " ", "\r", "Q"]), settings=SETTINGS, display=None) as teleop:
+        with Teleoperator(env, keys=ScriptedKeys(script), settings=SETTINGS, display=None) as teleop:
             demos = _record(env, teleop, episodes=5, seed=3)
+        without_wait = TeleopSettings(step=0.02, key_timeout=0.0, wait_for_first_key=False)
+        with Teleoperator(env, keys=ScriptedKeys(script), settings=without_wait, display=None) as teleop:
+            stepped = _record(env, teleop, episodes=5, seed=3)
     finally:
         env.close()
     # The target starts at the fingertip, so the IK pose is the current one: zero actions at the rest pose (to float32 rounding),
     # then only the corrections of the joints' sag under gravity (the teacher steers the observed angles).
     assert demos.num_episodes == 1 and demos.metadata["episodes"] == 1
     actions = demos.episodes[0].actions
+    # The two Nones before the first key are no steps: the episode starts at " ".
     assert len(actions) == 4 and np.max(np.abs(actions[0])) < 1e-5 and np.max(np.abs(actions)) < 0.01
+    assert [len(e.actions) for e in stepped.episodes] == [6]
+
+
+def test_an_episode_waits_for_the_first_key_and_ends_holding_if_none_can_come() -> None:
+    keys = ScriptedKeys([None, None, None, "w", None])
+    assert keys.wait_key(0.0) == "w" and keys.remaining == 1
+    assert keys.wait_key(0.0) is None and keys.remaining == 0  # at the script's end, no key can come
+    shown = io.StringIO()
+    display = terminal_display(shown)
+    status = TeleopStatus(episode=0, step=0, key=None, target=(0.0, 0.0, 1.0), fingertip=(0.0, 0.0, 1.0),
+                          distance=0.5, success=False)
+    display(status)
+    assert "the episode starts at your first key" in shown.getvalue()
+    shown = io.StringIO()
+    terminal_display(shown, waits=False)(status)
+    assert "first key" not in shown.getvalue()
 
 
 def test_view_image_is_written_every_n_steps(tmp_path: Path) -> None:

@@ -16,8 +16,12 @@ recording shows how the IK steers back, which a policy needs to learn.
 Keys (``KEY_HELP``): ``w``/``s`` move the target forward/back (+x/-x), ``a``/``d``
 left/right (+y/-y), ``r``/``f`` up/down (+z/-z); space or enter holds (so does no
 key); ``q`` ends the episode; ``Q`` ends it and stops recording (the episodes so
-far are kept); Ctrl-C aborts. The key source is injectable: :class:`TerminalKeys`
-reads the terminal, :class:`ScriptedKeys` replays a sequence (tests, scripts).
+far are kept); Ctrl-C aborts. Each episode's first step waits for a key
+(``TeleopSettings.wait_for_first_key``): a person who first looks where the fruit
+is would otherwise record the hand held at the rest pose, and a policy taught on
+that copies the wait (the studio's recording waits for the first move likewise).
+The key source is injectable: :class:`TerminalKeys` reads the terminal,
+:class:`ScriptedKeys` replays a sequence (tests, scripts).
 """
 
 from __future__ import annotations
@@ -73,6 +77,8 @@ class TeleopSettings:
     """Write the camera image (PNG) here every ``view_every`` steps, for watching; None writes nothing."""
     view_every: int = 10
     """Steps between two view images."""
+    wait_for_first_key: bool = True
+    """Each episode's first step waits for a key, so the recording starts at the person's first move."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.step, (int, float)) and 0 < self.step <= 0.1):
@@ -120,6 +126,17 @@ class KeySource:
         """One key pressed within ``timeout`` seconds, or None if there was none."""
         return self._read(timeout)
 
+    def wait_key(self, poll: float) -> str | None:
+        """The next key pressed, however long it takes (checked every ``poll`` seconds); None if none can come."""
+        while (key := self._read(poll)) is None:
+            if self._exhausted():
+                return None
+        return key
+
+    def _exhausted(self) -> bool:
+        """Whether no key can come any more (a scripted source at its end)."""
+        return False
+
     def _read(self, timeout: float) -> str | None:
         raise NotImplementedError
 
@@ -141,6 +158,9 @@ class ScriptedKeys(KeySource):
         key = self._keys[self._next]
         self._next += 1
         return key
+
+    def _exhausted(self) -> bool:
+        return self._next >= len(self._keys)
 
     @property
     def remaining(self) -> int:
@@ -237,13 +257,19 @@ class TeleopStatus:
         )
 
 
-def terminal_display(stream: TextIO | None = None) -> Callable[[TeleopStatus], None]:
-    """A display that rewrites one status line in place (and prints the keys at each episode's start)."""
+def terminal_display(stream: TextIO | None = None, *, waits: bool = True) -> Callable[[TeleopStatus], None]:
+    """A display that rewrites one status line in place (and prints the keys at each episode's start).
+
+    Args:
+        stream: Where to write (standard error by default).
+        waits: Whether episodes wait for the first key (the start says so).
+    """
+    start = f"\n{KEY_HELP}\n" + ("the episode starts at your first key\n" if waits else "")
 
     def show(status: TeleopStatus) -> None:
         out = stream if stream is not None else sys.stderr
         if status.step == 0:
-            out.write(f"\n{KEY_HELP}\n")
+            out.write(start)
         out.write("\r\x1b[K" + status.line())
         out.flush()
 
@@ -253,10 +279,11 @@ def terminal_display(stream: TextIO | None = None) -> Callable[[TeleopStatus], N
 class Teleoperator(IKTeacher):
     """The keyboard teacher (registered as ``keyboard``): follow a target the person moves.
 
-    Each call reads one key (waiting up to ``settings.key_timeout``), updates the
-    target with :func:`move_target` and returns the action toward it. The target
-    starts each episode at the fingertip, so the robot holds still until a key is
-    pressed. Record through :meth:`wrap`'s environment, which starts the target at
+    Each call reads one key (waiting up to ``settings.key_timeout``; an episode's
+    first call waits for a key however long it takes, unless
+    ``settings.wait_for_first_key`` is off), updates the target with
+    :func:`move_target` and returns the action toward it. The target starts each
+    episode at the fingertip, so the robot holds still until a key moves it. Record through :meth:`wrap`'s environment, which starts the target at
     each reset, ends the episode on ``q``, shows the status and writes the view image.
 
     Args:
@@ -285,7 +312,7 @@ class Teleoperator(IKTeacher):
         self.keys = keys if keys is not None else TerminalKeys()
         self.settings = settings if settings is not None else TeleopSettings()
         self._terminal_display = display == "terminal"
-        self.display = terminal_display() if display == "terminal" else display
+        self.display = terminal_display(waits=self.settings.wait_for_first_key) if display == "terminal" else display
         if self.settings.view_path is not None and getattr(self.env, "render_mode", None) != "rgb_array":
             raise DgacError("a view image needs the environment made with render_mode='rgb_array'")
         self.target = np.clip(self.env.fingertip_position(), self.settings.workspace_low, self.settings.workspace_high)
@@ -293,6 +320,7 @@ class Teleoperator(IKTeacher):
         self.end_requested = False
         self._stop = False
         self._opened = False
+        self._awaiting_first_key = False
 
     @property
     def stop_requested(self) -> bool:
@@ -313,6 +341,7 @@ class Teleoperator(IKTeacher):
         self.target = np.clip(self.env.fingertip_position(), self.settings.workspace_low, self.settings.workspace_high)
         self.end_requested = False
         self.last_key = None
+        self._awaiting_first_key = self.settings.wait_for_first_key
 
     def press(self, key: str | None) -> None:
         """Apply one key: move or hold the target, or note an end / stop request."""
@@ -324,7 +353,12 @@ class Teleoperator(IKTeacher):
         self.target = move_target(self.target, key, self.settings)
 
     def _goal(self, observation: np.ndarray) -> np.ndarray:
-        self.press(self.keys.read_key(self.settings.key_timeout))
+        if self._awaiting_first_key:
+            self._awaiting_first_key = False
+            # A poll of at least 50 ms: the wait needs no real-time pace, only not to spin.
+            self.press(self.keys.wait_key(max(self.settings.key_timeout, 0.05)))
+        else:
+            self.press(self.keys.read_key(self.settings.key_timeout))
         return self.target
 
     def wrap(self, env: gym.Env) -> gym.Env:
