@@ -117,9 +117,19 @@ def recorded_settings(settings: PretrainSettings, target: TrainSettings) -> dict
     return {**asdict(settings), "algo": target.algo, "preset": target.preset, "seed": target.seed}
 
 
-def run_one(env_id: str, method: str, seed: int, episodes: int, demos_root: Path, git: dict[str, Any]) -> dict[str, Any]:
-    """Pre-train, evaluate, and return the result record."""
+def run_one(
+    env_id: str, method: str, seed: int, episodes: int, demos_root: Path, git: dict[str, Any],
+    reference_root: Path | None = None,
+) -> dict[str, Any]:
+    """Pre-train, evaluate, and return the result record.
+
+    ``reference_root`` holds the datasets whose mean return is the normalisation's 1
+    (the demonstrator's own, noiseless episodes where ``demos_root`` holds noisy
+    recordings); None: the demonstrations themselves.
+    """
     demos = dgac.load_demonstrations(demos_root / env_id / "dataset", env=env_id)
+    reference = demos if reference_root is None else dgac.load_demonstrations(
+        reference_root / env_id / "dataset", env=env_id)
     settings = METHODS[method](demos, seed)
     ts = target(env_id, method, seed)
     wall, cpu = time.perf_counter(), time.process_time()
@@ -135,7 +145,9 @@ def run_one(env_id: str, method: str, seed: int, episodes: int, demos_root: Path
         "seed": seed,
         "settings": recorded_settings(nets.settings, ts),
         "demos": {"episodes": demos.num_episodes, "transitions": demos.num_transitions,
-                  "expert_mean_return": float(demos.episode_returns().mean())},
+                  "expert_mean_return": float(reference.episode_returns().mean()),
+                  "recorded_mean_return": float(demos.episode_returns().mean()),
+                  "action_noise": demos.metadata.get("action_noise")},
         "eval_seeds": [seed + EVAL_SEED_OFFSET, episodes],
         "returns": result.returns.tolist(),
         "mean_return": result.mean,
@@ -301,6 +313,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     parser.add_argument("--episodes", type=int, default=10, help="evaluation episodes per run (default: %(default)s)")
     parser.add_argument("--demos-root", default="data/demos")
+    parser.add_argument("--reference-root", default=None,
+                        help="datasets whose mean return is the normalisation's 1, e.g. the noiseless recordings "
+                        "beside noisy ones in --demos-root (default: --demos-root's)")
     parser.add_argument("--baseline", default="benchmarks/results/mujoco",
                         help="grid whose scratch runs give 0 and whose dgac ep50 runs give the paper's column")
     parser.add_argument("--out", default="benchmarks/results/teach-closely")
@@ -320,7 +335,8 @@ def main(argv: list[str] | None = None) -> int:
                     if path.exists():
                         check_finished(path, env_id, method, seed, Path(args.demos_root))
                         continue
-                    record = run_one(env_id, method, seed, args.episodes, Path(args.demos_root), git)
+                    reference = None if args.reference_root is None else Path(args.reference_root)
+                    record = run_one(env_id, method, seed, args.episodes, Path(args.demos_root), git, reference)
                     write_result(path, record)
                     print(f"{env_id} {method} seed {seed}: return {record['mean_return']:.1f}, "
                           f"{record['pretrain_wall_s']:.0f} s", flush=True)

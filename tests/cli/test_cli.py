@@ -8,6 +8,7 @@ import warnings
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import pytest
 from stable_baselines3 import PPO
 
@@ -49,6 +50,33 @@ def test_record_pretrain_train_evaluate(tmp_path: Path, expert: Path, capsys: py
 
     assert main(["evaluate", str(run / "model.zip"), "--env", "Pendulum-v1", "--episodes", "2"]) == 0
     assert "Pendulum-v1: return" in capsys.readouterr().out
+
+
+def test_an_expert_records_with_action_noise_and_the_dataset_keeps_its_clean_actions(
+    tmp_path: Path, expert: Path
+) -> None:
+    from dgac.robot.teacher import ActionNoise
+
+    demos = tmp_path / "noisy"
+    argv = ["record", "--expert", str(expert), "--env", "Pendulum-v1", "--episodes", "1", "--seed", "7",
+            "--out", str(demos), "--action-noise", "0.2"]  # fmt: skip
+    assert main(argv) == 0
+    loaded = load_demonstrations(demos)
+    assert loaded.metadata["teacher"] == "expert" and loaded.metadata["action_noise"] == 0.2
+    episode = loaded.episodes[0]
+    model = PPO.load(expert)
+    clean = [model.predict(obs, deterministic=True)[0] for obs in episode.observations[:-1]]
+    np.testing.assert_allclose(episode.actions, np.clip(np.stack(clean), -2.0, 2.0), atol=1e-6)
+    # The env executed them with the noise seeded by the reset seed: replayed so, they give the observations.
+    noisy = ActionNoise(gym.make("Pendulum-v1"), 0.2)
+    replayed = [noisy.reset(seed=7)[0], *(noisy.step(action)[0] for action in episode.actions)]
+    np.testing.assert_allclose(np.stack(replayed), episode.observations, atol=1e-6)
+    quiet = tmp_path / "quiet"
+    assert main(["record", "--expert", str(expert), "--env", "Pendulum-v1", "--episodes", "1", "--seed", "7",
+                 "--out", str(quiet)]) == 0  # fmt: skip
+    plain = load_demonstrations(quiet)
+    assert plain.metadata["action_noise"] == 0.0
+    assert np.abs(plain.episodes[0].observations - episode.observations).max() > 1e-3
 
 
 def test_teach_prints_both_initial_returns(tmp_path: Path, expert: Path, capsys: pytest.CaptureFixture[str]) -> None:

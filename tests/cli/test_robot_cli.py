@@ -51,14 +51,11 @@ def test_record_with_the_ik_teacher_without_noise(tmp_path: Path, capsys: pytest
     finally:
         env.close()
     np.testing.assert_allclose(replayed, demos.episodes[0].observations[1:], atol=1e-5)
-    argv = ["record", "--expert", str(tmp_path / "m.zip"), "--env", ENV, "--out", str(tmp_path / "k"), "--action-noise", "0.1"]
-    assert main(argv) == 2
-    assert capsys.readouterr().err.strip().endswith(
-        "--action-noise is for a --teacher (ik or keyboard), which records with it; drop it"
-    )
     with pytest.raises(SystemExit):
         main(["record", "--help"])
-    assert f"(default: {ACTION_NOISE})" in " ".join(capsys.readouterr().out.split())
+    assert f"(default: {ACTION_NOISE} for --teacher ik or keyboard, 0 for an --expert;" in " ".join(
+        capsys.readouterr().out.split()
+    )
 
 
 def test_record_with_an_rl_expert_of_the_robot(tmp_path: Path) -> None:

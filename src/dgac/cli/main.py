@@ -81,8 +81,8 @@ def _add_record(sub: argparse._SubParsersAction) -> None:
         "--action-noise",
         type=float,
         default=None,
-        help="--teacher ik or keyboard: std of the action noise its recording executes (the dataset keeps the "
-        "clean actions), share of half the action range; 0: none (default: 0.3)",
+        help="std of the action noise the recording executes (the dataset keeps the clean actions), share of half "
+        "the action range; 0: none (default: 0.3 for --teacher ik or keyboard, 0 for an --expert; docs/datasets.md)",
     )
     teleop = p.add_argument_group("keyboard teacher")
     spec = _teleop_arguments()
@@ -97,8 +97,6 @@ def _record(args: argparse.Namespace) -> int:
     from dgac.experiments.demos.teachers import record_demonstrations
 
     teleop = args.teleop_spec.build(args)
-    if args.action_noise is not None and args.teacher is None:
-        raise DgacError("--action-noise is for a --teacher (ik or keyboard), which records with it; drop it")
     out, dataset_id = dataset_location(args.out, args.dataset_id)
     common: dict[str, Any] = {
         "expert": args.expert,
@@ -108,7 +106,8 @@ def _record(args: argparse.Namespace) -> int:
         "dataset_id": dataset_id,
         "teleop": teleop,
         "trust_model_file": args.trust_model_file,
-        "teacher_options": None if args.action_noise is None else {"action_noise": args.action_noise},
+        "teacher_options": None if args.action_noise is None or args.teacher is None else {"action_noise": args.action_noise},
+        "expert_action_noise": args.action_noise if args.action_noise is not None and args.teacher is None else 0.0,
     }
     if args.teacher == "keyboard":
         # The person watches the teleoperation status line; a progress bar would overwrite it.

@@ -23,7 +23,7 @@ from dgac.data.minari_io import dataset_location
 from dgac.data.recording import record_episodes, sb3_policy
 from dgac.errors import DgacError
 from dgac.experiments.runs.evaluation import make_env
-from dgac.robot.teacher import IKReachTeacher, IKTeacher, reach_env
+from dgac.robot.teacher import IKReachTeacher, IKTeacher, check_action_noise, reach_env, with_action_noise
 from dgac.robot.teleop import Teleoperator, TeleopSettings
 
 TEACHERS: dict[str, type[IKTeacher]] = {cls.name: cls for cls in (IKReachTeacher, Teleoperator)}
@@ -77,6 +77,7 @@ def record_demonstrations(
     teacher_options: dict[str, Any] | None = None,
     progress: Callable[[int], None] | None = None,
     trust_model_file: bool = False,
+    expert_action_noise: float = 0.0,
 ) -> Demonstrations:
     """Record ``episodes`` episodes of ``env_id`` by an expert model or a named teacher into a Minari dataset.
 
@@ -95,12 +96,18 @@ def record_demonstrations(
         progress: Called with the number of episodes done after each one.
         trust_model_file: Load ``expert`` with SB3's own loader, which runs code the
             file holds (``--trust-model-file``).
+        expert_action_noise: The expert's recording executes each action plus seeded
+            Gaussian noise of this std (share of half the action range, DART: Laskey et
+            al. 2017) and the dataset keeps the expert's clean action, as a teacher's
+            ``action_noise`` does; 0: the expert's own actions.
 
     Returns:
         The demonstrations written; ``metadata["teacher"]`` says who played
         (``expert``, ``ik`` or ``keyboard``).
     """
     _check_one_source(expert, teacher)
+    if check_action_noise(expert_action_noise) > 0 and expert is None:
+        raise DgacError("expert_action_noise is for an --expert; a teacher takes its action_noise among its options")
     # Settle where the dataset goes before recording, so a bad id or place costs no episodes.
     out, dataset_id = dataset_location(out, dataset_id)
     options = _teacher_options(teacher or EXPERT_TEACHER, teleop, teacher_options)
@@ -110,10 +117,14 @@ def record_demonstrations(
     env = make_env(env_id, **({"render_mode": "rgb_array"} if watching else {}))
     try:
         if expert is not None:
-            metadata = {"teacher": EXPERT_TEACHER, "expert": os.path.basename(expert)}
+            metadata = {
+                "teacher": EXPERT_TEACHER,
+                "expert": os.path.basename(expert),
+                "action_noise": float(expert_action_noise),
+            }
             demos = record_episodes(
                 sb3_policy(expert, env, trust_model_file=trust_model_file),
-                env,
+                with_action_noise(env, expert_action_noise),
                 episodes=episodes,
                 seed=seed,
                 env_id=env_id,
