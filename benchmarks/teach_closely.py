@@ -22,6 +22,7 @@ demonstrations were recorded from seeds 0-19). Methods (:data:`METHODS`):
   (``--clone-holdout-statistic mean --clone-patience-steps 2000``);
 - ``teach-median``: the median error with that patience;
 - ``teach-nofloor``: the default median choice among every pass (``--clone-min-steps 0``);
+- ``teach-60k``: the default choice over 60,000 Adam steps (``--clone-max-steps 60000``);
 - ``teach-256`` / ``teach-mean-256`` / ``bc-256``: ``teach``, ``teach-mean`` and ``bc`` on 256x256 ReLU networks (preset
   ``paper:net_arch=256x256,activation=relu``, which fine-tuning must then use too).
 
@@ -86,6 +87,9 @@ MEAN_CHOICE = CloneSettings(action_scale="bounds", holdout_statistic="mean", pat
 NO_FLOOR = CloneSettings(min_steps=0)
 """The default median choice among every pass, without the floor of 10,000 Adam steps (``teach-nofloor``)."""
 
+LONG_CHOICE = CloneSettings(max_steps=60_000)
+"""The default choice over three times the budget (``teach-60k``): the 64x64 choices ended at the 20,000-step limit."""
+
 METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     # The critic phase does not touch the actor (tests/pretraining/test_clone.py), so the
     # return before any step is the same without it; teach-full times the whole defaults.
@@ -98,6 +102,7 @@ METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
         clone=CloneSettings(holdout_statistic="median", patience_steps=2_000, min_steps=0), critic=NO_CRITIC
     ),
     "teach-nofloor": lambda demos, seed: PretrainSettings(clone=NO_FLOOR, critic=NO_CRITIC),
+    "teach-60k": lambda demos, seed: PretrainSettings(clone=LONG_CHOICE, critic=NO_CRITIC),
     "teach-256": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
     "teach-mean-256": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE, critic=NO_CRITIC),
     "bc-256": _bc,
