@@ -137,19 +137,24 @@ def test_a_failing_child_is_reported_in_one_line_and_frees_the_live_view(workspa
         batch.close()
 
 
-def test_episodes_a_stopped_studio_left_in_staging_are_added_at_the_next_start(
-    workspace: Workspace, session: LiveSession
-) -> None:
+def _staged_teacher_episodes(workspace: Workspace, *, env_id: str, width: int, steps: int) -> Workspace:
+    """A batch's staging folder holding static episodes of seeds 5 and 6 (observations filled with the seed, rewards -0.5)."""
     staging = Workspace(workspace.inside(BATCH_DIR, "static-5-1"))
-    steps = 3
     for seed in (5, 6):
-        # Recorded on v0 by an older studio: the episode keeps its env when it moves to the list.
         staging.add_episode(
-            task="static", env_id="dgac/InMoovReach-v0", source="teacher", seed=seed,
-            observations=np.full((steps + 1, 56), seed, np.float32),
+            task="static", env_id=env_id, source="teacher", seed=seed,
+            observations=np.full((steps + 1, width), seed, np.float32),
             actions=np.zeros((steps, 53), np.float32), rewards=np.full(steps, -0.5), terminated=False,
             truncated=True, final_distance=0.01, success=True,
         )
+    return staging
+
+
+def test_episodes_a_stopped_studio_left_in_staging_are_added_at_the_next_start(
+    workspace: Workspace, session: LiveSession
+) -> None:
+    # Recorded on v0 by an older studio: the episode keeps its env when it moves to the list.
+    staging = _staged_teacher_episodes(workspace, env_id="dgac/InMoovReach-v0", width=56, steps=3)
     staging.delete_episode("static", 1)  # moved already, before the studio stopped
     batch = TeacherBatch(workspace, session)
     assert batch.status() == {
@@ -168,15 +173,7 @@ def test_an_episode_whose_move_was_cut_short_is_not_added_twice(
     workspace: Workspace, session: LiveSession, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     running = TeacherBatch(workspace, session)
-    staging = Workspace(workspace.inside(BATCH_DIR, "static-5-1"))
-    steps = 2
-    for seed in (5, 6):
-        staging.add_episode(
-            task="static", env_id="dgac/InMoovReach-v1", source="teacher", seed=seed,
-            observations=np.full((steps + 1, 59), seed, np.float32),
-            actions=np.zeros((steps, 53), np.float32), rewards=np.full(steps, -0.25), terminated=False,
-            truncated=True, final_distance=0.01, success=True,
-        )
+    staging = _staged_teacher_episodes(workspace, env_id="dgac/InMoovReach-v1", width=59, steps=2)
 
     def stopped(self: Workspace, task: str, number: int) -> None:
         raise KeyboardInterrupt  # the studio is stopped after the list's copy is written
