@@ -138,3 +138,19 @@ def test_git_state_names_the_running_checkouts_commit() -> None:
     else:
         assert state is not None and state["commit"] == head.stdout.strip()
         assert all(isinstance(path, str) for path in state["modified"])
+
+
+def test_a_result_names_the_code_its_run_started_with_and_any_it_was_resumed_under(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    first, second = {"commit": "a" * 40, "modified": []}, {"commit": "b" * 40, "modified": ["src/x.py"]}
+    monkeypatch.setattr(results, "git_state", lambda: first)
+    results.record_code_state(tmp_path)
+    results.record_code_state(tmp_path)  # resumed under the same code
+    assert results._code_states(tmp_path) == {"git": first}
+    monkeypatch.setattr(results, "git_state", lambda: second)  # the checkout moved on
+    results.record_code_state(tmp_path)
+    results.record_code_state(tmp_path)
+    assert results._code_states(tmp_path) == {"git": first, "git_resumed": [second]}
+    (tmp_path / results.CODE_FILE).write_text("{not json")
+    assert results._code_states(tmp_path) == {"git": second}  # unreadable: the version checked out now

@@ -15,7 +15,7 @@ from typing import Any
 
 from dgac import _io
 from dgac.experiments.bench.grid import PIPELINE_METHODS, RunSpec
-from dgac.experiments.bench.results import collect, is_finished, read_result, write_result
+from dgac.experiments.bench.results import collect, is_finished, read_result, record_code_state, write_result
 from dgac.experiments.runs.training import train
 from dgac.finetuning import needs_demos
 
@@ -38,6 +38,7 @@ def run_one(spec: RunSpec, *, threads: int = 1) -> dict[str, Any]:
         if is_finished(spec):  # by another process, between the first check and the lock
             return read_result(spec.result_path)  # type: ignore[return-value]
         try:
+            record_code_state(run_dir)
             init = _initial_model(spec, run_dir)
             train(spec.train, run_dir, init=init, demos=spec.demos if needs_demos(spec.train.anchors or ()) else None)
             result = {**collect(spec, run_dir), "threads": max(1, threads)}

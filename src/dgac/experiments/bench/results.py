@@ -180,8 +180,47 @@ def collect(spec: RunSpec, run_dir: str | os.PathLike[str]) -> dict[str, Any]:
         "pretrain_time_s": pretrain_info.get("pretrain_time_s"),
         "pretrain": {k: v for k, v in pretrain_info.items() if k != "pretrain_time_s"},
         "versions": _versions(),
-        "git": git_state(),
+        **_code_states(run),
     }
+
+
+CODE_FILE = "code.json"
+"""The run directory's record of the code version each start of the run executed."""
+
+
+def record_code_state(run_dir: str | os.PathLike[str]) -> None:
+    """Note the code version this start of the run executes, in ``run_dir/code.json``.
+
+    The first start's is kept as ``started``; a resume under another version adds
+    it to ``resumed``. The result file names them, not the version checked out when
+    the run ends: a grid run from a checkout that moves on while it trains must name
+    the code it was trained with.
+    """
+    path = Path(run_dir) / CODE_FILE
+    state = git_state()
+    recorded = _read_code_file(path) or {"started": state, "resumed": []}
+    if state != recorded["started"] and state not in recorded["resumed"]:
+        recorded["resumed"].append(state)
+    _io.write_json(path, recorded)
+
+
+def _read_code_file(path: Path) -> dict[str, Any] | None:
+    try:
+        recorded = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not (isinstance(recorded, dict) and "started" in recorded and isinstance(recorded.get("resumed"), list)):
+        return None
+    return recorded
+
+
+def _code_states(run_dir: Path) -> dict[str, Any]:
+    """``git`` (the version the run started with) and, if it was resumed under others, ``git_resumed``."""
+    recorded = _read_code_file(run_dir / CODE_FILE)
+    if recorded is None:
+        # A run started before runs recorded their start: the version now checked out.
+        return {"git": git_state()}
+    return {"git": recorded["started"], **({"git_resumed": recorded["resumed"]} if recorded["resumed"] else {})}
 
 
 def git_state() -> dict[str, Any] | None:
