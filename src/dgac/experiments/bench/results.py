@@ -218,7 +218,7 @@ def _code_states(run_dir: Path) -> dict[str, Any]:
     """``git`` (the version the run started with) and, if it was resumed under others, ``git_resumed``."""
     recorded = _read_code_file(run_dir / CODE_FILE)
     if recorded is None:
-        # A run started before runs recorded their start: the version now checked out.
+        # Without the file the run's start is unknown: the version checked out now.
         return {"git": git_state()}
     return {"git": recorded["started"], **({"git_resumed": recorded["resumed"]} if recorded["resumed"] else {})}
 
