@@ -333,6 +333,7 @@ def main(argv: list[str] | None = None) -> int:
     report_path = out / "REPORT.md"
     if not args.report_only:
         git = git_state()
+        reference = None if args.reference_root is None else Path(args.reference_root)
         for seed in args.seeds:  # seed-major: a partial grid covers every task
             for env_id in args.envs:
                 for method in args.methods:
@@ -340,7 +341,6 @@ def main(argv: list[str] | None = None) -> int:
                     if path.exists():
                         check_finished(path, env_id, method, seed, Path(args.demos_root))
                         continue
-                    reference = None if args.reference_root is None else Path(args.reference_root)
                     record = run_one(env_id, method, seed, args.episodes, Path(args.demos_root), git, reference)
                     write_result(path, record)
                     print(f"{env_id} {method} seed {seed}: return {record['mean_return']:.1f}, "

@@ -98,6 +98,7 @@ def _record(args: argparse.Namespace) -> int:
 
     teleop = args.teleop_spec.build(args)
     out, dataset_id = dataset_location(args.out, args.dataset_id)
+    noise = args.action_noise
     common: dict[str, Any] = {
         "expert": args.expert,
         "teacher": args.teacher,
@@ -106,8 +107,9 @@ def _record(args: argparse.Namespace) -> int:
         "dataset_id": dataset_id,
         "teleop": teleop,
         "trust_model_file": args.trust_model_file,
-        "teacher_options": None if args.action_noise is None or args.teacher is None else {"action_noise": args.action_noise},
-        "expert_action_noise": args.action_noise if args.action_noise is not None and args.teacher is None else 0.0,
+        # A teacher's noise is one of its options (None: its own default); an expert's defaults to none.
+        "teacher_options": {"action_noise": noise} if noise is not None and args.teacher else None,
+        "expert_action_noise": noise if noise is not None and args.expert else 0.0,
     }
     if args.teacher == "keyboard":
         # The person watches the teleoperation status line; a progress bar would overwrite it.

@@ -283,8 +283,9 @@ class Teleoperator(IKTeacher):
     first call waits for a key however long it takes, unless
     ``settings.wait_for_first_key`` is off), updates the target with
     :func:`move_target` and returns the action toward it. The target starts each
-    episode at the fingertip, so the robot holds still until a key moves it. Record through :meth:`wrap`'s environment, which starts the target at
-    each reset, ends the episode on ``q``, shows the status and writes the view image.
+    episode at the fingertip, so the robot holds still until a key moves it. Record
+    through :meth:`wrap`'s environment, which starts the target at each reset, ends
+    the episode on ``q``, shows the status and writes the view image.
 
     Args:
         env: The reaching environment (wrappers are looked through).

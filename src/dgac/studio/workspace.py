@@ -145,6 +145,13 @@ class RecordedEpisode:
     truncated: bool
 
 
+def _read_episode_file(path: Path, arrays: tuple[str, ...]) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """An episode file's metadata and the named arrays (OSError, ValueError or KeyError if it is damaged)."""
+    # No pickles: the metadata is a JSON string stored as a plain unicode array.
+    with np.load(path, allow_pickle=False) as data:
+        return json.loads(str(data["meta"])), {key: np.asarray(data[key]) for key in arrays}
+
+
 class Workspace:
     """The directory the studio owns.
 
@@ -246,10 +253,7 @@ class Workspace:
         """The episode ``number`` of ``task`` (NotFound if there is none)."""
         path = self._episode_path(task, number)
         try:
-            # No pickles: the metadata is a JSON string stored as a plain unicode array.
-            with np.load(path, allow_pickle=False) as data:
-                meta = json.loads(str(data["meta"]))
-                arrays = {key: np.asarray(data[key]) for key in ("observations", "actions", "rewards")}
+            meta, arrays = _read_episode_file(path, ("observations", "actions", "rewards"))
         except (OSError, ValueError, KeyError) as exc:
             raise DgacError(f"the episode file {path.name} of task {task} is damaged ({exc}); delete it") from exc
         info = EpisodeInfo(
@@ -285,8 +289,7 @@ class Workspace:
         found: set[str] = set()
         for path in directory.glob("*.npz") if directory.is_dir() else []:
             try:
-                with np.load(path, allow_pickle=False) as data:
-                    origin = json.loads(str(data["meta"])).get("origin")
+                origin = _read_episode_file(path, ())[0].get("origin")
             except (OSError, ValueError, KeyError):
                 continue  # a damaged file is reported where it is listed
             if isinstance(origin, str):
