@@ -14,11 +14,13 @@ from dgac.pretraining import CriticPretrainSettings, PretrainSettings, build_pol
 from dgac.pretraining.bc import actor_parameters, mean_action
 from dgac.pretraining.clone import (
     ACTION_SCALES,
+    EXPLORATION_STDS,
     HOLDOUT_STATISTICS,
     CloneSettings,
     best_epoch,
     clone_policy,
     holdout_count,
+    holdout_fit,
     passes_for,
     should_stop,
 )
@@ -288,3 +290,71 @@ def test_the_critic_phase_leaves_the_cloned_actor_as_it_is(pendulum_demos: Demon
         for critic in (CriticPretrainSettings(epochs=0), CriticPretrainSettings(epochs=2, steps_per_epoch=64, iterations=3))
     ]
     assert all(torch.equal(actors[0][k], actors[1][k]) for k in actors[0])
+
+
+def test_the_holdout_std_is_the_held_out_error_between_a_twentieth_of_half_the_range_and_the_presets() -> None:
+    rms = np.array([0.001, 0.3, 0.9, 0.2])
+    preset = np.array([0.6, 0.6, 0.6, 0.01])
+    half_range = np.array([1.0, 1.0, 1.0, 1.0])
+    np.testing.assert_array_equal(EXPLORATION_STDS["holdout"](rms, preset, half_range), [0.05, 0.3, 0.6, 0.05])
+    np.testing.assert_array_equal(EXPLORATION_STDS["holdout"](rms, preset, 2 * half_range), [0.1, 0.3, 0.6, 0.1])
+    np.testing.assert_array_equal(EXPLORATION_STDS["preset"](rms, preset, half_range), preset)
+
+
+def test_holdout_exploration_std_sets_the_policys_std_to_its_held_out_error(pendulum_demos: Demonstrations) -> None:
+    settings = CloneSettings(max_steps=60, min_steps=0, exploration_std="holdout")
+    policy, report = clone_policy(_make(pendulum_demos), pendulum_demos, settings, epochs=None, seed=0)
+    fit = holdout_fit(_make(pendulum_demos), pendulum_demos, settings, seed=0)
+    assert report.epochs == fit.epochs and report.holdout_episodes == fit.held
+    # Pendulum's one action dimension, in [-2, 2]: the std is the held-out RMS error, floored at 0.05 x 2.
+    held = [pendulum_demos.episodes[i] for i in fit.held]
+    assert len(held) == 1
+    refit = _make(pendulum_demos)()
+    from dgac.pretraining.clone import _frames, _Regression
+
+    regression = _Regression(refit, pendulum_demos, settings, seed=0)
+    rng = np.random.default_rng(0)
+    rng.choice(pendulum_demos.num_episodes, 1, replace=False)  # the draw of the held-out episode
+    fitted = [i for i in range(pendulum_demos.num_episodes) if i not in fit.held]
+    train_obs, train_act = _frames(pendulum_demos, fitted)
+    for _ in range(fit.epochs):
+        regression.epoch(train_obs, train_act, rng)
+    obs = torch.as_tensor(np.array(held[0].observations[:-1]), dtype=torch.float32)
+    with torch.no_grad():
+        error = mean_action(refit, obs) - torch.as_tensor(np.array(held[0].actions), dtype=torch.float32)
+    rms = float(error.double().pow(2).mean().sqrt())
+    assert report.holdout_rms == pytest.approx([rms], rel=1e-6)
+    expected = min(max(rms, 0.1), float(np.exp(get_preset(None, "ppo").log_std_init)))
+    assert report.exploration_std == pytest.approx([expected], rel=1e-6)
+    assert float(policy.log_std.detach().exp()) == pytest.approx(expected, rel=1e-6)
+
+
+def test_given_epochs_with_holdout_std_fit_as_many_passes_held_out(pendulum_demos: Demonstrations) -> None:
+    settings = CloneSettings(exploration_std="holdout")
+    policy, report = clone_policy(_make(pendulum_demos), pendulum_demos, settings, epochs=7, seed=0)
+    # 400 fitted frames: 2 steps a pass; the final fit on 600: 3 steps a pass.
+    assert report.epochs == 7 and not report.chosen
+    assert report.choice_steps == 14 and len(report.holdout_losses) == 7 and report.steps == 21
+    assert float(policy.log_std.detach().exp()) == pytest.approx(report.exploration_std[0], rel=1e-6)
+
+
+def test_the_preset_std_leaves_the_log_std_bit_for_bit(pendulum_demos: Demonstrations) -> None:
+    make = _make(pendulum_demos)
+    before = make().log_std.detach().clone()
+    policy, report = clone_policy(make, pendulum_demos, CloneSettings(max_steps=10, min_steps=0), epochs=None, seed=0)
+    assert torch.equal(policy.log_std, before) and report.exploration_std == []
+    assert len(report.holdout_rms) == 1
+
+
+def test_an_unknown_exploration_std_is_refused_by_name() -> None:
+    with pytest.raises(DgacError, match="clone.exploration_std must be one of preset, holdout, got 'wide'"):
+        CloneSettings(exploration_std="wide")
+
+
+def test_a_policy_without_a_state_independent_std_keeps_its_own(pendulum_demos: Demonstrations) -> None:
+    settings = PretrainSettings(
+        clone=CloneSettings(max_steps=10, min_steps=0, exploration_std="holdout"),
+        critic=CriticPretrainSettings(epochs=1, steps_per_epoch=64, iterations=2),
+    )
+    nets = pretrain(pendulum_demos, settings, get_preset(None, "sac"), seed=0)
+    assert nets.clone_report is not None and nets.clone_report.exploration_std == []

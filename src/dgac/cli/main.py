@@ -209,6 +209,12 @@ def _pretrain(args: argparse.Namespace) -> int:
                 if nets.clone_report.chosen
                 else "as given; "
             )
+            + (
+                f"exploration std {min(nets.clone_report.exploration_std):.3g}-"
+                f"{max(nets.clone_report.exploration_std):.3g} from the held-out error; "
+                if nets.clone_report.exploration_std
+                else ""
+            )
             if nets.clone_report is not None
             else ""
         )

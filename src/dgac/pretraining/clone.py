@@ -14,7 +14,7 @@ depend on the data made from the data:
   the largest weights, and on the robot their held-out error stopped the fit
   after a few hundred steps.
 - **epochs** (passes over the demonstration frames): chosen against overfitting
-  on held-out episodes (:func:`choose_epochs`): some whole episodes (their
+  on held-out episodes (:func:`holdout_fit`): some whole episodes (their
   number derived from the dataset's size, :func:`holdout_count`) are set
   aside, the policy is fitted on the rest while its error on them is measured
   after every pass for ``max_steps`` Adam steps, and the pass with the lowest
@@ -33,12 +33,25 @@ depend on the data made from the data:
   (default) or the ``mean`` of the per-frame scaled-action MSE
   (docs/teach-closely.md measures both).
 
+- **exploration std** (:data:`EXPLORATION_STDS`, by name): the std of the
+  Gaussian policy that fine-tuning starts exploring with. ``preset`` (the
+  default) keeps the preset's initial log-std; ``holdout`` sets each action
+  dimension's std to the clone's root-mean-square error on the held-out
+  episodes, in the env's units: the maximum-likelihood std of the expert's
+  action around the clone's mean on states it was not fitted to, so the policy
+  explores about as far as its imitation is unsure
+  (docs/fine-tuning.md, "Pilot: Walker2d-v5's early fall", measures why the
+  preset's std loses a taught gait). It lies between
+  :data:`EXPLORATION_STD_FLOOR` of half the action range and the preset's std.
+  Only policies with a state-independent std have one to set (PPO, A2C, TRPO
+  without gSDE); SAC and TD3 explore their own way.
+
 Observations are standardised by the demonstrations' mean and std through the
 network's fixed normaliser (``PretrainSettings.normalize_observations``, which
 the ``teach`` method turns on), so the normaliser travels into fine-tuning.
 Only the actor's parameters move (:func:`dgac.pretraining.bc.actor_parameters`):
-the log-std keeps the preset's initial value, for the reasons
-:mod:`dgac.pretraining.bc` gives.
+the regression leaves the log-std as it is, for the reasons
+:mod:`dgac.pretraining.bc` gives; only the exploration std above sets it.
 """
 
 from __future__ import annotations
@@ -102,6 +115,33 @@ def _median_error(squared: torch.Tensor) -> float:
 HOLDOUT_STATISTICS: dict[str, Callable[[torch.Tensor], float]] = {"mean": _mean_error, "median": _median_error}
 """Held-out errors by name: each maps the held-out frames' squared scaled errors (frames first) to one number."""
 
+EXPLORATION_STD_FLOOR = 0.05
+"""Smallest ``holdout`` exploration std, as a share of half a dimension's range.
+
+A clone that fits its held-out episodes almost exactly would otherwise leave PPO
+a policy with next to no noise to learn from (and its log-likelihood ratios
+unbounded); 0.05 of half the range is a quarter of the smallest std the
+fine-tuning pilots ran (0.2 on [-1, 1])."""
+
+
+def _preset_std(held_out_rms: np.ndarray, preset_std: np.ndarray, half_range: np.ndarray) -> np.ndarray:
+    """The preset's own initial std, unchanged."""
+    return preset_std
+
+
+def _holdout_std(held_out_rms: np.ndarray, preset_std: np.ndarray, half_range: np.ndarray) -> np.ndarray:
+    """The held-out root-mean-square error per dimension, between the floor and the preset's std."""
+    floor = EXPLORATION_STD_FLOOR * half_range
+    return np.clip(held_out_rms, floor, np.maximum(preset_std, floor))
+
+
+EXPLORATION_STDS: dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]] = {
+    "preset": _preset_std,
+    "holdout": _holdout_std,
+}
+"""Exploration stds by name: each maps (held-out RMS error, preset std, half range), per dimension in the
+env's units, to the std the policy starts fine-tuning with."""
+
 
 @dataclass(frozen=True, kw_only=True)
 class CloneSettings:
@@ -126,11 +166,17 @@ class CloneSettings:
 
     A regulariser against covariate shift: the policy is asked to act as the expert
     did also slightly off the demonstrated states. 0: none."""
+    exploration_std: str = "preset"
+    """The std fine-tuning starts exploring with: ``preset`` (the preset's) or ``holdout`` (the held-out error)."""
 
     def __post_init__(self) -> None:
         if self.action_scale not in ACTION_SCALES:
             raise DgacError(
                 f"clone.action_scale must be one of {', '.join(ACTION_SCALES)}, got {self.action_scale!r}"
+            )
+        if self.exploration_std not in EXPLORATION_STDS:
+            raise DgacError(
+                f"clone.exploration_std must be one of {', '.join(EXPLORATION_STDS)}, got {self.exploration_std!r}"
             )
         if self.holdout_statistic not in HOLDOUT_STATISTICS:
             raise DgacError(
@@ -156,11 +202,15 @@ class CloneReport:
         epochs: Passes over every demonstration frame of the final fit.
         chosen: Whether ``epochs`` was chosen on held-out episodes (False: given).
         steps: Adam steps of the final fit.
-        choice_steps: Adam steps spent choosing the epochs (0 when given).
+        choice_steps: Adam steps of the held-out fit (0 when none ran).
         train_losses: Per pass of the final fit, its mean minibatch loss.
         final_loss: The scaled-action MSE over every demonstration frame after the final fit.
-        holdout_episodes: Indices of the held-out episodes (empty when given).
-        holdout_losses: Per pass while choosing, the held-out error (``CloneSettings.holdout_statistic``).
+        holdout_episodes: Indices of the held-out episodes (empty when no held-out fit ran).
+        holdout_losses: Per pass of the held-out fit, the held-out error (``CloneSettings.holdout_statistic``).
+        holdout_rms: Per action dimension, the root-mean-square error on the held-out episodes in the env's
+            units after the chosen passes (empty when no held-out fit ran).
+        exploration_std: Per action dimension, the std the policy was given (``CloneSettings.exploration_std``);
+            empty when the policy kept its own (``preset``, or a policy without a state-independent std).
     """
 
     epochs: int
@@ -171,6 +221,8 @@ class CloneReport:
     final_loss: float
     holdout_episodes: list[int] = field(default_factory=list)
     holdout_losses: list[float] = field(default_factory=list)
+    holdout_rms: list[float] = field(default_factory=list)
+    exploration_std: list[float] = field(default_factory=list)
 
 
 def holdout_count(num_episodes: int) -> int:
@@ -243,6 +295,12 @@ class _Regression:
         with torch.no_grad():
             return float(self.loss(observations, actions))
 
+    def root_mean_square_error(self, observations: torch.Tensor, actions: torch.Tensor) -> np.ndarray:
+        """Per action dimension (flattened), float64: the root-mean-square error over the frames, in the env's units."""
+        with torch.no_grad():
+            error = deterministic_action(self.policy, observations) - actions
+        return np.sqrt(error.double().pow(2).reshape(len(error), -1).mean(dim=0).numpy())
+
     def holdout_error(self, observations: torch.Tensor, actions: torch.Tensor) -> float:
         """The held-out error the epoch choice minimises (``settings.holdout_statistic``)."""
         with torch.no_grad():
@@ -261,14 +319,42 @@ def passes_for(steps: int, frames: int, batch_size: int) -> int:
     return max(1, math.ceil(steps / math.ceil(frames / batch_size)))
 
 
-def choose_epochs(
-    make_policy: Callable[[], BasePolicy], demos: Demonstrations, settings: CloneSettings, *, seed: int
-) -> tuple[int, list[int], list[float], int]:
-    """Fit a fresh policy on all but the held-out episodes; return the pass with the lowest held-out error.
+@dataclass(frozen=True, kw_only=True)
+class HoldoutFit:
+    """A fit on all but the held-out episodes, measured on them after every pass.
 
-    Returns:
-        The chosen passes, the held-out episode indices, the held-out loss of each
-        pass, and the Adam steps taken.
+    Attributes:
+        epochs: The chosen pass (1-based), or the given number of passes.
+        held: The held-out episode indices, ascending.
+        losses: Per pass, the held-out error (``CloneSettings.holdout_statistic``).
+        steps: Adam steps taken.
+        rms: Per action dimension, float64 of the action space's shape: the root-mean-square error on the
+            held-out frames in the env's units, after pass ``epochs``.
+    """
+
+    epochs: int
+    held: list[int]
+    losses: list[float]
+    steps: int
+    rms: np.ndarray
+
+
+def holdout_fit(
+    make_policy: Callable[[], BasePolicy],
+    demos: Demonstrations,
+    settings: CloneSettings,
+    *,
+    seed: int,
+    passes: int | None = None,
+) -> HoldoutFit:
+    """Fit a fresh policy on all but the held-out episodes, measuring it on them after every pass.
+
+    Args:
+        make_policy: Builds the same freshly initialised policy each call (seeded).
+        demos: The demonstrations.
+        settings: Action scale, batch size, learning rate, and the limits of the choice.
+        seed: Seed of the held-out choice and of the minibatch order.
+        passes: Fit exactly this many passes; None chooses the pass with the lowest held-out error.
     """
     rng = np.random.default_rng(seed)
     held = sorted(int(i) for i in rng.choice(demos.num_episodes, holdout_count(demos.num_episodes), replace=False))
@@ -278,21 +364,47 @@ def choose_epochs(
     policy = make_policy()
     regression = _Regression(policy, demos, settings, seed=seed)
     per_pass = math.ceil(len(train_obs) / settings.batch_size)
-    most = passes_for(settings.max_steps, len(train_obs), settings.batch_size)
-    # No patience: a patience as long as the whole budget never ends the fit early.
-    patience = most if settings.patience_steps is None else passes_for(
-        settings.patience_steps, len(train_obs), settings.batch_size
-    )
-    # The floor counts Adam steps of the final fit on every episode, whose passes are longer.
-    floor = passes_for(settings.min_steps, len(train_obs) + len(held_obs), settings.batch_size)
-    first = min(most, floor)
+    if passes is None:
+        most = passes_for(settings.max_steps, len(train_obs), settings.batch_size)
+        # No patience: a patience as long as the whole budget never ends the fit early.
+        patience = most if settings.patience_steps is None else passes_for(
+            settings.patience_steps, len(train_obs), settings.batch_size
+        )
+        # The floor counts Adam steps of the final fit on every episode, whose passes are longer.
+        floor = passes_for(settings.min_steps, len(train_obs) + len(held_obs), settings.batch_size)
+        first = min(most, floor)
+    else:
+        most, patience, first = passes, passes, passes
     losses: list[float] = []
+    rms: list[np.ndarray] = []
     while len(losses) < most:
         regression.epoch(train_obs, train_act, rng)
         losses.append(regression.holdout_error(held_obs, held_act))
+        rms.append(regression.root_mean_square_error(held_obs, held_act))
         if should_stop(losses, patience=patience, first=first):
             break
-    return best_epoch(losses, first=first), held, losses, len(losses) * per_pass
+    epochs = best_epoch(losses, first=first)
+    return HoldoutFit(
+        epochs=epochs,
+        held=held,
+        losses=losses,
+        steps=len(losses) * per_pass,
+        rms=rms[epochs - 1].reshape(demos.action_space.shape),
+    )
+
+
+def _set_exploration_std(policy: BasePolicy, demos: Demonstrations, rule: str, rms: np.ndarray) -> list[float]:
+    """Give ``policy`` the std ``rule`` makes of the held-out ``rms``; the std set (empty: none to set)."""
+    log_std = getattr(policy, "log_std", None)
+    # ``preset`` leaves the parameter untouched, bit for bit (exp then log would not).
+    if rule == "preset" or not isinstance(log_std, torch.nn.Parameter) or getattr(policy, "use_sde", False):
+        return []
+    half_range = _bounds(demos).astype(np.float64)
+    preset = log_std.detach().double().exp().numpy().reshape(half_range.shape)
+    std = EXPLORATION_STDS[rule](rms, preset, half_range)
+    with torch.no_grad():
+        log_std.copy_(torch.as_tensor(np.log(std).reshape(log_std.shape), dtype=log_std.dtype))
+    return [float(x) for x in std.reshape(-1)]
 
 
 def clone_policy(
@@ -309,17 +421,19 @@ def clone_policy(
         make_policy: Builds the same freshly initialised policy each call (seeded).
         demos: The demonstrations.
         settings: Action scale, batch size, learning rate, and the limits of the choice.
-        epochs: Passes over every frame; None chooses them on held-out episodes (:func:`choose_epochs`).
+        epochs: Passes over every frame; None chooses them on held-out episodes (:func:`holdout_fit`).
         seed: Seed of the held-out choice and of the minibatch order.
     """
-    holdout: list[int] = []
-    holdout_losses: list[float] = []
-    choice_steps = 0
     chosen = epochs is None
-    if epochs is None:
-        epochs, holdout, holdout_losses, choice_steps = choose_epochs(make_policy, demos, settings, seed=seed)
-    elif epochs <= 0:
+    if epochs is not None and epochs <= 0:
         raise DgacError(f"actor.epochs must be positive, got {epochs}")
+    fit: HoldoutFit | None = None
+    if chosen or settings.exploration_std != "preset":
+        # Given epochs skip the choice; an exploration std from the held-out error still needs a held-out fit
+        # of as many passes.
+        fit = holdout_fit(make_policy, demos, settings, seed=seed, passes=epochs)
+        epochs = fit.epochs
+    assert epochs is not None
     policy = make_policy()
     regression = _Regression(policy, demos, settings, seed=seed + 1)
     obs, act = _frames(demos, range(demos.num_episodes))
@@ -330,6 +444,7 @@ def clone_policy(
         loss, n = regression.epoch(obs, act, rng)
         train_losses.append(loss)
         steps += n
+    exploration_std = [] if fit is None else _set_exploration_std(policy, demos, settings.exploration_std, fit.rms)
     actor_target = getattr(policy, "actor_target", None)
     if actor_target is not None:
         actor_target.load_state_dict(policy.actor.state_dict())  # type: ignore[union-attr]
@@ -337,9 +452,11 @@ def clone_policy(
         epochs=epochs,
         chosen=chosen,
         steps=steps,
-        choice_steps=choice_steps,
+        choice_steps=0 if fit is None else fit.steps,
         train_losses=train_losses,
         final_loss=regression.evaluate(obs, act),
-        holdout_episodes=holdout,
-        holdout_losses=holdout_losses,
+        holdout_episodes=[] if fit is None else fit.held,
+        holdout_losses=[] if fit is None else fit.losses,
+        holdout_rms=[] if fit is None else [float(x) for x in fit.rms.reshape(-1)],
+        exploration_std=exploration_std,
     )
