@@ -1,7 +1,10 @@
 """Time and imitation quality of dgac's SAC / TD3 pre-training on the shipped demonstrations.
 
-Runs :func:`dgac.pretraining.pretrain` with the default settings (but for
-``--sigma``, ``--ent-coef`` and ``--critic-epochs``) for one algorithm and prints,
+Runs :func:`dgac.pretraining.pretrain` with the settings of ``--method`` (``paper`` by
+default: E_pi's kernel width and SAC's entropy start, which this script varies, are
+the actor phase of Algorithm 1; ``teach`` clones the actor and uses neither) and the
+defaults otherwise (but for ``--sigma``, ``--ent-coef`` and ``--critic-epochs``) for
+one algorithm and prints,
 as one JSON line: the actor phase's wall time, the action MSE of the
 deterministic actor on the demonstration states against the expert's actions,
 the critic phase's wall time and MSE (wall and CPU seconds of each phase), and
@@ -32,6 +35,7 @@ from dgac.envs import GaussianKernel
 from dgac.experiments.runs.training import EVAL_SEED_OFFSET
 from dgac.io import write_text
 from dgac.pretraining import PretrainSettings, action_mse, pretrain
+from dgac.pretraining.settings import METHODS
 
 
 def main() -> None:
@@ -44,10 +48,11 @@ def main() -> None:
     parser.add_argument("--out", default=None, help="folder whose results.jsonl gets the line and whose REPORT.md is rewritten")
     parser.add_argument("--ent-coef", default=None, help="SAC's entropy coefficient in E_pi, off_policy_ent_coef (default: the settings')")
     parser.add_argument("--sigma", type=float, default=None, help="E_pi's kernel width, actor.sigma (default: the settings' default for the algorithm)")
+    parser.add_argument("--method", default="paper", choices=sorted(METHODS), help="pre-training method (default: paper, whose actor phase is E_pi's)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     demos = dgac.load_demonstrations(args.demos, env=args.env)
-    settings = PretrainSettings()
+    settings = PretrainSettings(method=args.method)
     if args.critic_epochs is not None:
         # The returns measured depend only on the actor; a shorter critic phase saves time.
         settings = replace(settings, critic=replace(settings.critic, epochs=args.critic_epochs))
@@ -65,7 +70,7 @@ def main() -> None:
     adapter.transfer(model, nets)
     result = dgac.evaluate(model, args.env, episodes=5, seed=args.seed + EVAL_SEED_OFFSET)
     row = {
-        "algo": args.algo, "env": args.env, "demos": args.demos, "seed": args.seed,
+        "algo": args.algo, "env": args.env, "demos": args.demos, "seed": args.seed, "method": args.method,
         "sigma": nets.settings.actor.sigma,
         "ent_coef": settings.actor.resolved_off_policy_ent_coef() if args.algo == "sac" else None,
         **{k: round(v, 1) for k, v in times.items()},
