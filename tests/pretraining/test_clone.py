@@ -292,13 +292,13 @@ def test_the_critic_phase_leaves_the_cloned_actor_as_it_is(pendulum_demos: Demon
     assert all(torch.equal(actors[0][k], actors[1][k]) for k in actors[0])
 
 
-def test_the_holdout_std_is_the_held_out_error_between_a_twentieth_of_half_the_range_and_the_presets() -> None:
+def test_the_holdout_std_is_the_held_out_error_between_the_floor_and_the_presets() -> None:
     rms = np.array([0.001, 0.3, 0.9, 0.2])
     preset = np.array([0.6, 0.6, 0.6, 0.01])
-    half_range = np.array([1.0, 1.0, 1.0, 1.0])
-    np.testing.assert_array_equal(EXPLORATION_STDS["holdout"](rms, preset, half_range), [0.05, 0.3, 0.6, 0.05])
-    np.testing.assert_array_equal(EXPLORATION_STDS["holdout"](rms, preset, 2 * half_range), [0.1, 0.3, 0.6, 0.1])
-    np.testing.assert_array_equal(EXPLORATION_STDS["preset"](rms, preset, half_range), preset)
+    floor = np.array([0.05, 0.05, 0.05, 0.05])
+    np.testing.assert_array_equal(EXPLORATION_STDS["holdout"](rms, preset, floor), [0.05, 0.3, 0.6, 0.05])
+    np.testing.assert_array_equal(EXPLORATION_STDS["holdout"](rms, preset, 2 * floor), [0.1, 0.3, 0.6, 0.1])
+    np.testing.assert_array_equal(EXPLORATION_STDS["preset"](rms, preset, floor), preset)
 
 
 def test_holdout_exploration_std_sets_the_policys_std_to_its_held_out_error(pendulum_demos: Demonstrations) -> None:
@@ -324,18 +324,21 @@ def test_holdout_exploration_std_sets_the_policys_std_to_its_held_out_error(pend
         error = mean_action(refit, obs) - torch.as_tensor(np.array(held[0].actions), dtype=torch.float32)
     rms = float(error.double().pow(2).mean().sqrt())
     assert report.holdout_rms == pytest.approx([rms], rel=1e-6)
-    expected = min(max(rms, 0.1), float(np.exp(get_preset(None, "ppo").log_std_init)))
+    expected = min(max(rms, 0.05 * 2.0), float(np.exp(get_preset(None, "ppo").log_std_init)))
     assert report.exploration_std == pytest.approx([expected], rel=1e-6)
     assert float(policy.log_std.detach().exp()) == pytest.approx(expected, rel=1e-6)
 
 
 def test_given_epochs_with_holdout_std_fit_as_many_passes_held_out(pendulum_demos: Demonstrations) -> None:
-    settings = CloneSettings(exploration_std="holdout")
+    settings = CloneSettings(exploration_std="holdout", exploration_std_floor=0.3)
     policy, report = clone_policy(_make(pendulum_demos), pendulum_demos, settings, epochs=7, seed=0)
     # 400 fitted frames: 2 steps a pass; the final fit on 600: 3 steps a pass.
     assert report.epochs == 7 and not report.chosen
     assert report.choice_steps == 14 and len(report.holdout_losses) == 7 and report.steps == 21
     assert float(policy.log_std.detach().exp()) == pytest.approx(report.exploration_std[0], rel=1e-6)
+    # Pendulum's half range is 2: the floor is 0.6, the std between it and the preset's 1.
+    assert 0.6 <= report.exploration_std[0] <= 1.0
+    assert report.exploration_std[0] == pytest.approx(min(max(report.holdout_rms[0], 0.6), 1.0), rel=1e-6)
 
 
 def test_the_preset_std_leaves_the_log_std_bit_for_bit(pendulum_demos: Demonstrations) -> None:
@@ -349,6 +352,8 @@ def test_the_preset_std_leaves_the_log_std_bit_for_bit(pendulum_demos: Demonstra
 def test_an_unknown_exploration_std_is_refused_by_name() -> None:
     with pytest.raises(DgacError, match="clone.exploration_std must be one of preset, holdout, got 'wide'"):
         CloneSettings(exploration_std="wide")
+    with pytest.raises(DgacError, match="clone.exploration_std_floor must be positive, got 0"):
+        CloneSettings(exploration_std_floor=0)
 
 
 def test_a_policy_without_a_state_independent_std_keeps_its_own(pendulum_demos: Demonstrations) -> None:

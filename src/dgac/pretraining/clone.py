@@ -42,7 +42,7 @@ depend on the data made from the data:
   explores about as far as its imitation is unsure
   (docs/fine-tuning.md, "Pilot: Walker2d-v5's early fall", measures why the
   preset's std loses a taught gait). It lies between
-  :data:`EXPLORATION_STD_FLOOR` of half the action range and the preset's std.
+  ``exploration_std_floor`` of half the action range and the preset's std.
   Only policies with a state-independent std have one to set (PPO, A2C, TRPO
   without gSDE); SAC and TD3 explore their own way.
 
@@ -115,23 +115,13 @@ def _median_error(squared: torch.Tensor) -> float:
 HOLDOUT_STATISTICS: dict[str, Callable[[torch.Tensor], float]] = {"mean": _mean_error, "median": _median_error}
 """Held-out errors by name: each maps the held-out frames' squared scaled errors (frames first) to one number."""
 
-EXPLORATION_STD_FLOOR = 0.05
-"""Smallest ``holdout`` exploration std, as a share of half a dimension's range.
-
-A clone that fits its held-out episodes almost exactly would otherwise leave PPO
-a policy with next to no noise to learn from (and its log-likelihood ratios
-unbounded); 0.05 of half the range is a quarter of the smallest std the
-fine-tuning pilots ran (0.2 on [-1, 1])."""
-
-
-def _preset_std(held_out_rms: np.ndarray, preset_std: np.ndarray, half_range: np.ndarray) -> np.ndarray:
+def _preset_std(held_out_rms: np.ndarray, preset_std: np.ndarray, floor: np.ndarray) -> np.ndarray:
     """The preset's own initial std, unchanged."""
     return preset_std
 
 
-def _holdout_std(held_out_rms: np.ndarray, preset_std: np.ndarray, half_range: np.ndarray) -> np.ndarray:
-    """The held-out root-mean-square error per dimension, between the floor and the preset's std."""
-    floor = EXPLORATION_STD_FLOOR * half_range
+def _holdout_std(held_out_rms: np.ndarray, preset_std: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """The held-out root-mean-square error per dimension, between ``floor`` and the preset's std."""
     return np.clip(held_out_rms, floor, np.maximum(preset_std, floor))
 
 
@@ -139,8 +129,8 @@ EXPLORATION_STDS: dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], np.nd
     "preset": _preset_std,
     "holdout": _holdout_std,
 }
-"""Exploration stds by name: each maps (held-out RMS error, preset std, half range), per dimension in the
-env's units, to the std the policy starts fine-tuning with."""
+"""Exploration stds by name: each maps (held-out RMS error, preset std, floor), per dimension in the env's
+units, to the std the policy starts fine-tuning with."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -168,6 +158,12 @@ class CloneSettings:
     did also slightly off the demonstrated states. 0: none."""
     exploration_std: str = "preset"
     """The std fine-tuning starts exploring with: ``preset`` (the preset's) or ``holdout`` (the held-out error)."""
+    exploration_std_floor: float = 0.05
+    """Smallest ``holdout`` exploration std, as a share of half each action dimension's range.
+
+    A clone that fits its held-out episodes almost exactly would otherwise leave PPO a
+    policy with next to no noise, whose likelihood ratios one Adam step of the preset's
+    learning rate moves far past its clip range."""
 
     def __post_init__(self) -> None:
         if self.action_scale not in ACTION_SCALES:
@@ -178,6 +174,8 @@ class CloneSettings:
             raise DgacError(
                 f"clone.exploration_std must be one of {', '.join(EXPLORATION_STDS)}, got {self.exploration_std!r}"
             )
+        if not self.exploration_std_floor > 0:
+            raise DgacError(f"clone.exploration_std_floor must be positive, got {self.exploration_std_floor}")
         if self.holdout_statistic not in HOLDOUT_STATISTICS:
             raise DgacError(
                 f"clone.holdout_statistic must be one of {', '.join(HOLDOUT_STATISTICS)}, "
@@ -393,15 +391,18 @@ def holdout_fit(
     )
 
 
-def _set_exploration_std(policy: BasePolicy, demos: Demonstrations, rule: str, rms: np.ndarray) -> list[float]:
-    """Give ``policy`` the std ``rule`` makes of the held-out ``rms``; the std set (empty: none to set)."""
+def _set_exploration_std(
+    policy: BasePolicy, demos: Demonstrations, settings: CloneSettings, rms: np.ndarray
+) -> list[float]:
+    """Give ``policy`` the std ``settings.exploration_std`` makes of the held-out ``rms``; the std set (empty: none)."""
     log_std = getattr(policy, "log_std", None)
+    rule = settings.exploration_std
     # ``preset`` leaves the parameter untouched, bit for bit (exp then log would not).
     if rule == "preset" or not isinstance(log_std, torch.nn.Parameter) or getattr(policy, "use_sde", False):
         return []
-    half_range = _bounds(demos).astype(np.float64)
-    preset = log_std.detach().double().exp().numpy().reshape(half_range.shape)
-    std = EXPLORATION_STDS[rule](rms, preset, half_range)
+    floor = settings.exploration_std_floor * _bounds(demos).astype(np.float64)
+    preset = log_std.detach().double().exp().numpy().reshape(floor.shape)
+    std = EXPLORATION_STDS[rule](rms, preset, floor)
     with torch.no_grad():
         log_std.copy_(torch.as_tensor(np.log(std).reshape(log_std.shape), dtype=log_std.dtype))
     return [float(x) for x in std.reshape(-1)]
@@ -444,7 +445,7 @@ def clone_policy(
         loss, n = regression.epoch(obs, act, rng)
         train_losses.append(loss)
         steps += n
-    exploration_std = [] if fit is None else _set_exploration_std(policy, demos, settings.exploration_std, fit.rms)
+    exploration_std = [] if fit is None else _set_exploration_std(policy, demos, settings, fit.rms)
     actor_target = getattr(policy, "actor_target", None)
     if actor_target is not None:
         actor_target.load_state_dict(policy.actor.state_dict())  # type: ignore[union-attr]
