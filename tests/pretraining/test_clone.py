@@ -163,10 +163,14 @@ def test_the_held_out_error_is_the_statistic_of_the_per_frame_errors(
     obs = torch.as_tensor(pendulum_demos.all_observations(), dtype=torch.float32)
     act = torch.as_tensor(pendulum_demos.all_actions(), dtype=torch.float32)
     with torch.no_grad():
-        per_frame = (((mean_action(policy, obs) - act) / 2.0) ** 2).reshape(len(obs), -1).mean(dim=1).numpy()
+        error = (mean_action(policy, obs) - act).numpy().astype(np.float64)
+    per_frame = ((error / 2.0) ** 2).reshape(len(obs), -1).mean(axis=1)
     # 600 frames: the median is the lower middle one, the 300th smallest.
     want = float(np.mean(per_frame)) if statistic == "mean" else float(np.sort(per_frame)[299])
-    assert regression.holdout_error(obs, act) == pytest.approx(want, rel=1e-5)
+    loss, rms = regression.holdout_errors(obs, act)
+    assert loss == pytest.approx(want, rel=1e-5)
+    # And per action dimension, unscaled: the root-mean-square error in the env's units.
+    np.testing.assert_allclose(rms, np.sqrt(np.mean(error**2, axis=0)), rtol=1e-6)
 
 
 def test_a_floor_in_steps_of_the_final_fit_bounds_the_chosen_passes(pendulum_demos: Demonstrations) -> None:

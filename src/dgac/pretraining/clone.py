@@ -39,9 +39,10 @@ depend on the data made from the data:
   dimension's std to the clone's root-mean-square error on the held-out
   episodes, in the env's units: the maximum-likelihood std of the expert's
   action around the clone's mean on states it was not fitted to, so the policy
-  explores about as far as its imitation is unsure
-  (docs/fine-tuning.md, "Pilot: Walker2d-v5's early fall", measures why the
-  preset's std loses a taught gait). It lies between
+  explores about as far as its imitation is unsure (docs/fine-tuning.md,
+  "Pilot: Walker2d-v5's early fall", measures why the preset's std loses a
+  taught gait, and "Pilot: the exploration std from the held-out error" this
+  rule). It lies between
   ``exploration_std_floor`` of half the action range and the preset's std.
   Only policies with a state-independent std have one to set (PPO, A2C, TRPO
   without gSDE); SAC and TD3 explore their own way.
@@ -114,6 +115,7 @@ def _median_error(squared: torch.Tensor) -> float:
 
 HOLDOUT_STATISTICS: dict[str, Callable[[torch.Tensor], float]] = {"mean": _mean_error, "median": _median_error}
 """Held-out errors by name: each maps the held-out frames' squared scaled errors (frames first) to one number."""
+
 
 def _preset_std(held_out_rms: np.ndarray, preset_std: np.ndarray, floor: np.ndarray) -> np.ndarray:
     """The preset's own initial std, unchanged."""
@@ -293,16 +295,17 @@ class _Regression:
         with torch.no_grad():
             return float(self.loss(observations, actions))
 
-    def root_mean_square_error(self, observations: torch.Tensor, actions: torch.Tensor) -> np.ndarray:
-        """Per action dimension (flattened), float64: the root-mean-square error over the frames, in the env's units."""
+    def holdout_errors(self, observations: torch.Tensor, actions: torch.Tensor) -> tuple[float, np.ndarray]:
+        """The frames' errors, from one forward pass.
+
+        Returns:
+            The held-out error the epoch choice minimises (``settings.holdout_statistic``), and per action
+            dimension (flattened, float64) the root-mean-square error in the env's units.
+        """
         with torch.no_grad():
             error = deterministic_action(self.policy, observations) - actions
-        return np.sqrt(error.double().pow(2).reshape(len(error), -1).mean(dim=0).numpy())
-
-    def holdout_error(self, observations: torch.Tensor, actions: torch.Tensor) -> float:
-        """The held-out error the epoch choice minimises (``settings.holdout_statistic``)."""
-        with torch.no_grad():
-            return HOLDOUT_STATISTICS[self.settings.holdout_statistic](self.squared_errors(observations, actions))
+        statistic = HOLDOUT_STATISTICS[self.settings.holdout_statistic]((error * self.factor) ** 2)
+        return statistic, np.sqrt(error.double().pow(2).reshape(len(error), -1).mean(dim=0).numpy())
 
 
 def _frames(demos: Demonstrations, episodes: Sequence[int]) -> tuple[torch.Tensor, torch.Tensor]:
@@ -335,6 +338,12 @@ class HoldoutFit:
     losses: list[float]
     steps: int
     rms: np.ndarray
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.epochs <= len(self.losses):
+            raise ValueError(f"HoldoutFit.epochs must be a pass of the {len(self.losses)} measured, got {self.epochs}")
+        if not np.all(self.rms >= 0):
+            raise ValueError(f"HoldoutFit.rms must be non-negative, got {self.rms}")
 
 
 def holdout_fit(
@@ -377,8 +386,9 @@ def holdout_fit(
     rms: list[np.ndarray] = []
     while len(losses) < most:
         regression.epoch(train_obs, train_act, rng)
-        losses.append(regression.holdout_error(held_obs, held_act))
-        rms.append(regression.root_mean_square_error(held_obs, held_act))
+        loss, per_dimension = regression.holdout_errors(held_obs, held_act)
+        losses.append(loss)
+        rms.append(per_dimension)
         if should_stop(losses, patience=patience, first=first):
             break
     epochs = best_epoch(losses, first=first)
