@@ -44,6 +44,7 @@ def test_grid_on_ray_end_to_end(tmp_path: Path, demos_root: Path) -> None:
             cost = result["pretrain"]["cost"]
             assert (cost["actor"]["steps"], cost["critic"]["steps"]) == (256, 256)
             assert set(cost["actor"]) == set(cost["critic"]) == {"wall_s", "cpu_s", "steps"}
+            assert "clone" not in result["pretrain"]  # learned in E_pi: no clone report
         # The code version that ran, for "one grid, one commit".
         assert result["git"] is None or len(result["git"]["commit"]) == 40
     # The bc model's value net is the scratch model's (same seed): only the actor was cloned.

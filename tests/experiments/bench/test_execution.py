@@ -80,3 +80,27 @@ def test_a_run_another_process_holds_is_refused_untouched(tmp_path: Path, lock_h
     # Nothing written into the holder's directory: no error.log, no training files.
     assert sorted(p.name for p in Path(spec.run_dir).iterdir()) == [".lock", ".lock.holder"]
     assert release(holder) == 0
+
+
+def test_a_cloned_dgac_run_records_what_its_clone_learner_chose(tmp_path: Path, demos_root: Path) -> None:
+    from dataclasses import replace
+
+    from dgac.pretraining import CloneSettings
+    from tests.experiments.bench.conftest import TINY_PRETRAIN
+
+    cloned = replace(
+        TINY_PRETRAIN,
+        method="teach",
+        actor=replace(TINY_PRETRAIN.actor, epochs=None),
+        clone=CloneSettings(max_steps=4, min_steps=0, exploration_std="holdout"),
+    )
+    settings = make_settings(methods=("dgac",), pretrain=cloned, steps=256, demos_root=str(demos_root))
+    (spec,) = plan(settings, results_dir=tmp_path / "res", runs_dir=tmp_path / "runs")
+    result = run_one(spec)
+    clone = result["pretrain"]["clone"]
+    # The held-out fit ran its whole budget of 4 Adam steps and chose one of its passes.
+    assert clone["chosen"] and clone["choice_steps"] >= 4 and 1 <= clone["epochs"] <= clone["choice_steps"]
+    # Pendulum has one action dimension: one held-out error, and the std set from it.
+    assert len(clone["holdout_rms"]) == 1 and len(clone["exploration_std"]) == 1
+    # Between the floor (0.05 of half Pendulum's range of 4) and the sb3 preset's std of 1.
+    assert clone["exploration_std"][0] == min(max(clone["holdout_rms"][0], 0.1), 1.0)

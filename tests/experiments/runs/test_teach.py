@@ -58,6 +58,10 @@ def test_a_pretrained_model_is_reused_only_with_its_settings_and_dataset(
     # Each phase's cost: the clone learner steps no E_pi; the critic regressed 1 epoch of 256 frames.
     assert record["cost"]["actor"]["steps"] == 0 and record["cost"]["critic"]["steps"] == 256
     assert record["cost"]["actor"]["wall_s"] > 0 and record["cost"]["critic"]["wall_s"] > 0  # measured, not left at 0
+    # What the clone learner did: the given epoch (one pass of 3 steps over 600 frames), no held-out fit.
+    assert record["clone"]["epochs"] == 1 and not record["clone"]["chosen"] and record["clone"]["steps"] == 3
+    assert record["clone"]["choice_steps"] == 0 and record["clone"]["exploration_std"] == []
+    assert "train_losses" not in record["clone"] and "holdout_losses" not in record["clone"]
     summary = json.loads((out / "teach_summary.json").read_text())
     assert summary["pretrain_cost"] == record["cost"]
     model_bytes = (out / PRETRAINED).read_bytes()

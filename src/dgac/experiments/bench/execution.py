@@ -57,7 +57,7 @@ def _initial_model(spec: RunSpec, run_dir: Path) -> str | None:
     init = run_dir / "init.zip"
     if init.exists():
         return os.fspath(init)
-    from dgac.experiments.runs.teach import load_for_env, pretrain_cost, pretrain_model, scratch_model
+    from dgac.experiments.runs.teach import clone_summary, load_for_env, pretrain_cost, pretrain_model, scratch_model
 
     assert spec.demos is not None
     ts = spec.train
@@ -74,6 +74,9 @@ def _initial_model(spec: RunSpec, run_dir: Path) -> str | None:
         info["cost"] = pretrain_cost(nets)
         if nets.actor_losses:
             info["bc_losses"] = nets.actor_losses
+        if nets.clone_report is not None:
+            # The epochs the run chose and the exploration std it started with.
+            info["clone"] = clone_summary(nets)
     else:
         from dgac.pretraining.bc import clone_actor
 

@@ -114,7 +114,7 @@ def scratch_model(env_id: str, *, algo: str, preset: str | None, seed: int) -> B
 PRETRAINED = "pretrained.zip"
 """``teach``'s pre-trained model in its run directory."""
 PRETRAINED_RECORD = "pretrained.json"
-"""What :data:`PRETRAINED` was pre-trained with: the settings and the dataset's digest."""
+"""What :data:`PRETRAINED` was pre-trained with (the settings and the dataset's digest), its cost, and the clone learner's choices."""
 
 
 def pretrain_record(settings: PretrainSettings, train: TrainSettings, demos_source: str | os.PathLike[str]) -> dict[str, Any]:
@@ -142,6 +142,15 @@ def pretrain_record(settings: PretrainSettings, train: TrainSettings, demos_sour
 def pretrain_cost(nets: PretrainedNets) -> dict[str, dict[str, float]]:
     """Each pre-training phase's wall and CPU seconds and steps (E_pi steps, E_v frames), as JSON."""
     return {"actor": asdict(nets.actor_cost), "critic": asdict(nets.critic_cost)}
+
+
+def clone_summary(nets: PretrainedNets) -> dict[str, Any] | None:
+    """What the ``clone`` learner chose, as JSON (None for another learner): epochs, steps, final and held-out
+    errors, the exploration std it set. The per-pass losses are left out; ``bc_losses`` has the final fit's."""
+    report = nets.clone_report
+    if report is None:
+        return None
+    return {k: v for k, v in asdict(report).items() if k not in ("train_losses", "holdout_losses")}
 
 
 def check_pretrained(out: Path, record: dict[str, Any]) -> None:
@@ -288,7 +297,7 @@ def _teach(
         # The record first: the model's arrival is what makes the pair count, so a
         # kill in between leaves no model, and a rerun pre-trains (and records) again.
         # The cost rides in the record, so that a resumed run still reports it.
-        _io.write_json(out / PRETRAINED_RECORD, {**record, "cost": pretrain_cost(nets)})
+        _io.write_json(out / PRETRAINED_RECORD, {**record, "cost": pretrain_cost(nets), "clone": clone_summary(nets)})
         _io.save_zip(pretrained_path, model.save)
     replay = dataset_on_disk(demos_source) if settings.replay_demos else None
     # Anchors that clone the demonstrations take the ones the policy was taught from.
