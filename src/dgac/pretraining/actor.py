@@ -22,6 +22,7 @@ from dgac.algorithms.presets import OnPolicyHyperparams, PPOHyperparams
 from dgac.data import Demonstrations
 from dgac.envs import SIMILARITIES, DemoActorEnv
 from dgac.errors import DgacError, DgacWarning
+from dgac.pretraining.bc import state_independent_log_std
 from dgac.pretraining.settings import PAPER_EPOCHS, ActorPretrainSettings
 
 
@@ -90,8 +91,8 @@ def _gaussian_std(model: OnPolicyAlgorithm) -> tuple[torch.nn.Parameter, torch.T
 
     The range is finite: SB3 refuses a continuous action space without finite bounds.
     """
-    log_std = getattr(model.policy, "log_std", None)
-    if not isinstance(log_std, torch.nn.Parameter) or model.policy.use_sde:
+    log_std = state_independent_log_std(model.policy)
+    if log_std is None:
         return None
     space = model.action_space
     assert isinstance(space, gym.spaces.Box)

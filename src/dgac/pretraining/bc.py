@@ -142,6 +142,14 @@ def space_action_scale(space: gym.spaces.Box) -> np.ndarray:
     return np.where(bounded, 2.0 / np.where(bounded, high - low, 1.0), 1.0)
 
 
+def state_independent_log_std(policy: BasePolicy) -> torch.nn.Parameter | None:
+    """The Gaussian policy's state-independent ``log_std`` (PPO, A2C, TRPO); None without one (gSDE, SAC, TD3)."""
+    log_std = getattr(policy, "log_std", None)
+    if not isinstance(log_std, torch.nn.Parameter) or getattr(policy, "use_sde", False):
+        return None
+    return log_std
+
+
 def mean_action(policy: ActorCriticPolicy, observations: torch.Tensor) -> torch.Tensor:
     """The Gaussian policy's mean action (what deterministic evaluation plays, before clipping)."""
     features = policy.extract_features(observations, policy.pi_features_extractor)

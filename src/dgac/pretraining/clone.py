@@ -67,7 +67,7 @@ from stable_baselines3.common.policies import BasePolicy
 
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
-from dgac.pretraining.bc import actor_parameters, deterministic_action, space_action_scale
+from dgac.pretraining.bc import actor_parameters, deterministic_action, space_action_scale, state_independent_log_std
 
 HOLDOUT_FRACTION = 0.1
 """Share of the episodes held out to choose the epochs (at least one, and at least one left to fit)."""
@@ -405,10 +405,10 @@ def _set_exploration_std(
     policy: BasePolicy, demos: Demonstrations, settings: CloneSettings, rms: np.ndarray
 ) -> list[float]:
     """Give ``policy`` the std ``settings.exploration_std`` makes of the held-out ``rms``; the std set (empty: none)."""
-    log_std = getattr(policy, "log_std", None)
+    log_std = state_independent_log_std(policy)
     rule = settings.exploration_std
     # ``preset`` leaves the parameter untouched, bit for bit (exp then log would not).
-    if rule == "preset" or not isinstance(log_std, torch.nn.Parameter) or getattr(policy, "use_sde", False):
+    if rule == "preset" or log_std is None:
         return []
     floor = settings.exploration_std_floor * _bounds(demos).astype(np.float64)
     preset = log_std.detach().double().exp().numpy().reshape(floor.shape)

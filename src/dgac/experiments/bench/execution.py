@@ -74,9 +74,10 @@ def _initial_model(spec: RunSpec, run_dir: Path) -> str | None:
         info["cost"] = pretrain_cost(nets)
         if nets.actor_losses:
             info["bc_losses"] = nets.actor_losses
-        if nets.clone_report is not None:
+        clone = clone_summary(nets)
+        if clone is not None:
             # The epochs the run chose and the exploration std it started with.
-            info["clone"] = clone_summary(nets)
+            info["clone"] = clone
     else:
         from dgac.pretraining.bc import clone_actor
 
