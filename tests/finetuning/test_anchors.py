@@ -1,8 +1,9 @@
-"""Anchors: parsing, the critic-first freeze, the decaying demonstration cloning, and exact resumes with them."""
+"""Anchors: parsing, the critic-first freeze, the decaying demonstration cloning, the widening std, and exact resumes."""
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,14 @@ from stable_baselines3.common.callbacks import CallbackList
 from dgac.data import Demonstrations, save_demonstrations
 from dgac.errors import DgacError
 from dgac.experiments.runs.teach import scratch_model
-from dgac.finetuning import AnchorContext, DemoCloning, FrozenActorWarmup, build_anchors, parse_anchor
+from dgac.finetuning import (
+    AnchorContext,
+    DemoCloning,
+    ExplorationStdWidening,
+    FrozenActorWarmup,
+    build_anchors,
+    parse_anchor,
+)
 from dgac.pretraining.bc import actor_parameters, deterministic_action
 
 PRESET = "sb3:n_steps=256,batch_size=64"
@@ -24,18 +32,22 @@ def test_specs_parse_into_their_class_and_parameters() -> None:
     cls, parameters = parse_anchor("demo-bc:learning_rate=0.5,steps=3")
     assert cls is DemoCloning and parameters == DemoCloning.Parameters(learning_rate=0.5, steps=3)
     assert parse_anchor("critic-first") == (FrozenActorWarmup, FrozenActorWarmup.Parameters(updates=2))
+    assert parse_anchor("widen-std:target=0.3") == (
+        ExplorationStdWidening, ExplorationStdWidening.Parameters(steps=200_000, target=0.3))
 
 
 @pytest.mark.parametrize(
     ("spec", "message"),
     [
-        ("hold", r"^unknown anchor 'hold'; choose from critic-first, demo-bc$"),
+        ("hold", r"^unknown anchor 'hold'; choose from critic-first, demo-bc, widen-std$"),
         ("demo-bc:lr=1", r"^anchor 'demo-bc:lr=1': write field=value with a field of learning_rate, decay, steps, "),
         ("demo-bc:steps=x", r"^anchor 'demo-bc:steps=x': steps must be a number, got 'x'$"),
         ("demo-bc:decay=nan", r"^anchor 'demo-bc:decay=nan': decay must be finite, got 'nan'$"),
         ("demo-bc:learning_rate=-1", r"^demo-bc: learning_rate must be positive, got -1.0$"),
         ("demo-bc:decay=1.5", r"^demo-bc: decay must be in \(0, 1\], got 1.5$"),
         ("critic-first:updates=0", r"^critic-first: updates must be positive, got 0$"),
+        ("widen-std:steps=0", r"^widen-std: steps must be positive, got 0$"),
+        ("widen-std:target=-1", r"^widen-std: target must be positive, got -1.0$"),
     ],
 )
 def test_bad_specs_get_one_line_errors(spec: str, message: str) -> None:
@@ -107,6 +119,41 @@ def test_demo_cloning_is_a_plain_gradient_step_that_leaves_the_policy_optimiser_
             assert torch.equal(st[k], v)
 
 
+def test_widen_std_lifts_the_std_to_its_rising_bound_and_then_lets_go() -> None:
+    model = _model()
+    with torch.no_grad():
+        model.policy.log_std.fill_(math.log(0.05))
+    (anchor,) = build_anchors(("widen-std:steps=1024",), AnchorContext(demos=None), model)
+    seen: list[tuple[float | None, float]] = []
+    after_update = anchor._after_update
+
+    def record() -> None:
+        after_update()
+        seen.append((anchor.std_bound(), float(model.policy.log_std.detach().exp())))
+
+    anchor._after_update = record  # type: ignore[method-assign]
+    model.learn(1024, callback=anchor)  # four updates of 256 steps
+    # The preset's std is 1 (log_std_init 0): the bound is k / 1024 after k steps, then gone.
+    assert [bound for bound, _ in seen] == [0.25, 0.5, 0.75, None]
+    for bound, std in seen[:3]:  # PPO's own steps in the log-std are far smaller than the bound's rise
+        assert std == pytest.approx(bound, rel=1e-6)
+    assert seen[3][1] != pytest.approx(0.75, rel=1e-6)  # let go: the last update's own change stays
+
+
+def test_widen_std_keeps_a_wider_std_and_needs_a_state_independent_one() -> None:
+    plain = _model()
+    plain.learn(512)
+    widened = _model()  # made after the plain run's learn: a model's seed also seeds the global generators
+    (anchor,) = build_anchors(("widen-std:steps=1024,target=0.5",), AnchorContext(demos=None), widened)
+    widened.learn(512, callback=anchor)  # bounds 0.125 and 0.25, below the std of about 1
+    expected, got = plain.policy.state_dict(), widened.policy.state_dict()
+    assert all(torch.equal(expected[k], got[k]) for k in expected)
+    sde = PPO("MlpPolicy", "Pendulum-v1", use_sde=True, n_steps=64, batch_size=64)
+    (anchor,) = build_anchors(("widen-std",), AnchorContext(demos=None), sde)
+    with pytest.raises(DgacError, match=r"^anchor 'widen-std' needs a Gaussian policy with a state-independent std"):
+        sde.learn(64, callback=anchor)
+
+
 def _demo_error(model: PPO, demos: Demonstrations) -> float:
     obs = torch.as_tensor(demos.all_observations(), dtype=torch.float32)
     with torch.no_grad():
@@ -137,7 +184,7 @@ def test_an_anchored_run_resumes_exactly(
 
     save_demonstrations(pendulum_demos, tmp_path / "demos")
     settings = TrainSettings(env_id="Pendulum-v1", steps=1024, eval_every=256, eval_episodes=1, seed=4, preset=PRESET,
-                             anchors=("critic-first:updates=1", "demo-bc:steps=2"))
+                             anchors=("critic-first:updates=1", "demo-bc:steps=2", "widen-std:steps=2048,target=4"))
     _model(seed=5).save(tmp_path / "start.zip")
     kwargs = {"init": tmp_path / "start.zip", "demos": tmp_path / "demos"}
     whole = train(settings, tmp_path / "whole", **kwargs)

@@ -30,7 +30,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
-from dgac.pretraining.bc import actor_parameters, deterministic_action, space_action_scale
+from dgac.pretraining.bc import actor_parameters, deterministic_action, space_action_scale, state_independent_log_std
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -250,7 +250,63 @@ class FrozenActorWarmup(Anchor):
         self.logger.record("anchor/actor_frozen", 1.0)
 
 
-ANCHORS: dict[str, type[Anchor]] = {cls.name: cls for cls in (DemoCloning, FrozenActorWarmup)}
+class ExplorationStdWidening(Anchor):
+    """The exploration std widens back to the preset's: a lower bound on the std that rises with the steps.
+
+    A policy taught to explore at a small std (``--clone-exploration-std
+    holdout``) keeps its start longer, but PPO hardly moves a state-independent
+    log-std (Table A.1 has no entropy bonus): the std it starts with is the std it
+    ends with, and PPO's clipped step in the mean action is about the clip range
+    times the std, so a small std also slows the climb past the teacher. This
+    anchor lifts each dimension's std, after each update, to at least
+    ``target * k / steps`` at ``k`` env steps since the policy was taught, and lets
+    go once ``k`` reaches ``steps``. The bound depends on ``k`` alone (not on the
+    std the run started with), so a resumed run widens exactly as the
+    uninterrupted one. A departure from the paper, whose std starts at the preset's.
+    """
+
+    name = "widen-std"
+
+    @dataclass(frozen=True, kw_only=True)
+    class Parameters:
+        """Settings of ``widen-std``."""
+
+        steps: int = 200_000
+        """Env steps since the policy was taught over which the bound rises to the target; no bound after."""
+        target: float | None = None
+        """The std the bound rises to, in the env's action units; None: the preset's (its ``log_std_init``)."""
+
+        def __post_init__(self) -> None:
+            if self.steps <= 0:
+                raise DgacError(f"widen-std: steps must be positive, got {self.steps}")
+            if self.target is not None and not self.target > 0:
+                raise DgacError(f"widen-std: target must be positive, got {self.target}")
+
+    def _on_learn_start(self) -> None:
+        log_std = state_independent_log_std(self.model.policy)
+        if log_std is None:
+            raise DgacError("anchor 'widen-std' needs a Gaussian policy with a state-independent std (not gSDE)")
+        self._log_std = log_std
+        target = self.parameters.target
+        self._target = math.exp(self.model.policy_kwargs.get("log_std_init", 0.0)) if target is None else target
+
+    def std_bound(self) -> float | None:
+        """The std's lower bound after the update at the current step; None once ``steps`` have passed."""
+        since_taught = self.num_timesteps - self.context.start_timesteps
+        if since_taught >= self.parameters.steps:
+            return None
+        return self._target * max(0, since_taught) / self.parameters.steps
+
+    def _after_update(self) -> None:
+        bound = self.std_bound()
+        if bound is None or bound <= 0:
+            return
+        with torch.no_grad():
+            self._log_std.clamp_(min=math.log(bound))
+        self.logger.record("anchor/std_bound", bound)
+
+
+ANCHORS: dict[str, type[Anchor]] = {cls.name: cls for cls in (DemoCloning, FrozenActorWarmup, ExplorationStdWidening)}
 """The registered anchors by name."""
 
 TAUGHT_ON_POLICY_ANCHORS: tuple[str, ...] = ("critic-first",)
