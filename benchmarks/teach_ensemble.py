@@ -1,0 +1,113 @@
+"""Does averaging several clones' actions teach more closely than one? (issue "Teach closely")
+
+Usage (the committed rows, benchmarks/results/teach-closely-ensemble/runs.jsonl):
+
+    nice -n 12 .venv/bin/python benchmarks/teach_ensemble.py --envs Walker2d-v5 Ant-v5 --seeds 0 1 2
+
+Per task and seed, ``--members`` policies are pre-trained with ``dgac pretrain``'s defaults
+(critic phase skipped: it does not touch the actor), member 0 at the seed itself (the
+``teach`` run of benchmarks/teach_closely.py) and member j > 0 at ``seed + 1000 (j + 1)``,
+so each member has its own initialisation, held-out episodes and minibatch order. Each
+member, and the ensembles of the first 3 and of all members (the mean of their
+deterministic actions), is evaluated on the reset seeds of benchmarks/teach_closely.py
+(``seed + 1,000,000 + i``). One JSON row per task and seed, appended with the commit the
+process started at; a task and seed already in the file is skipped.
+
+This measures a candidate before building it: an ensemble is not a dgac component, and
+fine-tuning one needs a policy that averages several actor networks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+import dgac
+from dgac.algorithms import get_preset
+from dgac.experiments.bench.results import git_state
+from dgac.experiments.runs.teach import pretrain_model
+from dgac.experiments.runs.training import EVAL_SEED_OFFSET
+from dgac.pretraining import CriticPretrainSettings, PretrainSettings
+
+OUT = Path("benchmarks/results/teach-closely-ensemble/runs.jsonl")
+
+
+class AveragedPolicy:
+    """The mean of several models' deterministic actions, as SB3's ``evaluate_policy`` asks a policy for one."""
+
+    def __init__(self, models: list[Any]) -> None:
+        self.models = models
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        actions = [m.predict(observation, deterministic=True)[0] for m in self.models]
+        return np.mean(actions, axis=0), None
+
+
+def member_seed(seed: int, member: int) -> int:
+    """Member 0 is the ``teach`` run at ``seed``; the others are far from every grid's seeds."""
+    return seed if member == 0 else seed + 1000 * (member + 1)
+
+
+def run_one(env_id: str, seed: int, members: int, episodes: int, git: dict[str, Any] | None) -> dict[str, Any]:
+    demos = dgac.load_demonstrations(f"data/demos/{env_id}/dataset", env=env_id)
+    settings = PretrainSettings(critic=CriticPretrainSettings(epochs=0))
+    preset = get_preset(None, "ppo")
+    cpu = time.process_time()
+    models = [pretrain_model(demos, env_id, settings, preset, seed=member_seed(seed, j))[0] for j in range(members)]
+    cpu = time.process_time() - cpu
+
+    def score(policy: Any) -> float:
+        return dgac.evaluate(policy, env_id, episodes=episodes, seed=seed + EVAL_SEED_OFFSET).mean
+
+    return {
+        "env_id": env_id,
+        "seed": seed,
+        "members": members,
+        "member_seeds": [member_seed(seed, j) for j in range(members)],
+        "member_returns": [score(m) for m in models],
+        "ensemble3_return": score(AveragedPolicy(models[:3])),
+        "ensemble_return": score(AveragedPolicy(models)),
+        "demonstrator_mean_return": float(demos.episode_returns().mean()),
+        "episodes": episodes,
+        "pretrain_cpu_s": cpu,
+        "git": git,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--envs", nargs="+", required=True)
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--members", type=int, default=5, help="clones per ensemble (at least 3)")
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--out", type=Path, default=OUT)
+    args = parser.parse_args(argv)
+    if args.members < 3:
+        parser.error("--members must be at least 3")
+    torch.set_num_threads(1)
+    git = git_state()
+    done = set()
+    if args.out.exists():
+        done = {(r["env_id"], r["seed"]) for r in map(json.loads, args.out.read_text().splitlines())}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    for env_id in args.envs:
+        for seed in args.seeds:
+            if (env_id, seed) in done:
+                continue
+            row = run_one(env_id, seed, args.members, args.episodes, git)
+            with args.out.open("a") as f:  # one short line per run: a killed run loses only itself
+                f.write(json.dumps(row) + "\n")
+            print(json.dumps({k: row[k] for k in ("env_id", "seed", "member_returns", "ensemble3_return",
+                                                  "ensemble_return")}), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
