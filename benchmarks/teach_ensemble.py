@@ -11,7 +11,8 @@ so each member has its own initialisation, held-out episodes and minibatch order
 member, and the ensembles of the first 3 and of all members (the mean of their
 deterministic actions), is evaluated on the reset seeds of benchmarks/teach_closely.py
 (``seed + 1,000,000 + i``). One JSON row per task and seed, appended with the commit the
-process started at; a task and seed already in the file is skipped.
+process started at; a task and seed already in the file is skipped. ``--report`` writes
+REPORT.md beside the rows from them alone.
 
 This measures a candidate before building it: an ensemble is not a dgac component, and
 fine-tuning one needs a policy that averages several actor networks.
@@ -33,6 +34,7 @@ from dgac.algorithms import get_preset
 from dgac.experiments.bench.results import git_state
 from dgac.experiments.runs.teach import pretrain_model
 from dgac.experiments.runs.training import EVAL_SEED_OFFSET
+from dgac.io import write_text
 from dgac.pretraining import CriticPretrainSettings, PretrainSettings
 
 OUT = Path("benchmarks/results/teach-closely-ensemble/runs.jsonl")
@@ -81,14 +83,40 @@ def run_one(env_id: str, seed: int, members: int, episodes: int, git: dict[str, 
     }
 
 
+def report(rows: list[dict[str, Any]]) -> str:
+    """A table of the rows: per task and seed, the members' mean and best, and both ensembles, over the demonstrator's."""
+    lines = [
+        "# An ensemble of clones against its members: return before any target-env step",
+        "",
+        "Made by `benchmarks/teach_ensemble.py --report` from `runs.jsonl`. Returns are over the",
+        "demonstrator's mean return on its recorded episodes (1.00: the teacher's level); member 0",
+        "is the `teach` default at the seed itself.",
+        "",
+        "| task | seed | member 0 | members' mean | best member | ensemble of 3 | ensemble of all | commit |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for row in sorted(rows, key=lambda r: (r["env_id"], r["seed"])):
+        demo, members = row["demonstrator_mean_return"], np.asarray(row["member_returns"])
+        cells = [members[0], members.mean(), members.max(), row["ensemble3_return"], row["ensemble_return"]]
+        commit = (row["git"] or {}).get("commit", "?")[:7]
+        lines.append(f"| {row['env_id']} | {row['seed']} | " + " | ".join(f"{c / demo:.2f}" for c in cells)
+                     + f" | {commit} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--envs", nargs="+", required=True)
+    parser.add_argument("--envs", nargs="+", default=[])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--members", type=int, default=5, help="clones per ensemble (at least 3)")
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--out", type=Path, default=OUT)
+    parser.add_argument("--report", action="store_true", help="write REPORT.md beside --out from its rows, run nothing")
     args = parser.parse_args(argv)
+    if args.report:
+        rows = [json.loads(line) for line in args.out.read_text().splitlines()]
+        write_text(args.out.parent / "REPORT.md", report(rows))
+        return 0
     if args.members < 3:
         parser.error("--members must be at least 3")
     torch.set_num_threads(1)
