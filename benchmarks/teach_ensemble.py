@@ -117,6 +117,8 @@ def main(argv: list[str] | None = None) -> int:
         rows = [json.loads(line) for line in args.out.read_text().splitlines()]
         write_text(args.out.parent / "REPORT.md", report(rows))
         return 0
+    if not args.envs:
+        parser.error("give --envs to run, or --report to remake the report")
     if args.members < 3:
         parser.error("--members must be at least 3")
     torch.set_num_threads(1)

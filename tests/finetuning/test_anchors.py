@@ -55,6 +55,15 @@ def test_bad_specs_get_one_line_errors(spec: str, message: str) -> None:
         parse_anchor(spec)
 
 
+def test_the_anchors_help_names_every_registered_anchor() -> None:
+    from dgac.cli.settings_args import field_docs
+    from dgac.experiments.runs.training import TrainSettings
+    from dgac.finetuning import ANCHORS
+
+    named = set(field_docs(TrainSettings)["anchors"].replace(",", " ").split())
+    assert sorted(set(ANCHORS) - named) == []
+
+
 def _model(seed: int = 3) -> PPO:
     model = scratch_model("Pendulum-v1", algo="ppo", preset=PRESET, seed=seed)
     assert isinstance(model, PPO)

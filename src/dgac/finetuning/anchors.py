@@ -288,7 +288,8 @@ class ExplorationStdWidening(Anchor):
             raise DgacError("anchor 'widen-std' needs a Gaussian policy with a state-independent std (not gSDE)")
         self._log_std = log_std
         target = self.parameters.target
-        self._target = math.exp(self.model.policy_kwargs.get("log_std_init", 0.0)) if target is None else target
+        # The preset's std is the one the policy was built with: SB3 keeps it on the policy.
+        self._target = math.exp(self.model.policy.log_std_init) if target is None else target
 
     def std_bound(self) -> float | None:
         """The std's lower bound after the update at the current step; None once ``steps`` have passed."""
