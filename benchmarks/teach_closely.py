@@ -24,7 +24,8 @@ demonstrations were recorded from seeds 0-19). Methods (:data:`METHODS`):
 - ``teach-nofloor``: the default median choice among every pass (``--clone-min-steps 0``);
 - ``teach-60k``: the default choice over 60,000 Adam steps (``--clone-max-steps 60000``);
 - ``teach-256`` / ``teach-mean-256`` / ``bc-256``: ``teach``, ``teach-mean`` and ``bc`` on 256x256 ReLU networks (preset
-  ``paper:net_arch=256x256,activation=relu``, which fine-tuning must then use too).
+  ``paper:net_arch=256x256,activation=relu``, which fine-tuning must then use too);
+- ``teach-ensemble3``: ``teach`` with three clones joined (``--clone-members 3``).
 
 Normalised return: 0 is the mean first evaluation of the ``scratch`` runs of
 ``--baseline`` (the committed ``paper``-preset grid), 1 the demonstrator's mean over its
@@ -90,6 +91,9 @@ NO_FLOOR = CloneSettings(min_steps=0)
 LONG_CHOICE = CloneSettings(max_steps=60_000)
 """The default choice over three times the budget (``teach-60k``): the 64x64 choices ended at the 20,000-step limit."""
 
+ENSEMBLE3 = CloneSettings(members=3)
+"""Three clones joined into one policy that averages their actions (``teach-ensemble3``)."""
+
 METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     # The critic phase does not touch the actor (tests/pretraining/test_clone.py), so the
     # return before any step is the same without it; teach-full times the whole defaults.
@@ -106,6 +110,7 @@ METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "teach-256": lambda demos, seed: PretrainSettings(critic=NO_CRITIC),
     "teach-mean-256": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE, critic=NO_CRITIC),
     "bc-256": _bc,
+    "teach-ensemble3": lambda demos, seed: PretrainSettings(clone=ENSEMBLE3, critic=NO_CRITIC),
 }
 """Pre-training of each method, by name, from the demonstrations and the seed."""
 PRESETS = {"teach-256": WIDE, "teach-mean-256": WIDE, "bc-256": WIDE}

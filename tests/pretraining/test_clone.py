@@ -18,9 +18,11 @@ from dgac.pretraining.clone import (
     HOLDOUT_STATISTICS,
     CloneSettings,
     best_epoch,
+    clone_ensemble,
     clone_policy,
     holdout_count,
     holdout_fit,
+    member_seed,
     passes_for,
     should_stop,
 )
@@ -367,3 +369,64 @@ def test_a_policy_without_a_state_independent_std_keeps_its_own(pendulum_demos: 
     )
     nets = pretrain(pendulum_demos, settings, get_preset(None, "sac"), seed=0)
     assert nets.clone_report is not None and nets.clone_report.exploration_std == []
+
+
+def _member_maker(demos: Demonstrations):  # noqa: ANN202
+    from dgac.algorithms.ensembles import joined_net_arch
+    from dgac.pretraining import policy_kwargs_for
+
+    hp = get_preset(None, "ppo")
+    kwargs = policy_kwargs_for(demos, hp, normalize_observations=True)
+    joined = {**kwargs, "net_arch": joined_net_arch(kwargs["net_arch"], 3)}
+    return (lambda at: build_policy(demos, hp, kwargs, seed=at)), (lambda: build_policy(demos, hp, joined, seed=0))
+
+
+def test_an_ensemble_is_its_members_at_their_seeds_joined(pendulum_demos: Demonstrations) -> None:
+    settings = CloneSettings(max_steps=12, min_steps=0, members=3)
+    make_member, make_joined = _member_maker(pendulum_demos)
+    joined, report = clone_ensemble(make_member, make_joined, pendulum_demos, settings, epochs=None, seed=4)
+    assert [member_seed(4, m) for m in range(3)] == [4, 2004, 3004]
+    alone = []
+    for at in (4, 2004, 3004):
+        alone.append(clone_policy(lambda at=at: make_member(at), pendulum_demos, settings, epochs=None, seed=at))
+    obs = torch.as_tensor(pendulum_demos.all_observations(), dtype=torch.float32)
+    with torch.no_grad():
+        average = torch.stack([mean_action(policy, obs) for policy, _ in alone]).mean(dim=0)
+        torch.testing.assert_close(mean_action(joined, obs), average, rtol=0, atol=1e-6)
+        act = torch.as_tensor(pendulum_demos.all_actions(), dtype=torch.float32)
+        direct = float(torch.mean(((mean_action(joined, obs) - act) / 2.0) ** 2))
+    assert report.member_epochs == [r.epochs for _, r in alone] and report.epochs == alone[0][1].epochs
+    assert report.member_final_losses == [r.final_loss for _, r in alone]
+    assert report.steps == sum(r.steps for _, r in alone) and report.choice_steps == sum(r.choice_steps for _, r in alone)
+    assert report.final_loss == pytest.approx(direct, rel=1e-5)
+    assert report.holdout_episodes == alone[0][1].holdout_episodes and report.train_losses == alone[0][1].train_losses
+
+
+def test_one_member_is_the_single_clone_bit_for_bit(pendulum_demos: Demonstrations) -> None:
+    settings = CloneSettings(max_steps=12, min_steps=0)
+    make_member, make_joined = _member_maker(pendulum_demos)
+    policy, report = clone_ensemble(make_member, make_joined, pendulum_demos, settings, epochs=None, seed=4)
+    single, single_report = clone_policy(lambda: make_member(4), pendulum_demos, settings, epochs=None, seed=4)
+    assert report == single_report and report.member_epochs == []
+    assert all(torch.equal(policy.state_dict()[k], v) for k, v in single.state_dict().items())
+
+
+def test_an_ensemble_pretrains_end_to_end_into_the_wider_network(pendulum_demos: Demonstrations) -> None:
+    settings = PretrainSettings(
+        clone=CloneSettings(max_steps=12, min_steps=0, members=2),
+        critic=CriticPretrainSettings(epochs=1, steps_per_epoch=64, iterations=2),
+    )
+    nets = pretrain(pendulum_demos, settings, get_preset(None, "ppo"), seed=0)
+    assert nets.policy_kwargs["net_arch"] == {"pi": [128, 128], "vf": [64, 64]}
+    assert nets.actor.mlp_extractor.policy_net[0].weight.shape == (128, 3)
+    assert nets.critic.mlp_extractor.value_net[0].weight.shape == (64, 3)
+    assert nets.clone_report is not None and len(nets.clone_report.member_epochs) == 2
+
+
+def test_members_are_validated_and_off_policy_targets_refused(pendulum_demos: Demonstrations) -> None:
+    for bad in (0, -1, 1.5):
+        with pytest.raises(DgacError, match=f"clone.members must be a whole number, 1 or more, got {bad}"):
+            CloneSettings(members=bad)  # type: ignore[arg-type]
+    settings = PretrainSettings(clone=CloneSettings(members=2))
+    with pytest.raises(DgacError, match=r"^clone.members 2 joins Gaussian actor-critic policies .* sac's actor is not one"):
+        pretrain(pendulum_demos, settings, get_preset(None, "sac"), seed=0)

@@ -203,7 +203,12 @@ def _pretrain(args: argparse.Namespace) -> int:
             else ""
         )
         + (
-            f"{nets.clone_report.epochs} epochs ({nets.clone_report.steps} Adam steps), "
+            (
+                f"{len(nets.clone_report.member_epochs)} clones joined, "
+                f"{'/'.join(map(str, nets.clone_report.member_epochs))} epochs ({nets.clone_report.steps} Adam steps), "
+                if nets.clone_report.member_epochs
+                else f"{nets.clone_report.epochs} epochs ({nets.clone_report.steps} Adam steps), "
+            )
             + (
                 f"chosen on {len(nets.clone_report.holdout_episodes)} held-out episodes; "
                 if nets.clone_report.chosen

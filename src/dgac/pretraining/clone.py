@@ -59,12 +59,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
 from stable_baselines3.common.policies import BasePolicy
 
+from dgac.algorithms.ensembles import load_joined
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
 from dgac.pretraining.bc import actor_parameters, deterministic_action, space_action_scale, state_independent_log_std
@@ -166,6 +167,10 @@ class CloneSettings:
     A clone that fits its held-out episodes almost exactly would otherwise leave PPO a
     policy with next to no noise, whose likelihood ratios one Adam step of the preset's
     learning rate moves far past its clip range."""
+    members: int = 1
+    """Clones fitted, each at its own seed, and joined into one policy that averages their actions (1: one clone).
+
+    Only a Gaussian actor-critic policy (PPO, A2C, TRPO without gSDE) can be joined."""
 
     def __post_init__(self) -> None:
         if self.action_scale not in ACTION_SCALES:
@@ -190,6 +195,8 @@ class CloneSettings:
             raise DgacError(f"clone.min_steps must be 0 or more, got {self.min_steps}")
         if self.patience_steps is not None and not self.patience_steps > 0:
             raise DgacError(f"clone.patience_steps must be positive or None, got {self.patience_steps}")
+        if not (isinstance(self.members, int) and self.members >= 1):
+            raise DgacError(f"clone.members must be a whole number, 1 or more, got {self.members}")
         if not self.observation_noise >= 0:
             raise DgacError(f"clone.observation_noise must be 0 or more, got {self.observation_noise}")
 
@@ -211,6 +218,10 @@ class CloneReport:
             units after the chosen passes (empty when no held-out fit ran).
         exploration_std: Per action dimension, the std the policy was given (``CloneSettings.exploration_std``);
             empty when the policy kept its own (``preset``, or a policy without a state-independent std).
+        member_epochs: With ``CloneSettings.members`` above 1, each member's ``epochs`` (member 0's are ``epochs``);
+            empty for one clone. ``steps`` and ``choice_steps`` are then the members' sums, ``final_loss`` the joined
+            policy's, and every other field member 0's.
+        member_final_losses: With several members, each member's own ``final_loss``; empty for one clone.
     """
 
     epochs: int
@@ -223,6 +234,8 @@ class CloneReport:
     holdout_losses: list[float] = field(default_factory=list)
     holdout_rms: list[float] = field(default_factory=list)
     exploration_std: list[float] = field(default_factory=list)
+    member_epochs: list[int] = field(default_factory=list)
+    member_final_losses: list[float] = field(default_factory=list)
 
 
 def holdout_count(num_episodes: int) -> int:
@@ -470,4 +483,67 @@ def clone_policy(
         holdout_losses=[] if fit is None else fit.losses,
         holdout_rms=[] if fit is None else [float(x) for x in fit.rms.reshape(-1)],
         exploration_std=exploration_std,
+    )
+
+
+def member_seed(seed: int, member: int) -> int:
+    """The seed member ``member`` of an ensemble is fitted at: member 0 at ``seed`` (one clone's), the others far off.
+
+    Member 0 is then the single clone of the same seed, and no other member shares
+    a seed (its initialisation, held-out episodes and minibatch order) with a run at
+    another seed below 1,000."""
+    return seed if member == 0 else seed + 1000 * (member + 1)
+
+
+def clone_ensemble(
+    make_member: Callable[[int], BasePolicy],
+    make_joined: Callable[[], BasePolicy],
+    demos: Demonstrations,
+    settings: CloneSettings,
+    *,
+    epochs: int | None,
+    seed: int,
+) -> tuple[BasePolicy, CloneReport]:
+    """``settings.members`` clones (:func:`clone_policy`, each at :func:`member_seed`) joined into one policy.
+
+    Independently initialised clones fall in different states the demonstrations do
+    not cover, and the mean of their actions imitates more closely than a typical
+    member (docs/teach-closely.md, "An ensemble of clones"). The join is exact
+    (:mod:`dgac.algorithms.ensembles`), so fine-tuning starts from the average itself.
+
+    Args:
+        make_member: Builds a fresh member policy of the preset's network, seeded by its argument.
+        make_joined: Builds a fresh policy whose policy layers are ``settings.members`` members' joined
+            (unused for one member).
+        demos: The demonstrations.
+        settings: The clone settings, ``members`` among them.
+        epochs: Passes over every frame for each member; None chooses each member's on its held-out episodes.
+        seed: Seed of member 0, from which the others' follow.
+
+    Raises:
+        DgacError: The members cannot be joined (not a Gaussian actor-critic policy, or gSDE).
+    """
+    first, report = clone_policy(lambda: make_member(seed), demos, settings, epochs=epochs, seed=seed)
+    if settings.members == 1:
+        return first, report
+    policies, reports = [first], [report]
+    for member in range(1, settings.members):
+        at = member_seed(seed, member)
+        policy, member_report = clone_policy(lambda at=at: make_member(at), demos, settings, epochs=epochs, seed=at)
+        policies.append(policy)
+        reports.append(member_report)
+    joined = make_joined()
+    try:
+        load_joined(joined, policies)  # type: ignore[arg-type]
+    except ValueError as error:
+        raise DgacError(f"clone.members {settings.members}: {error}; use clone.members 1") from None
+    joined.set_training_mode(False)
+    obs, act = _frames(demos, range(demos.num_episodes))
+    return joined, replace(
+        report,
+        steps=sum(r.steps for r in reports),
+        choice_steps=sum(r.choice_steps for r in reports),
+        final_loss=_Regression(joined, demos, settings, seed=seed).evaluate(obs, act),
+        member_epochs=[r.epochs for r in reports],
+        member_final_losses=[r.final_loss for r in reports],
     )

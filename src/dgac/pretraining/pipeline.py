@@ -21,6 +21,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 
+from dgac.algorithms.ensembles import DEFAULT_NET_ARCH, joined_net_arch
 from dgac.algorithms.policies import FixedObservationNormalizer
 from dgac.algorithms.presets import (
     OFF_POLICY,
@@ -35,7 +36,7 @@ from dgac.envs import DemoCriticEnv
 from dgac.errors import DgacError
 from dgac.pretraining.actor import build_actor_model, pretrain_actor
 from dgac.pretraining.bc import BCSettings, clone_actor
-from dgac.pretraining.clone import CloneReport, CloneSettings, clone_policy
+from dgac.pretraining.clone import CloneReport, CloneSettings, clone_ensemble
 from dgac.pretraining.critic import pretrain_critic
 from dgac.pretraining.off_policy import build_off_policy_actor_model, pretrain_off_policy_actor, pretrain_q_critic
 from dgac.pretraining.settings import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings
@@ -135,6 +136,14 @@ def policy_kwargs_for(
     return kwargs
 
 
+def joined_policy_kwargs(policy_kwargs: dict[str, Any], settings: PretrainSettings) -> dict[str, Any]:
+    """``policy_kwargs`` with the ``net_arch`` of ``settings``' joined clones (the same dict for one clone)."""
+    members = settings.clone.members if settings.actor.learner == "clone" and settings.clone is not None else 1
+    if members == 1:
+        return policy_kwargs
+    return {**policy_kwargs, "net_arch": joined_net_arch(policy_kwargs.get("net_arch", DEFAULT_NET_ARCH), members)}
+
+
 def build_policy(
     demos: Demonstrations, hyperparams: Hyperparams, policy_kwargs: dict[str, Any], *, seed: int
 ) -> BasePolicy:
@@ -169,7 +178,10 @@ class Pretrainer:
     ) -> tuple[BasePolicy, list[float], CloneReport | None, int]:
         """The actor phase: pi', the per-epoch losses of a supervised learner (empty for E_pi's), the clone report, the E_pi steps."""
         if settings.actor.learner == "clone":
-            policy, report = clone_policy(
+            # Each member has the preset's network; ``policy_kwargs`` may name their join (joined_policy_kwargs).
+            member_kwargs = {**policy_kwargs, "net_arch": hyperparams.policy_kwargs().get("net_arch", DEFAULT_NET_ARCH)}
+            policy, report = clone_ensemble(
+                lambda at: build_policy(demos, hyperparams, member_kwargs, seed=at),
                 lambda: build_policy(demos, hyperparams, policy_kwargs, seed=seed),
                 demos,
                 settings.clone or CloneSettings(),
@@ -396,7 +408,9 @@ def pretrain(
     settings = replace(settings, actor=settings.actor.for_family(hyperparams.family))
     if settings.actor.learner is None:
         settings = replace(settings, actor=replace(settings.actor, learner=pretrainer.default_learner))
-    policy_kwargs = policy_kwargs_for(demos, hyperparams, normalize_observations=settings.normalize_observations)
+    policy_kwargs = joined_policy_kwargs(
+        policy_kwargs_for(demos, hyperparams, normalize_observations=settings.normalize_observations), settings
+    )
     start = _clock()
     actor, actor_losses, clone_report, actor_steps = pretrainer.learn_actor(
         demos, settings, hyperparams, policy_kwargs, seed=seed, progress_bar=progress_bar, tensorboard_log=tensorboard_log

@@ -321,8 +321,14 @@ class PretrainSettings:
         """Refuse a target algorithm (``hyperparams.algo``) these settings cannot pre-train.
 
         Raises:
-            DgacError: ``actor.learner`` is ``ppo`` and the target is off-policy.
+            DgacError: ``actor.learner`` is ``ppo``, or several clones are to be joined, and the target is off-policy.
         """
+        members = self.clone.members if self.actor.learner == "clone" and self.clone is not None else 1
+        if members > 1 and hyperparams.family == OFF_POLICY:
+            raise DgacError(
+                f"clone.members {members} joins Gaussian actor-critic policies (PPO, A2C, TRPO), and {hyperparams.algo}'s "
+                "actor is not one; use clone.members 1"
+            )
         if self.actor.learner == "ppo" and hyperparams.family == OFF_POLICY:
             raise DgacError(
                 f"actor.learner 'ppo' cannot pre-train {hyperparams.algo}'s actor (it is not an SB3 ActorCriticPolicy); "

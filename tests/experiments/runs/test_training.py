@@ -204,6 +204,33 @@ def test_the_preset_defaults_to_the_algorithms_own() -> None:
     assert TrainSettings(env_id="Pendulum-v1", algo="td3").preset == "sb3"
 
 
+def test_an_ensemble_start_trains_on_its_wider_policy_layers_and_other_shapes_are_refused(
+    tmp_path: Path, pendulum_demos: object
+) -> None:
+    from dgac.experiments.runs.teach import pretrain_model
+    from dgac.pretraining import CloneSettings, CriticPretrainSettings, PretrainSettings
+
+    one = replace(SETTINGS, steps=2048, eval_every=2048)
+    pretrain = PretrainSettings(
+        clone=CloneSettings(max_steps=12, min_steps=0, members=2), critic=CriticPretrainSettings(epochs=0)
+    )
+    model, _ = pretrain_model(pendulum_demos, "Pendulum-v1", pretrain, one.hyperparams, seed=2)  # type: ignore[arg-type]
+    model.save(tmp_path / "ensemble.zip")
+    result = train(one, tmp_path / "run", init=tmp_path / "ensemble.zip")
+    trained = PPO.load(result.model_path, device="cpu")
+    assert trained.policy_kwargs["net_arch"] == {"pi": [128, 128], "vf": [64, 64]}
+    # The run starts from the ensemble itself, every tensor of it.
+    from dgac.experiments.runs.evaluation import make_env
+
+    built = training.build_model(one, make_env("Pendulum-v1"), init=str(tmp_path / "ensemble.zip"), tensorboard_log=None)
+    state = model.policy.state_dict()
+    assert all(torch.equal(built.policy.state_dict()[key], state[key]) for key in state)
+    wider = PPO("MlpPolicy", "Pendulum-v1", policy_kwargs={"net_arch": {"pi": [96, 64], "vf": [64, 64]}}, seed=0)
+    wider.save(tmp_path / "other.zip")
+    with pytest.raises(DgacError, match=r"^the --init model's net_arch \(\{'pi': \[96, 64\]"):
+        train(one, tmp_path / "run2", init=tmp_path / "other.zip")
+
+
 def test_an_init_model_of_another_algorithm_is_refused(tmp_path: Path) -> None:
     from stable_baselines3 import SAC
 
