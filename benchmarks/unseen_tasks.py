@@ -20,6 +20,7 @@ demonstrations were recorded from seeds 0-19, ``dgac record``'s default). Method
   ``teach``: the same without the critic phase, which does not touch the actor;
 - ``teach-nofloor``: ``teach`` with the median choice among every pass (``--clone-min-steps 0``);
   ``teach-mean`` / ``teach-mean-full``: with the mean held-out error, a 2,000-step patience and no floor;
+- ``teach-ensemble3``: ``teach`` with three clones joined into one policy (``--clone-members 3``);
 - ``bc``: careful plain behaviour cloning on the same network, as ``benchmarks/teach_closely.py`` makes it;
 - ``paper``: the paper's method (``--method paper``: Algorithm 1, PPO on E_pi, 50 actor epochs);
 - ``untrained``: the untrained model that training from scratch starts with (0 of the normalised return);
@@ -49,7 +50,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from teach_closely import MEAN_CHOICE, NO_CRITIC, NO_FLOOR, _bc, recorded_settings, write_result  # noqa: E402
+from teach_closely import ENSEMBLE3, MEAN_CHOICE, NO_CRITIC, NO_FLOOR, _bc, recorded_settings, write_result  # noqa: E402
 
 from dgac import io as _io  # noqa: E402  (dgac.io: the atomic writers)
 from dgac.algorithms.model_files import load_model  # noqa: E402
@@ -70,6 +71,7 @@ PRETRAIN: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "teach-nofloor": lambda demos, seed: PretrainSettings(clone=NO_FLOOR, critic=NO_CRITIC),
     "bc": _bc,
     "paper": lambda demos, seed: PretrainSettings(method="paper"),
+    "teach-ensemble3": lambda demos, seed: PretrainSettings(clone=ENSEMBLE3, critic=NO_CRITIC),
 }
 """Pre-training methods, by name, from the demonstrations and the seed."""
 
@@ -163,7 +165,8 @@ def make_report(out: Path, command: str) -> str:
             pooled.setdefault((env_id, DEFAULTS), []).extend(rs)
         elif method in ("teach-mean", "teach-mean-full"):
             pooled.setdefault((env_id, "teach-mean"), []).extend(rs)
-    columns = [m for m in (*REFERENCES, DEFAULTS, "teach-nofloor", "teach-mean", "bc", "paper") if any(k[1] == m for k in pooled)]
+    columns = [m for m in (*REFERENCES, DEFAULTS, "teach-nofloor", "teach-mean", "teach-ensemble3", "bc", "paper")
+               if any(k[1] == m for k in pooled)]
     commits = sorted({(r["git"] or {"commit": "unknown"})["commit"][:10] for rs in records.values() for r in rs})
     lines = [
         "# Pre-training's defaults on unseen tasks: return before any target-env step",
