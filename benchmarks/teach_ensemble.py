@@ -14,8 +14,11 @@ deterministic actions), is evaluated on the reset seeds of benchmarks/teach_clos
 process started at; a task and seed already in the file is skipped. ``--report`` writes
 REPORT.md beside the rows from them alone.
 
-This measures a candidate before building it: an ensemble is not a dgac component, and
-fine-tuning one needs a policy that averages several actor networks.
+Each row also evaluates dgac's own ensemble of members 0-2 (``--clone-members 3``, the exact
+join of :mod:`dgac.algorithms.ensembles`), which averages the members' unclipped mean
+actions where the ensembles here average their clipped actions, and records how often the
+members' means leave the action bounds on the demonstration states. Rows of the join are
+in ``benchmarks/results/teach-closely-ensemble-joined`` (``--members 3 --out`` there).
 """
 
 from __future__ import annotations
@@ -31,11 +34,12 @@ import torch
 
 import dgac
 from dgac.algorithms import get_preset
+from dgac.algorithms.ensembles import joined_net_arch, load_joined
 from dgac.experiments.bench.results import git_state
 from dgac.experiments.runs.teach import pretrain_model
 from dgac.experiments.runs.training import EVAL_SEED_OFFSET
 from dgac.io import write_text
-from dgac.pretraining import CriticPretrainSettings, PretrainSettings
+from dgac.pretraining import CriticPretrainSettings, PretrainSettings, build_policy
 
 OUT = Path("benchmarks/results/teach-closely-ensemble/runs.jsonl")
 
@@ -68,6 +72,19 @@ def run_one(env_id: str, seed: int, members: int, episodes: int, git: dict[str, 
     def score(policy: Any) -> float:
         return dgac.evaluate(policy, env_id, episodes=episodes, seed=seed + EVAL_SEED_OFFSET).mean
 
+    # dgac's own ensemble (--clone-members 3): members 0-2 joined exactly into one stock policy, whose mean
+    # action is the mean of the members' unclipped means, where AveragedPolicy averages their clipped actions.
+    hp = preset.without_fine_tuning()
+    kwargs = models[0].policy_kwargs
+    joined = build_policy(demos, hp, {**kwargs, "net_arch": joined_net_arch(kwargs["net_arch"], 3)}, seed=seed)
+    load_joined(joined, [m.policy for m in models[:3]])
+    joined.set_training_mode(False)
+    obs = torch.as_tensor(demos.all_observations(), dtype=torch.float32)
+    with torch.no_grad():
+        means = np.stack([m.policy.get_distribution(obs).distribution.mean.numpy() for m in models[:3]])
+    space = models[0].action_space
+    beyond = float(((means < space.low) | (means > space.high)).mean())
+
     return {
         "env_id": env_id,
         "seed": seed,
@@ -76,6 +93,8 @@ def run_one(env_id: str, seed: int, members: int, episodes: int, git: dict[str, 
         "member_returns": [score(m) for m in models],
         "ensemble3_return": score(AveragedPolicy(models[:3])),
         "ensemble_return": score(AveragedPolicy(models)),
+        "joined3_return": score(joined),
+        "members3_means_beyond_bounds": beyond,
         "demonstrator_mean_return": float(demos.episode_returns().mean()),
         "episodes": episodes,
         "pretrain_cpu_s": cpu,
@@ -92,15 +111,23 @@ def report(rows: list[dict[str, Any]]) -> str:
         "demonstrator's mean return on its recorded episodes (1.00: the teacher's level); member 0",
         "is the `teach` default at the seed itself.",
         "",
-        "| task | seed | member 0 | members' mean | best member | ensemble of 3 | ensemble of all | commit |",
-        "|---|---:|---:|---:|---:|---:|---:|---|",
+        "The ensembles average the members' clipped actions; `joined 3` is dgac's `--clone-members 3` (members",
+        "0-2 joined into one policy, whose mean action is the mean of their unclipped means, clipped by the env",
+        "step), with the share of the three members' mean-action entries beyond the action bounds on the",
+        "demonstration states (rows made before it existed leave both empty).",
+        "",
+        "| task | seed | member 0 | members' mean | best member | ensemble of 3 | ensemble of all | joined 3 "
+        "| beyond bounds | commit |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for row in sorted(rows, key=lambda r: (r["env_id"], r["seed"])):
         demo, members = row["demonstrator_mean_return"], np.asarray(row["member_returns"])
         cells = [members[0], members.mean(), members.max(), row["ensemble3_return"], row["ensemble_return"]]
+        joined = f"{row['joined3_return'] / demo:.2f}" if "joined3_return" in row else ""
+        beyond = f"{row['members3_means_beyond_bounds']:.3f}" if "members3_means_beyond_bounds" in row else ""
         commit = (row["git"] or {}).get("commit", "?")[:7]
         lines.append(f"| {row['env_id']} | {row['seed']} | " + " | ".join(f"{c / demo:.2f}" for c in cells)
-                     + f" | {commit} |")
+                     + f" | {joined} | {beyond} | {commit} |")
     return "\n".join(lines) + "\n"
 
 
