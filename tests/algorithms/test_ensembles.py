@@ -7,7 +7,14 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from dgac.algorithms.ensembles import DEFAULT_NET_ARCH, joined_members, joined_net_arch, load_joined
+from dgac.algorithms.ensembles import (
+    DEFAULT_NET_ARCH,
+    bounded_member_net_arch,
+    ensemble_members,
+    ensemble_net_arch,
+    joined_net_arch,
+    load_joined,
+)
 
 
 def _policy(seed: int, net_arch: object, *, space: gym.spaces.Box | None = None, **kwargs: object) -> ActorCriticPolicy:
@@ -61,15 +68,20 @@ def test_the_layers_are_stacked_then_block_diagonal_then_averaged() -> None:
     torch.testing.assert_close(joined.action_net.bias, (members[0].action_net.bias + members[1].action_net.bias) / 2)
 
 
-def test_net_arch_of_a_join_and_back() -> None:
+def test_net_arch_of_a_join_and_of_an_ensemble_of_bounded_members_and_back() -> None:
     assert joined_net_arch({"pi": [64, 64], "vf": [64, 64]}, 3) == {"pi": [192, 192], "vf": [64, 64]}
     assert joined_net_arch([32], 2) == {"pi": [64], "vf": [32]}
-    assert joined_members({"pi": [192, 192], "vf": [64, 64]}, {"pi": [64, 64], "vf": [64, 64]}) == 3
-    assert joined_members({"pi": [64, 64], "vf": [64, 64]}, None) == 1
-    assert joined_members(None, DEFAULT_NET_ARCH) == 1
-    for other in ({"pi": [128, 64], "vf": [64, 64]}, {"pi": [192, 192], "vf": [32, 32]}, {"pi": [100, 100], "vf": [64, 64]},
-                  {"pi": [192], "vf": [64, 64]}):
-        assert joined_members(other, {"pi": [64, 64], "vf": [64, 64]}) is None
+    preset = {"pi": [64, 64], "vf": [64, 64]}
+    assert bounded_member_net_arch(preset, 6) == {"pi": [64, 64, 6], "vf": [64, 64]}
+    assert ensemble_net_arch(preset, 3, 6) == {"pi": [192, 192, 18], "vf": [64, 64]}
+    assert ensemble_net_arch([64, 64], 1, 6) == preset
+    assert ensemble_members({"pi": [192, 192, 18], "vf": [64, 64]}, preset, 6) == 3
+    assert ensemble_members(preset, None, 6) == 1
+    assert ensemble_members(None, DEFAULT_NET_ARCH, 6) == 1
+    for other in ({"pi": [192, 192], "vf": [64, 64]}, {"pi": [192, 192, 12], "vf": [64, 64]},
+                  {"pi": [128, 64, 12], "vf": [64, 64]}, {"pi": [192, 192, 18], "vf": [32, 32]},
+                  {"pi": [100, 100], "vf": [64, 64]}, {"pi": [192], "vf": [64, 64]}):
+        assert ensemble_members(other, preset, 6) is None
     with pytest.raises(ValueError, match="members must be 1 or more, got 0"):
         joined_net_arch([64], 0)
 

@@ -371,30 +371,41 @@ def test_a_policy_without_a_state_independent_std_keeps_its_own(pendulum_demos: 
     assert nets.clone_report is not None and nets.clone_report.exploration_std == []
 
 
-def _member_maker(demos: Demonstrations):  # noqa: ANN202
-    from dgac.algorithms.ensembles import joined_net_arch
+def _member_maker(demos: Demonstrations, *, bounded: bool = True):  # noqa: ANN202
+    from dgac.algorithms.ensembles import bounded_member_net_arch, ensemble_net_arch
     from dgac.pretraining import policy_kwargs_for
 
     hp = get_preset(None, "ppo")
     kwargs = policy_kwargs_for(demos, hp, normalize_observations=True)
-    joined = {**kwargs, "net_arch": joined_net_arch(kwargs["net_arch"], 3)}
-    return (lambda at: build_policy(demos, hp, kwargs, seed=at)), (lambda: build_policy(demos, hp, joined, seed=0))
+    joined = {**kwargs, "net_arch": ensemble_net_arch(kwargs["net_arch"], 3, 1)}
+    member = {**kwargs, "net_arch": bounded_member_net_arch(kwargs["net_arch"], 1)} if bounded else kwargs
+    return (lambda at: build_policy(demos, hp, member, seed=at)), (lambda: build_policy(demos, hp, joined, seed=0))
 
 
-def test_an_ensemble_is_its_members_at_their_seeds_joined(pendulum_demos: Demonstrations) -> None:
+def test_an_ensemble_is_its_bounded_members_at_their_seeds_joined(pendulum_demos: Demonstrations) -> None:
+    from dgac.pretraining.clone import hold_on_bounds
+
     settings = CloneSettings(max_steps=12, min_steps=0, members=3)
     make_member, make_joined = _member_maker(pendulum_demos)
     joined, report = clone_ensemble(make_member, make_joined, pendulum_demos, settings, epochs=None, seed=4)
     assert [member_seed(4, m) for m in range(3)] == [4, 2004, 3004]
     alone = []
     for at in (4, 2004, 3004):
-        alone.append(clone_policy(lambda at=at: make_member(at), pendulum_demos, settings, epochs=None, seed=at))
+        alone.append(clone_policy(
+            lambda at=at: hold_on_bounds(make_member(at), pendulum_demos), pendulum_demos, settings, epochs=None, seed=at
+        ))
     obs = torch.as_tensor(pendulum_demos.all_observations(), dtype=torch.float32)
+    far = 100 * torch.randn(256, 3, generator=torch.Generator().manual_seed(0))
     with torch.no_grad():
         average = torch.stack([mean_action(policy, obs) for policy, _ in alone]).mean(dim=0)
         torch.testing.assert_close(mean_action(joined, obs), average, rtol=0, atol=1e-6)
+        # Each member's head stayed on Pendulum's [-2, 2] while it was fitted, so no mean leaves the bounds.
+        for policy, _ in alone:
+            assert torch.equal(policy.action_net.weight, torch.tensor([[2.0]])) and policy.action_net.bias.item() == 0
+        assert float(mean_action(joined, far).abs().max()) <= 2.0 + 1e-6
         act = torch.as_tensor(pendulum_demos.all_actions(), dtype=torch.float32)
         direct = float(torch.mean(((mean_action(joined, obs) - act) / 2.0) ** 2))
+    assert all(p.requires_grad for p in joined.parameters())
     assert report.member_epochs == [r.epochs for _, r in alone] and report.epochs == alone[0][1].epochs
     assert report.member_final_losses == [r.final_loss for _, r in alone]
     assert report.steps == sum(r.steps for _, r in alone) and report.choice_steps == sum(r.choice_steps for _, r in alone)
@@ -404,7 +415,7 @@ def test_an_ensemble_is_its_members_at_their_seeds_joined(pendulum_demos: Demons
 
 def test_one_member_is_the_single_clone_bit_for_bit(pendulum_demos: Demonstrations) -> None:
     settings = CloneSettings(max_steps=12, min_steps=0)
-    make_member, make_joined = _member_maker(pendulum_demos)
+    make_member, make_joined = _member_maker(pendulum_demos, bounded=False)
     policy, report = clone_ensemble(make_member, make_joined, pendulum_demos, settings, epochs=None, seed=4)
     single, single_report = clone_policy(lambda: make_member(4), pendulum_demos, settings, epochs=None, seed=4)
     assert report == single_report and report.member_epochs == []
@@ -417,7 +428,7 @@ def test_an_ensemble_pretrains_end_to_end_into_the_wider_network(pendulum_demos:
         critic=CriticPretrainSettings(epochs=1, steps_per_epoch=64, iterations=2),
     )
     nets = pretrain(pendulum_demos, settings, get_preset(None, "ppo"), seed=0)
-    assert nets.policy_kwargs["net_arch"] == {"pi": [128, 128], "vf": [64, 64]}
+    assert nets.policy_kwargs["net_arch"] == {"pi": [128, 128, 2], "vf": [64, 64]}
     assert nets.actor.mlp_extractor.policy_net[0].weight.shape == (128, 3)
     assert nets.critic.mlp_extractor.value_net[0].weight.shape == (64, 3)
     assert nets.clone_report is not None and len(nets.clone_report.member_epochs) == 2
@@ -430,3 +441,20 @@ def test_members_are_validated_and_off_policy_targets_refused(pendulum_demos: De
     settings = PretrainSettings(clone=CloneSettings(members=2))
     with pytest.raises(DgacError, match=r"^clone.members 2 joins Gaussian actor-critic policies .* sac's actor is not one"):
         pretrain(pendulum_demos, settings, get_preset(None, "sac"), seed=0)
+
+
+def test_only_a_bounded_tanh_member_can_be_held_on_the_bounds(pendulum_demos: Demonstrations) -> None:
+    from dgac.pretraining.clone import hold_on_bounds
+
+    plain, _ = _member_maker(pendulum_demos, bounded=False)
+    with pytest.raises(DgacError, match=r"^clone.members above 1 needs a tanh network"):
+        hold_on_bounds(plain(0), pendulum_demos)
+    unbounded = Demonstrations(
+        episodes=pendulum_demos.episodes,
+        observation_space=pendulum_demos.observation_space,
+        action_space=gym.spaces.Box(-np.inf, np.inf, (1,), np.float32),
+        env_id="Pendulum-v1",
+    )
+    bounded, _ = _member_maker(pendulum_demos)
+    with pytest.raises(DgacError, match=r"^clone.members above 1 maps each member's actions onto the action bounds"):
+        hold_on_bounds(bounded(0), unbounded)

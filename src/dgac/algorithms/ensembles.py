@@ -13,7 +13,14 @@ The joined policy is a plain ``ActorCriticPolicy`` whose ``net_arch`` names the 
 layers (:func:`joined_net_arch`), so a zip of it loads in stock SB3 and fine-tuning trains
 it as any other: its updates fill the zero blocks, and the policy stops being an average.
 Everything beside the policy path (observation normaliser, value path, log-std) is member
-0's. gSDE's noise reads the last hidden layer, whose width the join changes, so only a
+0's.
+
+A member with a linear head overshoots the action bounds (6 % of the mean-action entries on
+Walker2d-v5's demonstration states, docs/teach-closely.md), and one member far past a bound
+pulls the average of unclipped means with it. A *bounded* member ends its policy path in a
+tanh layer of the action's width (:func:`bounded_member_net_arch`) read by a head onto the
+bounds, so its mean action is already an action, and the join of bounded members
+(:func:`ensemble_net_arch`) is the mean of their actions. gSDE's noise reads the last hidden layer, whose width the join changes, so only a
 state-independent std is joined.
 """
 
@@ -54,18 +61,28 @@ def joined_net_arch(net_arch: Any, members: int) -> dict[str, list[int]]:
     return {"pi": [members * width for width in pi], "vf": vf}
 
 
-def joined_members(net_arch: Any, member_net_arch: Any) -> int | None:
-    """How many actors of ``member_net_arch`` make ``net_arch`` (1: the same shape), or None if none do."""
+def bounded_member_net_arch(net_arch: Any, action_dim: int) -> dict[str, list[int]]:
+    """``net_arch`` with one more policy layer, of the action's width: the tanh layer a bounded member ends in."""
     pi, vf = _layers(net_arch)
-    member_pi, member_vf = _layers(member_net_arch)
-    if vf != member_vf or len(pi) != len(member_pi):
-        return None
-    if not pi:
-        return 1
-    if any(width <= 0 or width % base for width, base in zip(pi, member_pi, strict=True)):
-        return None
-    ratios = {width // base for width, base in zip(pi, member_pi, strict=True)}
-    return ratios.pop() if len(ratios) == 1 else None
+    return {"pi": [*pi, action_dim], "vf": vf}
+
+
+def ensemble_net_arch(net_arch: Any, members: int, action_dim: int) -> dict[str, list[int]]:
+    """The ``net_arch`` of ``members`` bounded members of ``net_arch`` joined (1: ``net_arch`` itself)."""
+    if members == 1:
+        pi, vf = _layers(net_arch)
+        return {"pi": pi, "vf": vf}
+    return joined_net_arch(bounded_member_net_arch(net_arch, action_dim), members)
+
+
+def ensemble_members(net_arch: Any, member_net_arch: Any, action_dim: int) -> int | None:
+    """How many bounded members of ``member_net_arch`` make ``net_arch`` (1: the same shape), or None if none do."""
+    pi, member_pi = _layers(net_arch)[0], _layers(member_net_arch)[0]
+    candidates = {1} | ({pi[0] // member_pi[0]} if pi and member_pi and member_pi[0] > 0 else set())
+    for members in sorted(candidates):
+        if members >= 1 and _layers(net_arch) == _layers(ensemble_net_arch(member_net_arch, members, action_dim)):
+            return members
+    return None
 
 
 def _policy_linears(policy: ActorCriticPolicy) -> list[torch.nn.Linear]:

@@ -47,6 +47,10 @@ depend on the data made from the data:
   Only policies with a state-independent std have one to set (PPO, A2C, TRPO
   without gSDE); SAC and TD3 explore their own way.
 
+- **members**: ``CloneSettings.members`` clones at their own seeds (:func:`member_seed`),
+  each bounded by a tanh layer onto the action bounds, joined exactly into one policy that
+  averages their actions (:func:`clone_ensemble`).
+
 Observations are standardised by the demonstrations' mean and std through the
 network's fixed normaliser (``PretrainSettings.normalize_observations``, which
 the ``teach`` method turns on), so the normaliser travels into fine-tuning.
@@ -170,7 +174,8 @@ class CloneSettings:
     members: int = 1
     """Clones fitted, each at its own seed, and joined into one policy that averages their actions (1: one clone).
 
-    Only a Gaussian actor-critic policy (PPO, A2C, TRPO without gSDE) can be joined."""
+    Each of several members ends in a tanh layer onto the action bounds (:func:`hold_on_bounds`). Only
+    a Gaussian actor-critic policy (PPO, A2C, TRPO without gSDE) with a tanh network can be joined."""
 
     def __post_init__(self) -> None:
         if self.action_scale not in ACTION_SCALES:
@@ -495,6 +500,39 @@ def member_seed(seed: int, member: int) -> int:
     return seed if member == 0 else seed + 1000 * (member + 1)
 
 
+def hold_on_bounds(policy: BasePolicy, demos: Demonstrations) -> BasePolicy:
+    """Point a bounded member's head onto the action bounds and hold it there while the member is fitted.
+
+    The member's policy path ends in a tanh layer of the action's width
+    (:func:`dgac.algorithms.ensembles.bounded_member_net_arch`); its head becomes
+    ``(high - low) / 2 * x + (high + low) / 2``, so every mean action lies within the
+    bounds, and stops taking gradients (Adam skips it) until :func:`release_head`.
+
+    Raises:
+        DgacError: The action space is unbounded, or the policy path does not end in tanh of the action's width.
+    """
+    space = demos.action_space
+    low, high = np.asarray(space.low, dtype=np.float64).reshape(-1), np.asarray(space.high, dtype=np.float64).reshape(-1)
+    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+        raise DgacError("clone.members above 1 maps each member's actions onto the action bounds, and this action "
+                        "space has none; use clone.members 1")
+    last = list(policy.mlp_extractor.policy_net)[-1:]  # type: ignore[union-attr]
+    head = policy.action_net  # type: ignore[union-attr]
+    if not (last and isinstance(last[0], torch.nn.Tanh) and head.in_features == low.size):
+        raise DgacError("clone.members above 1 needs a tanh network (the preset's activation_fn); use clone.members 1")
+    with torch.no_grad():
+        head.weight.copy_(torch.diag(torch.as_tensor((high - low) / 2, dtype=head.weight.dtype)))
+        head.bias.copy_(torch.as_tensor((high + low) / 2, dtype=head.bias.dtype))
+    head.requires_grad_(False)
+    return policy
+
+
+def release_head(policy: BasePolicy) -> BasePolicy:
+    """Let the head that :func:`hold_on_bounds` held take gradients again, for fine-tuning."""
+    policy.action_net.requires_grad_(True)  # type: ignore[union-attr]
+    return policy
+
+
 def clone_ensemble(
     make_member: Callable[[int], BasePolicy],
     make_joined: Callable[[], BasePolicy],
@@ -504,15 +542,19 @@ def clone_ensemble(
     epochs: int | None,
     seed: int,
 ) -> tuple[BasePolicy, CloneReport]:
-    """``settings.members`` clones (:func:`clone_policy`, each at :func:`member_seed`) joined into one policy.
+    """``settings.members`` bounded clones (:func:`clone_policy`, each at :func:`member_seed`) joined into one policy.
 
     Independently initialised clones fall in different states the demonstrations do
     not cover, and the mean of their actions imitates more closely than a typical
-    member (docs/teach-closely.md, "An ensemble of clones"). The join is exact
-    (:mod:`dgac.algorithms.ensembles`), so fine-tuning starts from the average itself.
+    member (docs/teach-closely.md, "An ensemble of clones"). Each member is held on
+    the action bounds (:func:`hold_on_bounds`), so the mean is of actions, not of
+    means past the bounds; the join is exact (:mod:`dgac.algorithms.ensembles`), so
+    fine-tuning starts from the average itself. One member is the plain clone.
 
     Args:
-        make_member: Builds a fresh member policy of the preset's network, seeded by its argument.
+        make_member: Builds a fresh member policy, seeded by its argument: with several members, the
+            preset's network with a tanh layer of the action's width after its policy layers
+            (:func:`dgac.algorithms.ensembles.bounded_member_net_arch`); with one, the preset's.
         make_joined: Builds a fresh policy whose policy layers are ``settings.members`` members' joined
             (unused for one member).
         demos: The demonstrations.
@@ -523,15 +565,17 @@ def clone_ensemble(
     Raises:
         DgacError: The members cannot be joined (not a Gaussian actor-critic policy, or gSDE).
     """
-    first, report = clone_policy(lambda: make_member(seed), demos, settings, epochs=epochs, seed=seed)
     if settings.members == 1:
-        return first, report
-    policies, reports = [first], [report]
-    for member in range(1, settings.members):
+        return clone_policy(lambda: make_member(seed), demos, settings, epochs=epochs, seed=seed)
+    policies, reports = [], []
+    for member in range(settings.members):
         at = member_seed(seed, member)
-        policy, member_report = clone_policy(lambda at=at: make_member(at), demos, settings, epochs=epochs, seed=at)
-        policies.append(policy)
+        policy, member_report = clone_policy(
+            lambda at=at: hold_on_bounds(make_member(at), demos), demos, settings, epochs=epochs, seed=at
+        )
+        policies.append(release_head(policy))
         reports.append(member_report)
+    report = reports[0]
     joined = make_joined()
     try:
         load_joined(joined, policies)  # type: ignore[arg-type]

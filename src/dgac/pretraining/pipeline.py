@@ -21,7 +21,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 
-from dgac.algorithms.ensembles import DEFAULT_NET_ARCH, joined_net_arch
+from dgac.algorithms.ensembles import DEFAULT_NET_ARCH, bounded_member_net_arch, ensemble_net_arch
 from dgac.algorithms.policies import FixedObservationNormalizer
 from dgac.algorithms.presets import (
     OFF_POLICY,
@@ -136,12 +136,19 @@ def policy_kwargs_for(
     return kwargs
 
 
-def joined_policy_kwargs(policy_kwargs: dict[str, Any], settings: PretrainSettings) -> dict[str, Any]:
+def _action_dim(demos: Demonstrations) -> int:
+    return int(np.prod(demos.action_space.shape))
+
+
+def joined_policy_kwargs(
+    policy_kwargs: dict[str, Any], settings: PretrainSettings, demos: Demonstrations
+) -> dict[str, Any]:
     """``policy_kwargs`` with the ``net_arch`` of ``settings``' joined clones (the same dict for one clone)."""
     members = settings.clone.members if settings.actor.learner == "clone" and settings.clone is not None else 1
     if members == 1:
         return policy_kwargs
-    return {**policy_kwargs, "net_arch": joined_net_arch(policy_kwargs.get("net_arch", DEFAULT_NET_ARCH), members)}
+    arch = ensemble_net_arch(policy_kwargs.get("net_arch", DEFAULT_NET_ARCH), members, _action_dim(demos))
+    return {**policy_kwargs, "net_arch": arch}
 
 
 def build_policy(
@@ -178,13 +185,18 @@ class Pretrainer:
     ) -> tuple[BasePolicy, list[float], CloneReport | None, int]:
         """The actor phase: pi', the per-epoch losses of a supervised learner (empty for E_pi's), the clone report, the E_pi steps."""
         if settings.actor.learner == "clone":
-            # Each member has the preset's network; ``policy_kwargs`` may name their join (joined_policy_kwargs).
-            member_kwargs = {**policy_kwargs, "net_arch": hyperparams.policy_kwargs().get("net_arch", DEFAULT_NET_ARCH)}
+            # Each member has the preset's network (several: bounded, bounded_member_net_arch); ``policy_kwargs``
+            # names their join (joined_policy_kwargs).
+            clone = settings.clone or CloneSettings()
+            member_arch = hyperparams.policy_kwargs().get("net_arch", DEFAULT_NET_ARCH)
+            if clone.members > 1:
+                member_arch = bounded_member_net_arch(member_arch, _action_dim(demos))
+            member_kwargs = {**policy_kwargs, "net_arch": member_arch}
             policy, report = clone_ensemble(
                 lambda at: build_policy(demos, hyperparams, member_kwargs, seed=at),
                 lambda: build_policy(demos, hyperparams, policy_kwargs, seed=seed),
                 demos,
-                settings.clone or CloneSettings(),
+                clone,
                 epochs=settings.actor.epochs,
                 seed=seed,
             )
@@ -409,7 +421,7 @@ def pretrain(
     if settings.actor.learner is None:
         settings = replace(settings, actor=replace(settings.actor, learner=pretrainer.default_learner))
     policy_kwargs = joined_policy_kwargs(
-        policy_kwargs_for(demos, hyperparams, normalize_observations=settings.normalize_observations), settings
+        policy_kwargs_for(demos, hyperparams, normalize_observations=settings.normalize_observations), settings, demos
     )
     start = _clock()
     actor, actor_losses, clone_report, actor_steps = pretrainer.learn_actor(

@@ -218,7 +218,7 @@ def test_an_ensemble_start_trains_on_its_wider_policy_layers_and_other_shapes_ar
     model.save(tmp_path / "ensemble.zip")
     result = train(one, tmp_path / "run", init=tmp_path / "ensemble.zip")
     trained = PPO.load(result.model_path, device="cpu")
-    assert trained.policy_kwargs["net_arch"] == {"pi": [128, 128], "vf": [64, 64]}
+    assert trained.policy_kwargs["net_arch"] == {"pi": [128, 128, 2], "vf": [64, 64]}
     # The run starts from the ensemble itself, every tensor of it.
     from dgac.experiments.runs.evaluation import make_env
 

@@ -35,6 +35,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.monitor import Monitor
@@ -43,7 +44,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from dgac import _io
 from dgac.algorithms import ADAPTERS, Hyperparams, default_preset, get_adapter, get_preset, model_files
-from dgac.algorithms.ensembles import DEFAULT_NET_ARCH, joined_members, joined_net_arch
+from dgac.algorithms.ensembles import DEFAULT_NET_ARCH, ensemble_members, ensemble_net_arch
 from dgac.data import load_demonstrations
 from dgac.data.minari_io import dataset_on_disk
 from dgac.errors import DgacError
@@ -373,9 +374,11 @@ def build_model(
             if key in source.policy_kwargs:
                 policy_kwargs[key] = source.policy_kwargs[key]
         # An ensemble of the preset's actors (clone.members) is the preset's network with wider policy layers.
-        members = joined_members(source.policy_kwargs.get("net_arch"), policy_kwargs.get("net_arch", DEFAULT_NET_ARCH))
+        preset_arch = policy_kwargs.get("net_arch", DEFAULT_NET_ARCH)
+        action_dim = int(np.prod(source.action_space.shape or (1,)))
+        members = ensemble_members(source.policy_kwargs.get("net_arch"), preset_arch, action_dim)
         if members is not None and members > 1 and isinstance(source.policy, ActorCriticPolicy):
-            policy_kwargs["net_arch"] = joined_net_arch(policy_kwargs.get("net_arch", DEFAULT_NET_ARCH), members)
+            policy_kwargs["net_arch"] = ensemble_net_arch(preset_arch, members, action_dim)
         for key in ("net_arch", "activation_fn"):
             if source.policy_kwargs.get(key) != policy_kwargs.get(key):
                 raise DgacError(
