@@ -373,7 +373,8 @@ def build_model(
         for key in ("features_extractor_class", "features_extractor_kwargs"):
             if key in source.policy_kwargs:
                 policy_kwargs[key] = source.policy_kwargs[key]
-        # An ensemble of the preset's actors (clone.members) is the preset's network with wider policy layers.
+        # K bounded members of the preset's network joined (clone.members): policy layers K times as wide, and one
+        # more of K times the action's width.
         preset_arch = policy_kwargs.get("net_arch", DEFAULT_NET_ARCH)
         action_dim = int(np.prod(source.action_space.shape or (1,)))
         members = ensemble_members(source.policy_kwargs.get("net_arch"), preset_arch, action_dim)
