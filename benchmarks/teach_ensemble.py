@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -131,6 +132,24 @@ def report(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def append_rows(
+    out: Path, envs: list[str], seeds: list[int], run: Callable[[str, int], dict[str, Any]], shown: tuple[str, ...]
+) -> None:
+    """``run(env_id, seed)`` for each task and seed without a row in ``out``, each row appended as it finishes."""
+    done = set()
+    if out.exists():
+        done = {(r["env_id"], r["seed"]) for r in map(json.loads, out.read_text().splitlines())}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for env_id in envs:
+        for seed in seeds:
+            if (env_id, seed) in done:
+                continue
+            row = run(env_id, seed)
+            with out.open("a") as f:  # one short line per run: a killed run loses only itself
+                f.write(json.dumps(row) + "\n")
+            print(json.dumps({k: row[k] for k in shown}), flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", nargs="+", default=[])
@@ -150,19 +169,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--members must be at least 3")
     torch.set_num_threads(1)
     git = git_state()
-    done = set()
-    if args.out.exists():
-        done = {(r["env_id"], r["seed"]) for r in map(json.loads, args.out.read_text().splitlines())}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    for env_id in args.envs:
-        for seed in args.seeds:
-            if (env_id, seed) in done:
-                continue
-            row = run_one(env_id, seed, args.members, args.episodes, git)
-            with args.out.open("a") as f:  # one short line per run: a killed run loses only itself
-                f.write(json.dumps(row) + "\n")
-            print(json.dumps({k: row[k] for k in ("env_id", "seed", "member_returns", "ensemble3_return",
-                                                  "ensemble_return")}), flush=True)
+    append_rows(args.out, args.envs, args.seeds, lambda env_id, seed: run_one(env_id, seed, args.members, args.episodes, git),
+                ("env_id", "seed", "member_returns", "ensemble3_return", "ensemble_return"))
     return 0
 
 

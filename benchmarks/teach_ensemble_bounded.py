@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -34,15 +35,18 @@ import numpy as np
 import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-import dgac
-from dgac.algorithms import get_preset
-from dgac.algorithms.ensembles import joined_net_arch, load_joined
-from dgac.data import Demonstrations
-from dgac.experiments.bench.results import git_state
-from dgac.experiments.runs.training import EVAL_SEED_OFFSET
-from dgac.io import write_text
-from dgac.pretraining import CloneSettings, build_policy, policy_kwargs_for
-from dgac.pretraining.clone import clone_policy, member_seed
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from teach_ensemble import append_rows  # noqa: E402
+
+import dgac  # noqa: E402
+from dgac.algorithms import get_preset  # noqa: E402
+from dgac.algorithms.ensembles import joined_net_arch, load_joined  # noqa: E402
+from dgac.data import Demonstrations  # noqa: E402
+from dgac.experiments.bench.results import git_state  # noqa: E402
+from dgac.experiments.runs.training import EVAL_SEED_OFFSET  # noqa: E402
+from dgac.io import write_text  # noqa: E402
+from dgac.pretraining import CloneSettings, build_policy, policy_kwargs_for  # noqa: E402
+from dgac.pretraining.clone import clone_policy, member_seed  # noqa: E402
 
 OUT = Path("benchmarks/results/teach-closely-ensemble-bounded/runs.jsonl")
 SETTINGS = CloneSettings()
@@ -139,18 +143,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("give --envs to run, or --report to remake the report")
     torch.set_num_threads(1)
     git = git_state()
-    done = set()
-    if args.out.exists():
-        done = {(r["env_id"], r["seed"]) for r in map(json.loads, args.out.read_text().splitlines())}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    for env_id in args.envs:
-        for seed in args.seeds:
-            if (env_id, seed) in done:
-                continue
-            row = run_one(env_id, seed, args.episodes, git)
-            with args.out.open("a") as f:  # one short line per run: a killed run loses only itself
-                f.write(json.dumps(row) + "\n")
-            print(json.dumps({k: row[k] for k in ("env_id", "seed", "member_returns", "joined3_return")}), flush=True)
+    append_rows(args.out, args.envs, args.seeds, lambda env_id, seed: run_one(env_id, seed, args.episodes, git),
+                ("env_id", "seed", "member_returns", "joined3_return"))
     return 0
 
 
