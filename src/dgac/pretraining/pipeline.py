@@ -144,7 +144,7 @@ def joined_policy_kwargs(
     policy_kwargs: dict[str, Any], settings: PretrainSettings, demos: Demonstrations
 ) -> dict[str, Any]:
     """``policy_kwargs`` with the ``net_arch`` of ``settings``' joined clones (the same dict for one clone)."""
-    members = settings.clone.members if settings.actor.learner == "clone" and settings.clone is not None else 1
+    members = settings.clone_members
     if members == 1:
         return policy_kwargs
     arch = ensemble_net_arch(policy_kwargs.get("net_arch", DEFAULT_NET_ARCH), members, _action_dim(demos))

@@ -317,13 +317,18 @@ class PretrainSettings:
         if actor.learner == "clone" and self.clone is None:
             object.__setattr__(self, "clone", CloneSettings())
 
+    @property
+    def clone_members(self) -> int:
+        """Clones the actor phase joins: ``clone.members`` with the ``clone`` learner, 1 otherwise."""
+        return self.clone.members if self.actor.learner == "clone" and self.clone is not None else 1
+
     def check_target(self, hyperparams: Hyperparams) -> None:
         """Refuse a target algorithm (``hyperparams.algo``) these settings cannot pre-train.
 
         Raises:
             DgacError: ``actor.learner`` is ``ppo``, or several clones are to be joined, and the target is off-policy.
         """
-        members = self.clone.members if self.actor.learner == "clone" and self.clone is not None else 1
+        members = self.clone_members
         if members > 1 and hyperparams.family == OFF_POLICY:
             raise DgacError(
                 f"clone.members {members} joins Gaussian actor-critic policies (PPO, A2C, TRPO), and {hyperparams.algo}'s "
