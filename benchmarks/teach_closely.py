@@ -92,7 +92,7 @@ LONG_CHOICE = CloneSettings(max_steps=60_000)
 """The default choice over three times the budget (``teach-60k``): the 64x64 choices ended at the 20,000-step limit."""
 
 ENSEMBLE3 = CloneSettings(members=3)
-"""Three clones joined into one policy that averages their actions (``teach-ensemble3``)."""
+"""Three bounded clones joined into one policy that averages their actions (``teach-ensemble3``)."""
 
 METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     # The critic phase does not touch the actor (tests/pretraining/test_clone.py), so the

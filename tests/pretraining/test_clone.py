@@ -389,10 +389,14 @@ def test_an_ensemble_is_its_bounded_members_at_their_seeds_joined(pendulum_demos
     make_member, make_joined = _member_maker(pendulum_demos)
     joined, report = clone_ensemble(make_member, make_joined, pendulum_demos, settings, epochs=None, seed=4)
     assert [member_seed(4, m) for m in range(3)] == [4, 2004, 3004]
-    alone = []
-    for at in (4, 2004, 3004):
+    alone = [clone_policy(
+        lambda: hold_on_bounds(make_member(4), pendulum_demos), pendulum_demos, settings, epochs=None, seed=4
+    )]
+    # Member 0 chose the epochs; the others are fitted for as many, without a held-out fit of their own.
+    for at in (2004, 3004):
         alone.append(clone_policy(
-            lambda at=at: hold_on_bounds(make_member(at), pendulum_demos), pendulum_demos, settings, epochs=None, seed=at
+            lambda at=at: hold_on_bounds(make_member(at), pendulum_demos), pendulum_demos, settings,
+            epochs=alone[0][1].epochs, seed=at,
         ))
     obs = torch.as_tensor(pendulum_demos.all_observations(), dtype=torch.float32)
     far = 100 * torch.randn(256, 3, generator=torch.Generator().manual_seed(0))
@@ -406,7 +410,8 @@ def test_an_ensemble_is_its_bounded_members_at_their_seeds_joined(pendulum_demos
         act = torch.as_tensor(pendulum_demos.all_actions(), dtype=torch.float32)
         direct = float(torch.mean(((mean_action(joined, obs) - act) / 2.0) ** 2))
     assert all(p.requires_grad for p in joined.parameters())
-    assert report.member_epochs == [r.epochs for _, r in alone] and report.epochs == alone[0][1].epochs
+    assert report.member_epochs == [alone[0][1].epochs] * 3 and report.epochs == alone[0][1].epochs
+    assert report.chosen and [r.choice_steps for _, r in alone[1:]] == [0, 0]
     assert report.member_final_losses == [r.final_loss for _, r in alone]
     assert report.steps == sum(r.steps for _, r in alone) and report.choice_steps == sum(r.choice_steps for _, r in alone)
     assert report.final_loss == pytest.approx(direct, rel=1e-5)

@@ -204,8 +204,8 @@ def _pretrain(args: argparse.Namespace) -> int:
         )
         + (
             (
-                f"{len(nets.clone_report.member_epochs)} clones joined, "
-                f"{'/'.join(map(str, nets.clone_report.member_epochs))} epochs ({nets.clone_report.steps} Adam steps), "
+                f"{len(nets.clone_report.member_epochs)} clones joined, {nets.clone_report.epochs} epochs each "
+                f"({nets.clone_report.steps} Adam steps), "
                 if nets.clone_report.member_epochs
                 else f"{nets.clone_report.epochs} epochs ({nets.clone_report.steps} Adam steps), "
             )

@@ -223,8 +223,8 @@ class CloneReport:
             units after the chosen passes (empty when no held-out fit ran).
         exploration_std: Per action dimension, the std the policy was given (``CloneSettings.exploration_std``);
             empty when the policy kept its own (``preset``, or a policy without a state-independent std).
-        member_epochs: With ``CloneSettings.members`` above 1, each member's ``epochs`` (member 0's are ``epochs``);
-            empty for one clone. ``steps`` and ``choice_steps`` are then the members' sums, ``final_loss`` the joined
+        member_epochs: With ``CloneSettings.members`` above 1, each member's ``epochs`` (member 0 chooses them, the
+            others take its number); empty for one clone. ``steps`` and ``choice_steps`` are then the members' sums, ``final_loss`` the joined
             policy's, and every other field member 0's.
         member_final_losses: With several members, each member's own ``final_loss``; empty for one clone.
     """
@@ -559,7 +559,8 @@ def clone_ensemble(
             (unused for one member).
         demos: The demonstrations.
         settings: The clone settings, ``members`` among them.
-        epochs: Passes over every frame for each member; None chooses each member's on its held-out episodes.
+        epochs: Passes over every frame for each member; None: member 0 chooses them on its held-out episodes,
+            and every member is fitted for as many.
         seed: Seed of member 0, from which the others' follow.
 
     Raises:
@@ -568,10 +569,18 @@ def clone_ensemble(
     if settings.members == 1:
         return clone_policy(lambda: make_member(seed), demos, settings, epochs=epochs, seed=seed)
     policies, reports = [], []
+    # Only member 0 chooses the epochs (and the exploration std, which the join takes from it); the others
+    # are fitted for as many passes. The choice is the held-out fit's 20,000 Adam steps, so choosing it once
+    # keeps three members near twice one clone's cost (pre-training's budget, docs/teach-closely.md).
+    later = replace(settings, exploration_std="preset")
     for member in range(settings.members):
         at = member_seed(seed, member)
         policy, member_report = clone_policy(
-            lambda at=at: hold_on_bounds(make_member(at), demos), demos, settings, epochs=epochs, seed=at
+            lambda at=at: hold_on_bounds(make_member(at), demos),
+            demos,
+            settings if member == 0 else later,
+            epochs=epochs if member == 0 else reports[0].epochs,
+            seed=at,
         )
         policies.append(release_head(policy))
         reports.append(member_report)
