@@ -8,7 +8,9 @@ Prints one JSON line: the mean return over EPISODES (default 10) deterministic e
 reset with seeds SEED + 1,000,000 + i (those of benchmarks/teach_closely.py), the
 pre-training time, and what the clone learner did. The critic phase is skipped: it
 does not touch the actor, so the pre-trained actor (and this return) is the one
-``dgac pretrain`` makes with the same settings. Variants: ``teach`` (the defaults),
+``dgac pretrain`` makes with the same settings. Variants: ``teach`` (the ``clone``
+learner's defaults at the commit it runs from: the committed rows were made at earlier
+defaults, docs/teach-closely.md's "Development runs"),
 ``bc`` (careful plain BC: 10,000 minibatches, no held-out choice), ``teach-spread``
 (action scale ``spread``), ``teach-spread-noise`` (and observation noise 0.1), and
 ``-256`` forms on 256x256 ReLU networks (preset ``paper:net_arch=256x256,activation=relu``).
