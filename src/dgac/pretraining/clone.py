@@ -224,8 +224,8 @@ class CloneReport:
         exploration_std: Per action dimension, the std the policy was given (``CloneSettings.exploration_std``);
             empty when the policy kept its own (``preset``, or a policy without a state-independent std).
         member_epochs: With ``CloneSettings.members`` above 1, each member's ``epochs`` (member 0 chooses them, the
-            others take its number); empty for one clone. ``steps`` and ``choice_steps`` are then the members' sums, ``final_loss`` the joined
-            policy's, and every other field member 0's.
+            others take its number); empty for one clone. ``steps`` and ``choice_steps`` are then the members' sums,
+            ``final_loss`` the joined policy's, and every other field member 0's.
         member_final_losses: With several members, each member's own ``final_loss``; empty for one clone.
     """
 
