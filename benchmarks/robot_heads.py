@@ -14,6 +14,12 @@ choice) and one clone of the defaults (the preset's linear head), each evaluated
 reset seeds ``seed + 1,000,000 + i`` for its success rate and return. One JSON row per task
 and seed, appended with the commit the process started at; a task and seed already in the
 file is skipped.
+
+Each row also evaluates the mean of the linear members' clipped actions (SB3's ``predict``
+clips each member's action to the bounds before the mean, ``teach_ensemble.AveragedPolicy``),
+which benchmarks/teach_ensemble.py found the closest ensemble on MuJoCo. ``--heads linear``
+fits only the linear members (the committed average rows:
+benchmarks/results/teach-closely-robot/v1/heads-average/runs.jsonl).
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ from typing import Any
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from teach_ensemble import append_rows  # noqa: E402
+from teach_ensemble import AveragedPolicy, append_rows  # noqa: E402
 from teach_ensemble_bounded import bounded_member  # noqa: E402
 
 import dgac  # noqa: E402
@@ -43,19 +49,28 @@ ONE_CLONE = PretrainSettings(clone=CloneSettings(members=1), critic=CriticPretra
 """One clone of the defaults, without the critic phase (which does not touch the actor)."""
 
 
-def run_one(env_id: str, seed: int, demos_root: Path, episodes: int, git: dict[str, Any]) -> dict[str, Any]:
+def run_one(
+    env_id: str, seed: int, demos_root: Path, episodes: int, heads: tuple[str, ...], git: dict[str, Any]
+) -> dict[str, Any]:
     demos = dgac.load_demonstrations(demos_root / env_id / "dataset", env=env_id)
     row: dict[str, Any] = {"env_id": env_id, "seed": seed, "member_seeds": [member_seed(seed, j) for j in range(3)]}
-    for head in ("bounded", "linear"):
+    for head in heads:
         row[f"{head}_success"], row[f"{head}_return"] = [], []
+    linears = []
     for at in row["member_seeds"]:
-        bounded, _ = bounded_member(demos, at)
-        bounded.set_training_mode(False)
-        linear, _ = pretrain_model(demos, env_id, ONE_CLONE, get_preset(None, "ppo"), seed=at)
-        for head, policy in (("bounded", bounded), ("linear", linear)):
+        for head in heads:
+            if head == "bounded":
+                policy, _ = bounded_member(demos, at)
+                policy.set_training_mode(False)
+            else:
+                policy, _ = pretrain_model(demos, env_id, ONE_CLONE, get_preset(None, "ppo"), seed=at)
+                linears.append(policy)
             result = dgac.evaluate(policy, env_id, episodes=episodes, seed=seed + EVAL_SEED_OFFSET)
             row[f"{head}_success"].append(result.success_rate)
             row[f"{head}_return"].append(result.mean)
+    if linears:
+        result = dgac.evaluate(AveragedPolicy(linears), env_id, episodes=episodes, seed=seed + EVAL_SEED_OFFSET)
+        row["linear_average_success"], row["linear_average_return"] = result.success_rate, result.mean
     return {**row, "episodes": episodes, "git": git}
 
 
@@ -65,13 +80,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--demos-root", type=Path, required=True, help="holds <env>/dataset (benchmarks/robot_demos.py)")
+    parser.add_argument("--heads", nargs="+", choices=("bounded", "linear"), default=["bounded", "linear"])
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     git = git_state()
     append_rows(args.out, args.envs, args.seeds,
-                lambda env_id, seed: run_one(env_id, seed, args.demos_root, args.episodes, git),
-                ("env_id", "seed", "bounded_success", "linear_success"))
+                lambda env_id, seed: run_one(env_id, seed, args.demos_root, args.episodes, tuple(args.heads), git),
+                ("env_id", "seed", *(f"{head}_success" for head in args.heads),
+                 *(("linear_average_success",) if "linear" in args.heads else ())))
     return 0
 
 
