@@ -25,7 +25,9 @@ demonstrations were recorded from seeds 0-19). Methods (:data:`METHODS`):
 - ``teach-60k``: the default choice over 60,000 Adam steps (``--clone-max-steps 60000``);
 - ``teach-256`` / ``teach-mean-256`` / ``bc-256``: ``teach``, ``teach-mean`` and ``bc`` on 256x256 ReLU networks (preset
   ``paper:net_arch=256x256,activation=relu``, which fine-tuning must then use too);
-- ``teach-ensemble3``: ``teach`` with three clones joined (``--clone-members 3``).
+- ``teach-ensemble3``: ``teach`` with three clones joined (``--clone-members 3``);
+- ``teach-clipped3``: three clones of the preset's network, each mean action clipped to the bounds before
+  the mean (``--clone-members 3 --clone-join clipped``).
 
 Normalised return: 0 is the mean first evaluation of the ``scratch`` runs of
 ``--baseline`` (the committed ``paper``-preset grid), 1 the demonstrator's mean over its
@@ -94,6 +96,9 @@ LONG_CHOICE = CloneSettings(max_steps=60_000)
 ENSEMBLE3 = CloneSettings(members=3)
 """Three bounded clones joined into one policy that averages their actions (``teach-ensemble3``)."""
 
+CLIPPED3 = CloneSettings(members=3, join="clipped")
+"""Three clones of the preset's network whose clipped mean actions are averaged (``teach-clipped3``)."""
+
 METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     # The critic phase does not touch the actor (tests/pretraining/test_clone.py), so the
     # return before any step is the same without it; teach-full times the whole defaults.
@@ -111,6 +116,7 @@ METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "teach-mean-256": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE, critic=NO_CRITIC),
     "bc-256": _bc,
     "teach-ensemble3": lambda demos, seed: PretrainSettings(clone=ENSEMBLE3, critic=NO_CRITIC),
+    "teach-clipped3": lambda demos, seed: PretrainSettings(clone=CLIPPED3, critic=NO_CRITIC),
 }
 """Pre-training of each method, by name, from the demonstrations and the seed."""
 PRESETS = {"teach-256": WIDE, "teach-mean-256": WIDE, "bc-256": WIDE}

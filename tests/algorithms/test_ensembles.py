@@ -9,12 +9,16 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from dgac.algorithms.ensembles import (
     DEFAULT_NET_ARCH,
+    average_stacked_head,
     bounded_member_net_arch,
     ensemble_members,
     ensemble_net_arch,
     joined_net_arch,
     load_joined,
+    load_stacked,
 )
+from dgac.algorithms.policies import ClippedMembersActorCriticPolicy
+from dgac.errors import DgacError
 
 
 def _policy(seed: int, net_arch: object, *, space: gym.spaces.Box | None = None, **kwargs: object) -> ActorCriticPolicy:
@@ -112,3 +116,53 @@ def test_members_must_share_their_observation_normaliser() -> None:
     joined = normalised(2, 0.0, joined_net_arch([4], 2))
     load_joined(joined, [normalised(0, 0.0, [4]), normalised(1, 0.0, [4])])
     assert joined.features_extractor.mean.tolist() == [0.0] * 5
+
+
+def _clipped(seed: int, net_arch: object, members: int, **kwargs: object) -> ClippedMembersActorCriticPolicy:
+    torch.manual_seed(seed)
+    return ClippedMembersActorCriticPolicy(
+        gym.spaces.Box(-1.0, 1.0, (5,), np.float32), gym.spaces.Box(-1.0, 1.0, (2,), np.float32), lambda _: 1e-3,
+        net_arch=net_arch, clipped_members=members, **kwargs,
+    )
+
+
+def test_clipped_members_act_as_the_mean_of_their_members_clipped_means() -> None:
+    members = [_policy(seed, {"pi": [7, 5], "vf": [4]}, log_std_init=-0.3) for seed in range(3)]
+    for member in members:  # heads large enough that many means leave [-1, 1]
+        with torch.no_grad():
+            member.action_net.weight.mul_(400.0)
+    joined = _clipped(9, joined_net_arch({"pi": [7, 5], "vf": [4]}, 3), 3)
+    load_stacked(joined, members)
+    observations = torch.randn(256, 5, generator=torch.Generator().manual_seed(0))
+    means = torch.stack([_means(member, observations) for member in members])
+    assert 0.2 < float((means.abs() > 1).float().mean()) < 0.8
+    torch.testing.assert_close(_means(joined, observations), means.clamp(-1, 1).mean(dim=0), rtol=0, atol=1e-6)
+    with torch.no_grad():
+        assert torch.equal(joined.predict_values(observations), members[0].predict_values(observations))
+        assert torch.equal(joined.log_std, members[0].log_std)
+        # The stacked head is block-diagonal: member k's rows read only member k's units.
+        head = joined.action_net.weight
+        assert head.shape == (6, 15) and torch.equal(head[2:4, 5:10], members[1].action_net.weight)
+        assert not head[2:4, :5].any() and not head[2:4, 10:].any()
+        # Averaged back, the head is load_joined's, the mean of the unclipped means.
+        plain = _policy(3, joined_net_arch({"pi": [7, 5], "vf": [4]}, 3))
+        load_joined(plain, members)
+        weight, bias = average_stacked_head(head, joined.action_net.bias, 3)
+        torch.testing.assert_close(weight, plain.action_net.weight, rtol=0, atol=1e-7)
+        torch.testing.assert_close(bias, plain.action_net.bias, rtol=0, atol=1e-7)
+    # Its optimizer steps every parameter it has, the stacked head's among them.
+    optimised = {id(p) for group in joined.optimizer.param_groups for p in group["params"]}
+    assert optimised == {id(p) for p in joined.parameters()}
+
+
+def test_clipped_members_are_refused_where_they_cannot_be() -> None:
+    for bad in (1, 0, 2.5, True):
+        with pytest.raises(DgacError, match=f"clipped_members must be a whole number, 2 or more, got {bad!r}"):
+            _clipped(0, [4], bad)  # type: ignore[arg-type]
+    with pytest.raises(DgacError, match="gSDE"):
+        _clipped(0, [8], 2, use_sde=True)
+    with pytest.raises(DgacError, match="finite bounds"):
+        ClippedMembersActorCriticPolicy(
+            gym.spaces.Box(-1.0, 1.0, (5,), np.float32), gym.spaces.Box(-np.inf, np.inf, (2,), np.float32),
+            lambda _: 1e-3, clipped_members=2,
+        )

@@ -19,12 +19,23 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from dgac import _io
 from dgac.algorithms import get_adapter, get_preset, stock_zip
 from dgac.algorithms.model_files import load_model
-from dgac.algorithms.policies import AnchoredTD3Policy, FixedObservationNormalizer, SplitLrActorCriticPolicy
+from dgac.algorithms.policies import (
+    AnchoredTD3Policy,
+    ClippedMembersActorCriticPolicy,
+    FixedObservationNormalizer,
+    SplitLrActorCriticPolicy,
+)
 from dgac.data import Demonstrations, save_demonstrations
 from dgac.errors import DgacError
 from dgac.experiments.runs.teach import load_for_env, pretrain_model
 from dgac.experiments.runs.training import TrainSettings, train
-from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings, policy_kwargs_for
+from dgac.pretraining import (
+    ActorPretrainSettings,
+    CloneSettings,
+    CriticPretrainSettings,
+    PretrainSettings,
+    policy_kwargs_for,
+)
 
 ENV = "Pendulum-v1"
 # The plain loader of each algorithm, as a user without dgac imports it.
@@ -198,5 +209,56 @@ def test_a_dgac_record_dgac_does_not_write_is_a_one_line_error(
     model.save(tmp_path / "m.zip")
     bad = rewrite(tmp_path / "m.zip", tmp_path / "bad.zip", data={stock_zip.EXTRAS: record})
     with pytest.raises(DgacError, match=message) as info:
+        load_model(bad)
+    assert "\n" not in str(info.value)
+
+
+def test_clipped_members_save_as_their_plain_join_and_come_back_exactly(
+    pendulum_demos: Demonstrations, tmp_path: Path
+) -> None:
+    demos = load_for_env(save_demonstrations(pendulum_demos, tmp_path / "demos"), ENV)
+    settings = PretrainSettings(
+        clone=CloneSettings(max_steps=12, min_steps=0, members=2, join="clipped"), critic=TINY_PRETRAIN["critic"]
+    )
+    model, _ = pretrain_model(demos, ENV, settings, get_preset(None, "ppo"), seed=1)
+    assert isinstance(model.policy, ClippedMembersActorCriticPolicy)
+    _io.save_zip(tmp_path / "pretrain.zip", model.save)
+    train_settings = TrainSettings(env_id=ENV, algo="ppo", preset=TRAIN_RUNS[0][1], steps=256, eval_every=256,
+                                   eval_episodes=1, seed=2)
+    trained = Path(train(train_settings, tmp_path / "train", init=tmp_path / "pretrain.zip").model_path)
+    obs = pendulum_demos.all_observations()[:64].astype(np.float32)
+    np.save(tmp_path / "obs.npy", obs)
+    script = f"import numpy as np\n{LOADERS['ppo']}\nobs = np.load({str(tmp_path / 'obs.npy')!r})\n"
+    for name in ("pretrain", "trained"):
+        path = tmp_path / "pretrain.zip" if name == "pretrain" else trained
+        script += (
+            f"m = Algo.load({str(path)!r}, device='cpu')\n"
+            f"assert type(m.policy).__name__ == 'ActorCriticPolicy', type(m.policy)\n"
+            f"np.save({str(tmp_path / f'{name}.npy')!r}, m.predict(obs, deterministic=True)[0])\n"
+        )
+    run_without_dgac(script, tmp_path)
+    for name, path, start in (("pretrain", tmp_path / "pretrain.zip", model), ("trained", trained, None)):
+        ours = load_model(path)
+        assert isinstance(ours.policy, ClippedMembersActorCriticPolicy) and ours.policy.clipped_members == 2
+        if start is not None:
+            for key, value in start.policy.state_dict().items():
+                assert torch.equal(ours.policy.state_dict()[key], value), key
+        # Plain SB3 plays the plain join: the mean of the members' unclipped means, clipped by predict.
+        with torch.no_grad():
+            features = ours.policy.extract_features(torch.as_tensor(obs), ours.policy.pi_features_extractor)
+            unclipped = ours.policy.member_means(ours.policy.mlp_extractor.forward_actor(features)).mean(dim=1)
+        np.testing.assert_allclose(np.load(tmp_path / f"{name}.npy"), np.clip(unclipped.numpy(), -2, 2),
+                                   rtol=1e-5, atol=1e-5, err_msg=name)
+
+
+@pytest.mark.parametrize("count", [1, 65, 2.0, True])
+def test_a_recorded_count_of_clipped_members_is_checked(count: object, pendulum_demos: Demonstrations, tmp_path: Path) -> None:
+    from tests.algorithms.test_model_files import rewrite
+
+    model = _build("ppo", "paper", pendulum_demos)
+    model.save(tmp_path / "m.zip")
+    record = {"policy_class": "ClippedMembersActorCriticPolicy", "policy_kwargs": {"clipped_members": count}, "state": False}
+    bad = rewrite(tmp_path / "m.zip", tmp_path / "bad.zip", data={stock_zip.EXTRAS: record})
+    with pytest.raises(DgacError, match=r"clipped_members must be a whole number from 2 to 64, got") as info:
         load_model(bad)
     assert "\n" not in str(info.value)

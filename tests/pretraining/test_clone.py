@@ -16,6 +16,7 @@ from dgac.pretraining.clone import (
     ACTION_SCALES,
     EXPLORATION_STDS,
     HOLDOUT_STATISTICS,
+    JOINS,
     CloneSettings,
     best_epoch,
     clone_ensemble,
@@ -440,6 +441,8 @@ def test_an_ensemble_pretrains_end_to_end_into_the_wider_network(pendulum_demos:
 
 
 def test_members_are_validated_and_off_policy_targets_refused(pendulum_demos: Demonstrations) -> None:
+    with pytest.raises(DgacError, match="clone.join must be one of bounded, clipped, got 'tanh'"):
+        CloneSettings(join="tanh")
     for bad in (0, -1, 1.5):
         with pytest.raises(DgacError, match=f"clone.members must be a whole number, 1 or more, got {bad}"):
             CloneSettings(members=bad)  # type: ignore[arg-type]
@@ -461,5 +464,38 @@ def test_only_a_bounded_tanh_member_can_be_held_on_the_bounds(pendulum_demos: De
         env_id="Pendulum-v1",
     )
     bounded, _ = _member_maker(pendulum_demos)
-    with pytest.raises(DgacError, match=r"^clone.members above 1 maps each member's actions onto the action bounds"):
+    with pytest.raises(DgacError, match=r"^clone.members above 1 keeps each member's actions within the action bounds"):
         hold_on_bounds(bounded(0), unbounded)
+    with pytest.raises(DgacError, match=r"^clone.members above 1 keeps each member's actions within the action bounds"):
+        JOINS["clipped"].prepare(plain(0), unbounded)
+
+
+def test_clipped_members_are_plain_clones_at_their_seeds_each_clipped_then_averaged(pendulum_demos: Demonstrations) -> None:
+    from dgac.algorithms.policies import ClippedMembersActorCriticPolicy
+    from dgac.pretraining import policy_kwargs_for
+
+    # A large learning rate, so that 12 steps leave the members far from one another and past the bounds.
+    settings = CloneSettings(max_steps=12, min_steps=0, members=3, join="clipped", learning_rate=0.3)
+    hp = get_preset(None, "ppo")
+    kwargs = policy_kwargs_for(pendulum_demos, hp, normalize_observations=True)
+    joined_kwargs = JOINS["clipped"].joined_policy_kwargs(kwargs, 3, 1)
+    assert joined_kwargs == {**kwargs, "net_arch": {"pi": [192, 192], "vf": [64, 64]}, "clipped_members": 3}
+    assert JOINS["clipped"].member_net_arch(kwargs["net_arch"], 1) == kwargs["net_arch"]
+    make_member = lambda at: build_policy(pendulum_demos, hp, kwargs, seed=at)  # noqa: E731
+    joined, report = clone_ensemble(
+        make_member, lambda: build_policy(pendulum_demos, hp, joined_kwargs, seed=0), pendulum_demos, settings,
+        epochs=None, seed=4,
+    )
+    assert isinstance(joined, ClippedMembersActorCriticPolicy)
+    alone = [clone_policy(lambda: make_member(4), pendulum_demos, settings, epochs=None, seed=4)]
+    for at in (2004, 3004):
+        alone.append(clone_policy(lambda at=at: make_member(at), pendulum_demos, settings, epochs=alone[0][1].epochs, seed=at))
+    obs = torch.as_tensor(pendulum_demos.all_observations(), dtype=torch.float32)
+    far = 100 * torch.randn(256, 3, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        for states in (obs, far):
+            members = torch.stack([mean_action(policy, states) for policy, _ in alone])
+            torch.testing.assert_close(mean_action(joined, states), members.clamp(-2, 2).mean(dim=0), rtol=0, atol=1e-6)
+        assert float(members.abs().max()) > 2.0  # far off the demonstrations, members leave the bounds
+    assert report.member_epochs == [alone[0][1].epochs] * 3
+    assert report.member_final_losses == [r.final_loss for _, r in alone]

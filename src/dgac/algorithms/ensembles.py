@@ -117,6 +117,23 @@ def load_joined(target: ActorCriticPolicy, members: Sequence[ActorCriticPolicy])
     Raises:
         ValueError: The members cannot be joined, or ``target``'s policy layers are not theirs joined.
     """
+    _load(target, members, stack_heads=False)
+
+
+def load_stacked(target: ActorCriticPolicy, members: Sequence[ActorCriticPolicy]) -> None:
+    """As :func:`load_joined`, with the members' heads kept apart: ``target``'s head gives every member's mean action.
+
+    ``target`` is a :class:`dgac.algorithms.policies.ClippedMembersActorCriticPolicy` of as many
+    members (its head ``len(members)`` times the action's width, block-diagonal), whose mean
+    action is then the mean of the members' mean actions, each clipped to the bounds.
+
+    Raises:
+        ValueError: The members cannot be joined, or ``target``'s policy layers are not theirs joined.
+    """
+    _load(target, members, stack_heads=True)
+
+
+def _load(target: ActorCriticPolicy, members: Sequence[ActorCriticPolicy], *, stack_heads: bool) -> None:
     _check_members(members)
     count = len(members)
     with torch.no_grad():
@@ -128,7 +145,8 @@ def load_joined(target: ActorCriticPolicy, members: Sequence[ActorCriticPolicy])
         for depth, layer in enumerate(joined):
             weights = [linears[depth].weight for linears in per_member]
             biases = [linears[depth].bias for linears in per_member]
-            if depth == len(joined) - 1:
+            head = depth == len(joined) - 1
+            if head and not stack_heads:
                 weight, bias = torch.cat(weights, dim=1) / count, torch.stack(biases).mean(dim=0)
             elif depth == 0:
                 weight, bias = torch.cat(weights, dim=0), torch.cat(biases)
@@ -139,9 +157,20 @@ def load_joined(target: ActorCriticPolicy, members: Sequence[ActorCriticPolicy])
                     f"policy layer {depth} of the joined policy is {tuple(layer.weight.shape)}, "
                     f"{count} members joined make {tuple(weight.shape)}"
                 )
-            prefix = "action_net." if depth == len(joined) - 1 else f"mlp_extractor.policy_net.{_index(target, layer)}."
+            prefix = "action_net." if head else f"mlp_extractor.policy_net.{_index(target, layer)}."
             state[prefix + "weight"], state[prefix + "bias"] = weight.clone(), bias.clone()
     target.load_state_dict(state, strict=True)
+
+
+def average_stacked_head(weight: torch.Tensor, bias: torch.Tensor, members: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The head of :func:`load_joined` from the stacked head of :func:`load_stacked`: the members' rows averaged.
+
+    Args:
+        weight: The stacked head's weight, shape ``(members * action_dim, width)``.
+        bias: Its bias, shape ``(members * action_dim,)``.
+        members: How many members the head stacks.
+    """
+    return weight.unflatten(0, (members, -1)).mean(dim=0), bias.unflatten(0, (members, -1)).mean(dim=0)
 
 
 def _index(policy: ActorCriticPolicy, layer: torch.nn.Module) -> int:

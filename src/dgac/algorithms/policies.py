@@ -9,11 +9,13 @@ without dgac (:mod:`dgac.algorithms.stock_zip`).
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
+from functools import partial
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 import torch
+from stable_baselines3.common.distributions import Distribution
 from stable_baselines3.common.policies import ActorCriticPolicy, ContinuousCritic
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.td3.policies import TD3Policy
@@ -102,6 +104,10 @@ class SplitLrActorCriticPolicy(ActorCriticPolicy):
 
     def _build(self, lr_schedule: Callable[[float], float]) -> None:
         super()._build(lr_schedule)
+        self._build_optimizer(lr_schedule)
+
+    def _build_optimizer(self, lr_schedule: Callable[[float], float]) -> None:
+        """Give the policy the value-scaled version of its optimizer over every parameter it has."""
         try:
             optimizer_class = VALUE_SCALED[self.optimizer_class]
         except KeyError:
@@ -126,6 +132,69 @@ class SplitLrActorCriticPolicy(ActorCriticPolicy):
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data["value_lr_scale"] = self.value_lr_scale
+        return data
+
+
+class ClippedMembersActorCriticPolicy(SplitLrActorCriticPolicy):
+    """An actor-critic policy whose mean action is the mean of several members' mean actions, each clipped to the bounds.
+
+    The policy path is ``clipped_members`` actors side by side (their layers
+    :func:`dgac.algorithms.ensembles.joined_net_arch` wide, later ones block-diagonal),
+    and the action head gives every member's own mean action, shape
+    ``(batch, clipped_members * action_dim)``. Each is clipped to the action bounds
+    before the mean: the mean of the actions the members would send the env (SB3
+    clips an action to the bounds when the env steps), so one member far past a
+    bound moves the mean no further than the bound. Everything else is an
+    ``ActorCriticPolicy``'s (one state-independent log-std, the value path).
+
+    Its stock form (:mod:`dgac.algorithms.stock_zip`) is the plain join
+    (:func:`dgac.algorithms.ensembles.load_joined`): one head averaging the members'
+    *unclipped* means, the same policy wherever no member's mean is beyond a bound.
+
+    Args:
+        clipped_members: How many members (2 or more).
+        *args, **kwargs: As for :class:`SplitLrActorCriticPolicy`; the action space must be a ``Box`` with
+            finite bounds, and gSDE is refused (its noise reads the last hidden layer, not one member's).
+    """
+
+    def __init__(self, observation_space: gym.spaces.Space, action_space: gym.spaces.Space, *args: Any,
+                 clipped_members: int, **kwargs: Any) -> None:
+        if isinstance(clipped_members, bool) or not isinstance(clipped_members, int) or clipped_members < 2:
+            raise DgacError(f"clipped_members must be a whole number, 2 or more, got {clipped_members!r}")
+        if not (isinstance(action_space, gym.spaces.Box)
+                and np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
+            raise DgacError(f"clipped members need an action space with finite bounds, got {action_space}")
+        if kwargs.get("use_sde"):
+            raise DgacError("clipped members cannot use gSDE: its noise reads the last hidden layer of every member")
+        self.clipped_members = clipped_members
+        super().__init__(observation_space, action_space, *args, **kwargs)
+
+    def _build(self, lr_schedule: Callable[[float], float]) -> None:
+        super()._build(lr_schedule)
+        action_dim = int(np.prod(self.action_space.shape))
+        self.action_net = torch.nn.Linear(self.mlp_extractor.latent_dim_pi, self.clipped_members * action_dim)
+        if self.ortho_init:
+            self.action_net.apply(partial(self.init_weights, gain=0.01))  # SB3's gain for the action head
+        # Not in the state dict: the bounds are the action space's, which the model stores itself.
+        space = self.action_space
+        self.register_buffer("action_low", torch.as_tensor(space.low, dtype=torch.float32).flatten(), persistent=False)
+        self.register_buffer("action_high", torch.as_tensor(space.high, dtype=torch.float32).flatten(), persistent=False)
+        self._build_optimizer(lr_schedule)  # over the new head's parameters, not the one SB3 built
+
+    def member_means(self, latent_pi: torch.Tensor) -> torch.Tensor:
+        """Every member's unclipped mean action, shape ``(batch, clipped_members, action_dim)``."""
+        return self.action_net(latent_pi).unflatten(-1, (self.clipped_members, -1))
+
+    def mean_actions(self, latent_pi: torch.Tensor) -> torch.Tensor:
+        """The policy's mean action, shape ``(batch, action_dim)``: the mean of the members' clipped means."""
+        return torch.clamp(self.member_means(latent_pi), self.action_low, self.action_high).mean(dim=-2)
+
+    def _get_action_dist_from_latent(self, latent_pi: torch.Tensor) -> Distribution:
+        return self.action_dist.proba_distribution(self.mean_actions(latent_pi), self.log_std)  # type: ignore[call-arg]
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data["clipped_members"] = self.clipped_members
         return data
 
 

@@ -46,7 +46,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.sac.policies import SACPolicy
 from stable_baselines3.td3.policies import TD3Policy
 
-from dgac.algorithms.policies import AnchoredTD3Policy, SplitLrActorCriticPolicy
+from dgac.algorithms.policies import AnchoredTD3Policy, ClippedMembersActorCriticPolicy, SplitLrActorCriticPolicy
 from dgac.algorithms.stock_zip import saving_class
 from dgac.algorithms.value_fit import PPOWithValueFit
 from dgac.errors import DgacError
@@ -106,6 +106,10 @@ class Hyperparams:
         """``policy_kwargs`` for SB3 (network shape, activation, ...)."""
         raise NotImplementedError
 
+    def policy_class_for(self, policy_kwargs: dict[str, Any]) -> type[BasePolicy]:
+        """The policy class a model of these hyperparameters and ``policy_kwargs`` is built with."""
+        return self.policy_class()
+
     def model_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of the algorithm's constructor (without env, policy, seed)."""
         raise NotImplementedError
@@ -125,7 +129,7 @@ class Hyperparams:
             tensorboard_log: Directory for TensorBoard logs.
         """
         return saving_class(self.algorithm_class())(
-            self.policy_class(),
+            self.policy_class_for(policy_kwargs),
             env,
             seed=seed,
             # A copy: SB3 keeps (and A2C edits) the dict it is given.
@@ -190,6 +194,10 @@ class OnPolicyHyperparams(Hyperparams):
     def policy_class(self) -> type[ActorCriticPolicy]:
         """The SB3 policy class: SB3's own unless a separate value lr is set."""
         return SplitLrActorCriticPolicy if self.value_learning_rate is not None else ActorCriticPolicy
+
+    def policy_class_for(self, policy_kwargs: dict[str, Any]) -> type[BasePolicy]:
+        """:meth:`policy_class`, or dgac's clipped members where ``policy_kwargs`` name them (``clipped_members``)."""
+        return ClippedMembersActorCriticPolicy if "clipped_members" in policy_kwargs else self.policy_class()
 
     def with_rollout(self, n_steps: int, *, n_envs: int = 1) -> OnPolicyHyperparams:
         """A copy with ``n_steps`` per env per rollout."""

@@ -17,7 +17,12 @@ where dgac is not installed:
   (within ``clip``, 10, standard deviations of the demonstrations' mean in every
   dimension; beyond, dgac's policy clips and the stock one does not);
 - TD3's anchor prior (a frozen copy of the actor fine-tuning started from) is left
-  out: the stock policy acts as the anchored one and trains as plain TD3.
+  out: the stock policy acts as the anchored one and trains as plain TD3;
+- clipped members (:class:`~dgac.algorithms.policies.ClippedMembersActorCriticPolicy`)
+  become their plain join, one head averaging the members' mean actions
+  (:func:`~dgac.algorithms.ensembles.average_stacked_head`): the same policy wherever
+  no member's mean is beyond an action bound; beyond, dgac's policy clips each
+  member's mean before the mean and the stock one does not.
 
 What dgac adds is kept beside, where SB3 does not look: the readable JSON field
 :data:`EXTRAS` of the ``data`` record (dgac's policy class and keyword arguments)
@@ -46,7 +51,13 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.save_util import data_to_json, open_path
 
-from dgac.algorithms.policies import AnchoredTD3Policy, FixedObservationNormalizer, SplitLrActorCriticPolicy
+from dgac.algorithms.ensembles import average_stacked_head
+from dgac.algorithms.policies import (
+    AnchoredTD3Policy,
+    ClippedMembersActorCriticPolicy,
+    FixedObservationNormalizer,
+    SplitLrActorCriticPolicy,
+)
 from dgac.errors import DgacError
 
 EXTRAS = "dgac"
@@ -54,9 +65,14 @@ EXTRAS = "dgac"
 STATE_MEMBER = "dgac_state.pt"
 """The archive member with the tensors dgac's policy has beyond or in place of the stock one's (SB3 reads only ``*.pth``)."""
 
-DGAC_POLICIES: dict[str, type[BasePolicy]] = {cls.__name__: cls for cls in (SplitLrActorCriticPolicy, AnchoredTD3Policy)}
+DGAC_POLICIES: dict[str, type[BasePolicy]] = {
+    cls.__name__: cls for cls in (SplitLrActorCriticPolicy, AnchoredTD3Policy, ClippedMembersActorCriticPolicy)
+}
 """dgac's policy classes, by the name :data:`EXTRAS` records."""
 _NUMBER_KWARGS = ("value_lr_scale", "actor_anchor_alpha")
+_COUNT_KWARGS = ("clipped_members",)
+_MAX_MEMBERS = 64
+"""The most clipped members a zip may record (an untrusted count sizes the head dgac builds)."""
 _NORMALIZER = FixedObservationNormalizer.__name__
 
 
@@ -112,7 +128,7 @@ def stock_archive(model: BaseAlgorithm, raw: bytes) -> bytes:
     """The zip ``raw`` (SB3's ``save`` of ``model``) with ``model``'s policy as the stock policy it extends."""
     policy = model.policy
     dgac_class = type(policy).__name__ if type(policy) in DGAC_POLICIES.values() else None
-    extra_kwargs = {key: model.policy_kwargs[key] for key in _NUMBER_KWARGS if key in model.policy_kwargs}
+    extra_kwargs = {key: model.policy_kwargs[key] for key in (*_NUMBER_KWARGS, *_COUNT_KWARGS) if key in model.policy_kwargs}
     normalised = model.policy_kwargs.get("features_extractor_class") is FixedObservationNormalizer
     if normalised:
         extra_kwargs["features_extractor_class"] = _NORMALIZER
@@ -160,6 +176,10 @@ def _stock_state(policy: BasePolicy, state: dict[str, torch.Tensor], *, normalis
         if isinstance(module, FixedObservationNormalizer) or (name == "actor_prior" and isinstance(policy, AnchoredTD3Policy))
     )
     stock = {k: v for k, v in state.items() if not k.startswith(dropped)} if dropped else dict(state)
+    if isinstance(policy, ClippedMembersActorCriticPolicy):
+        stock["action_net.weight"], stock["action_net.bias"] = average_stacked_head(
+            state["action_net.weight"], state["action_net.bias"], policy.clipped_members
+        )
     if normalised:
         for layer, extractor in _feature_layers(policy).items():
             _fold(stock, state, layer, extractor)
@@ -251,6 +271,10 @@ def _extra_kwargs(bad: str, kwargs: Mapping[str, Any]) -> dict[str, Any]:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise DgacError(f"{bad}: {key} must be a number, got {value!r}")
             out[key] = float(value)
+        elif key in _COUNT_KWARGS:
+            if isinstance(value, bool) or not isinstance(value, int) or not 2 <= value <= _MAX_MEMBERS:
+                raise DgacError(f"{bad}: {key} must be a whole number from 2 to {_MAX_MEMBERS}, got {value!r}")
+            out[key] = value
         elif key == "features_extractor_class" and value == _NORMALIZER:
             out[key] = FixedObservationNormalizer
         elif key == "features_extractor_kwargs" and isinstance(value, dict) and set(value) <= {"mean", "std", "clip"}:

@@ -38,6 +38,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.sac.policies import Actor as SACActor
 from stable_baselines3.td3.policies import Actor as TD3Actor
 
+from dgac.algorithms.policies import ClippedMembersActorCriticPolicy
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
 
@@ -153,7 +154,10 @@ def state_independent_log_std(policy: BasePolicy) -> torch.nn.Parameter | None:
 def mean_action(policy: ActorCriticPolicy, observations: torch.Tensor) -> torch.Tensor:
     """The Gaussian policy's mean action (what deterministic evaluation plays, before clipping)."""
     features = policy.extract_features(observations, policy.pi_features_extractor)
-    return policy.action_net(policy.mlp_extractor.forward_actor(features))
+    latent = policy.mlp_extractor.forward_actor(features)
+    if isinstance(policy, ClippedMembersActorCriticPolicy):
+        return policy.mean_actions(latent)
+    return policy.action_net(latent)
 
 
 def deterministic_action(policy: BasePolicy, observations: torch.Tensor) -> torch.Tensor:

@@ -48,8 +48,11 @@ depend on the data made from the data:
   without gSDE); SAC and TD3 explore their own way.
 
 - **members**: ``CloneSettings.members`` clones at their own seeds (:func:`member_seed`),
-  each bounded by a tanh layer onto the action bounds, joined exactly into one policy that
-  averages their actions (:func:`clone_ensemble`).
+  joined exactly into one policy that averages their actions (:func:`clone_ensemble`), in
+  one of the ways of :data:`JOINS` (``CloneSettings.join``, by name): ``bounded``, each
+  member bounded by a tanh layer onto the action bounds and the join a stock policy; or
+  ``clipped``, members of the preset's own network whose mean actions are clipped to the
+  bounds before the mean (:class:`dgac.algorithms.policies.ClippedMembersActorCriticPolicy`).
 
 Observations are standardised by the demonstrations' mean and std through the
 network's fixed normaliser (``PretrainSettings.normalize_observations``, which
@@ -64,12 +67,20 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 import torch
 from stable_baselines3.common.policies import BasePolicy
 
-from dgac.algorithms.ensembles import load_joined
+from dgac.algorithms.ensembles import (
+    DEFAULT_NET_ARCH,
+    bounded_member_net_arch,
+    ensemble_net_arch,
+    joined_net_arch,
+    load_joined,
+    load_stacked,
+)
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
 from dgac.pretraining.bc import actor_parameters, deterministic_action, space_action_scale, state_independent_log_std
@@ -140,6 +151,78 @@ EXPLORATION_STDS: dict[str, Callable[[np.ndarray, np.ndarray, np.ndarray], np.nd
 units, to the std the policy starts fine-tuning with."""
 
 
+class MemberJoin:
+    """How several clones become one policy that averages their actions (``CloneSettings.join``, by name)."""
+
+    def member_net_arch(self, net_arch: Any, action_dim: int) -> Any:
+        """The ``net_arch`` each member is fitted with, from the preset's."""
+        return net_arch
+
+    def joined_policy_kwargs(self, policy_kwargs: dict[str, Any], members: int, action_dim: int) -> dict[str, Any]:
+        """``policy_kwargs`` of the joined policy, from the preset's (whose ``net_arch`` is one member's of the preset)."""
+        raise NotImplementedError
+
+    def prepare(self, policy: BasePolicy, demos: Demonstrations) -> BasePolicy:
+        """A fresh member, made ready to be fitted (in place)."""
+        return policy
+
+    def release(self, policy: BasePolicy) -> BasePolicy:
+        """A fitted member, made ready to be joined and fine-tuned (in place)."""
+        return policy
+
+    def load(self, joined: BasePolicy, members: Sequence[BasePolicy]) -> None:
+        """Give ``joined`` (built with :meth:`joined_policy_kwargs`) the fitted members' weights.
+
+        Raises:
+            ValueError: The members cannot be joined.
+        """
+        raise NotImplementedError
+
+
+class BoundedJoin(MemberJoin):
+    """Members end in a tanh layer onto the action bounds; their join is a stock policy averaging their means."""
+
+    def member_net_arch(self, net_arch: Any, action_dim: int) -> Any:
+        return bounded_member_net_arch(net_arch, action_dim)
+
+    def joined_policy_kwargs(self, policy_kwargs: dict[str, Any], members: int, action_dim: int) -> dict[str, Any]:
+        arch = ensemble_net_arch(policy_kwargs.get("net_arch", DEFAULT_NET_ARCH), members, action_dim)
+        return {**policy_kwargs, "net_arch": arch}
+
+    def prepare(self, policy: BasePolicy, demos: Demonstrations) -> BasePolicy:
+        return hold_on_bounds(policy, demos)
+
+    def release(self, policy: BasePolicy) -> BasePolicy:
+        return release_head(policy)
+
+    def load(self, joined: BasePolicy, members: Sequence[BasePolicy]) -> None:
+        load_joined(joined, members)  # type: ignore[arg-type]
+
+
+class ClippedJoin(MemberJoin):
+    """Members of the preset's network; the join clips each member's mean action to the bounds before the mean.
+
+    Each member keeps the linear head it is fitted with (the one clone's), and the
+    mean is of what the members would each send the env. The join is dgac's
+    :class:`~dgac.algorithms.policies.ClippedMembersActorCriticPolicy`, saved in its stock
+    form (:mod:`dgac.algorithms.stock_zip`)."""
+
+    def joined_policy_kwargs(self, policy_kwargs: dict[str, Any], members: int, action_dim: int) -> dict[str, Any]:
+        arch = joined_net_arch(policy_kwargs.get("net_arch", DEFAULT_NET_ARCH), members)
+        return {**policy_kwargs, "net_arch": arch, "clipped_members": members}
+
+    def prepare(self, policy: BasePolicy, demos: Demonstrations) -> BasePolicy:
+        _finite_bounds(demos)
+        return policy
+
+    def load(self, joined: BasePolicy, members: Sequence[BasePolicy]) -> None:
+        load_stacked(joined, members)  # type: ignore[arg-type]
+
+
+JOINS: dict[str, MemberJoin] = {"bounded": BoundedJoin(), "clipped": ClippedJoin()}
+"""How several clones are joined, by name (``CloneSettings.join``)."""
+
+
 @dataclass(frozen=True, kw_only=True)
 class CloneSettings:
     """Close imitation of the actor (the ``clone`` learner); the number of epochs is ``actor.epochs``."""
@@ -174,8 +257,9 @@ class CloneSettings:
     members: int = 1
     """Clones fitted, each at its own seed, and joined into one policy that averages their actions (1: one clone).
 
-    Each of several members ends in a tanh layer onto the action bounds (:func:`hold_on_bounds`). Only
-    a Gaussian actor-critic policy (PPO, A2C, TRPO without gSDE) with a tanh network can be joined."""
+    Only a Gaussian actor-critic policy (PPO, A2C, TRPO without gSDE) on bounded actions can be joined."""
+    join: str = "bounded"
+    """How several members are joined: ``bounded`` (each ends in tanh onto the bounds) or ``clipped`` (each clipped, then averaged)."""
 
     def __post_init__(self) -> None:
         if self.action_scale not in ACTION_SCALES:
@@ -200,6 +284,8 @@ class CloneSettings:
             raise DgacError(f"clone.min_steps must be 0 or more, got {self.min_steps}")
         if self.patience_steps is not None and not self.patience_steps > 0:
             raise DgacError(f"clone.patience_steps must be positive or None, got {self.patience_steps}")
+        if self.join not in JOINS:
+            raise DgacError(f"clone.join must be one of {', '.join(JOINS)}, got {self.join!r}")
         if not (isinstance(self.members, int) and self.members >= 1):
             raise DgacError(f"clone.members must be a whole number, 1 or more, got {self.members}")
         if not self.observation_noise >= 0:
@@ -500,6 +586,20 @@ def member_seed(seed: int, member: int) -> int:
     return seed if member == 0 else seed + 1000 * (member + 1)
 
 
+def _finite_bounds(demos: Demonstrations) -> tuple[np.ndarray, np.ndarray]:
+    """The action space's bounds, flat, in float64.
+
+    Raises:
+        DgacError: A bound is infinite (the join keeps every member's action within them).
+    """
+    space = demos.action_space
+    low, high = np.asarray(space.low, dtype=np.float64).reshape(-1), np.asarray(space.high, dtype=np.float64).reshape(-1)
+    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+        raise DgacError("clone.members above 1 keeps each member's actions within the action bounds, and this action "
+                        "space has none; use clone.members 1")
+    return low, high
+
+
 def hold_on_bounds(policy: BasePolicy, demos: Demonstrations) -> BasePolicy:
     """Point a bounded member's head onto the action bounds and hold it there while the member is fitted.
 
@@ -511,15 +611,12 @@ def hold_on_bounds(policy: BasePolicy, demos: Demonstrations) -> BasePolicy:
     Raises:
         DgacError: The action space is unbounded, or the policy path does not end in tanh of the action's width.
     """
-    space = demos.action_space
-    low, high = np.asarray(space.low, dtype=np.float64).reshape(-1), np.asarray(space.high, dtype=np.float64).reshape(-1)
-    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
-        raise DgacError("clone.members above 1 maps each member's actions onto the action bounds, and this action "
-                        "space has none; use clone.members 1")
+    low, high = _finite_bounds(demos)
     last = list(policy.mlp_extractor.policy_net)[-1:]  # type: ignore[union-attr]
     head = policy.action_net  # type: ignore[union-attr]
     if not (last and isinstance(last[0], torch.nn.Tanh) and head.in_features == low.size):
-        raise DgacError("clone.members above 1 needs a tanh network (the preset's activation_fn); use clone.members 1")
+        raise DgacError("clone.members above 1 needs a tanh network (the preset's activation_fn) to join bounded "
+                        "members; use clone.join clipped or clone.members 1")
     with torch.no_grad():
         head.weight.copy_(torch.diag(torch.as_tensor((high - low) / 2, dtype=head.weight.dtype)))
         head.bias.copy_(torch.as_tensor((high + low) / 2, dtype=head.bias.dtype))
@@ -542,20 +639,20 @@ def clone_ensemble(
     epochs: int | None,
     seed: int,
 ) -> tuple[BasePolicy, CloneReport]:
-    """``settings.members`` bounded clones (:func:`clone_policy`, each at :func:`member_seed`) joined into one policy.
+    """``settings.members`` clones (:func:`clone_policy`, each at :func:`member_seed`) joined into one policy.
 
     Independently initialised clones fall in different states the demonstrations do
     not cover, and the mean of their actions imitates more closely than a typical
-    member (docs/teach-closely.md, "An ensemble of clones"). Each member is held on
-    the action bounds (:func:`hold_on_bounds`), so the mean is of actions, not of
-    means past the bounds; the join is exact (:mod:`dgac.algorithms.ensembles`), so
-    fine-tuning starts from the average itself. One member is the plain clone.
+    member (docs/teach-closely.md, "An ensemble of clones"). The join
+    (``settings.join``, :data:`JOINS`) keeps each member's action within the bounds,
+    so the mean is of actions, not of means past the bounds; it is exact
+    (:mod:`dgac.algorithms.ensembles`), so fine-tuning starts from the average itself.
+    One member is the plain clone.
 
     Args:
         make_member: Builds a fresh member policy, seeded by its argument: with several members, the
-            preset's network with a tanh layer of the action's width after its policy layers
-            (:func:`dgac.algorithms.ensembles.bounded_member_net_arch`); with one, the preset's.
-        make_joined: Builds a fresh policy whose policy layers are ``settings.members`` members' joined
+            network of the join's :meth:`MemberJoin.member_net_arch`; with one, the preset's.
+        make_joined: Builds a fresh policy with the join's :meth:`MemberJoin.joined_policy_kwargs`
             (unused for one member).
         demos: The demonstrations.
         settings: The clone settings, ``members`` among them.
@@ -573,21 +670,22 @@ def clone_ensemble(
     # are fitted for as many passes. The choice is the held-out fit's 20,000 Adam steps, so choosing it once
     # keeps three members near twice one clone's cost (pre-training's budget, docs/teach-closely.md).
     later = replace(settings, exploration_std="preset")
+    join = JOINS[settings.join]
     for member in range(settings.members):
         at = member_seed(seed, member)
         policy, member_report = clone_policy(
-            lambda at=at: hold_on_bounds(make_member(at), demos),
+            lambda at=at: join.prepare(make_member(at), demos),
             demos,
             settings if member == 0 else later,
             epochs=epochs if member == 0 else reports[0].epochs,
             seed=at,
         )
-        policies.append(release_head(policy))
+        policies.append(join.release(policy))
         reports.append(member_report)
     report = reports[0]
     joined = make_joined()
     try:
-        load_joined(joined, policies)  # type: ignore[arg-type]
+        join.load(joined, policies)
     except ValueError as error:
         raise DgacError(f"clone.members {settings.members}: {error}; use clone.members 1") from None
     joined.set_training_mode(False)

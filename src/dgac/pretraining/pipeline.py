@@ -21,7 +21,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 
-from dgac.algorithms.ensembles import DEFAULT_NET_ARCH, bounded_member_net_arch, ensemble_net_arch
+from dgac.algorithms.ensembles import DEFAULT_NET_ARCH
 from dgac.algorithms.policies import FixedObservationNormalizer
 from dgac.algorithms.presets import (
     OFF_POLICY,
@@ -36,7 +36,7 @@ from dgac.envs import DemoCriticEnv
 from dgac.errors import DgacError
 from dgac.pretraining.actor import build_actor_model, pretrain_actor
 from dgac.pretraining.bc import BCSettings, clone_actor
-from dgac.pretraining.clone import CloneReport, CloneSettings, clone_ensemble
+from dgac.pretraining.clone import JOINS, CloneReport, CloneSettings, clone_ensemble
 from dgac.pretraining.critic import pretrain_critic
 from dgac.pretraining.off_policy import build_off_policy_actor_model, pretrain_off_policy_actor, pretrain_q_critic
 from dgac.pretraining.settings import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings
@@ -147,8 +147,7 @@ def joined_policy_kwargs(
     members = settings.clone_members
     if members == 1:
         return policy_kwargs
-    arch = ensemble_net_arch(policy_kwargs.get("net_arch", DEFAULT_NET_ARCH), members, _action_dim(demos))
-    return {**policy_kwargs, "net_arch": arch}
+    return JOINS[settings.clone.join].joined_policy_kwargs(policy_kwargs, members, _action_dim(demos))  # type: ignore[union-attr]
 
 
 def build_policy(
@@ -157,7 +156,7 @@ def build_policy(
     """A fresh policy network of the target model's class and shape, seeded locally."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        return hyperparams.policy_class()(  # type: ignore[call-arg]
+        return hyperparams.policy_class_for(policy_kwargs)(  # type: ignore[call-arg]
             demos.observation_space,
             demos.action_space,
             lambda _: hyperparams.learning_rate,
@@ -185,13 +184,13 @@ class Pretrainer:
     ) -> tuple[BasePolicy, list[float], CloneReport | None, int]:
         """The actor phase: pi', the per-epoch losses of a supervised learner (empty for E_pi's), the clone report, the E_pi steps."""
         if settings.actor.learner == "clone":
-            # Each member has the preset's network (several: bounded, bounded_member_net_arch); ``policy_kwargs``
+            # Each member has the preset's network (several: the join's member_net_arch); ``policy_kwargs``
             # names their join (joined_policy_kwargs).
             clone = settings.clone or CloneSettings()
             member_arch = hyperparams.policy_kwargs().get("net_arch", DEFAULT_NET_ARCH)
             if clone.members > 1:
-                member_arch = bounded_member_net_arch(member_arch, _action_dim(demos))
-            member_kwargs = {**policy_kwargs, "net_arch": member_arch}
+                member_arch = JOINS[clone.join].member_net_arch(member_arch, _action_dim(demos))
+            member_kwargs = {k: v for k, v in policy_kwargs.items() if k != "clipped_members"} | {"net_arch": member_arch}
             policy, report = clone_ensemble(
                 lambda at: build_policy(demos, hyperparams, member_kwargs, seed=at),
                 lambda: build_policy(demos, hyperparams, policy_kwargs, seed=seed),

@@ -44,7 +44,8 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from dgac import _io
 from dgac.algorithms import ADAPTERS, Hyperparams, default_preset, get_adapter, get_preset, model_files
-from dgac.algorithms.ensembles import DEFAULT_NET_ARCH, ensemble_members, ensemble_net_arch
+from dgac.algorithms.ensembles import DEFAULT_NET_ARCH, ensemble_members, ensemble_net_arch, joined_net_arch
+from dgac.algorithms.policies import ClippedMembersActorCriticPolicy
 from dgac.data import load_demonstrations
 from dgac.data.minari_io import dataset_on_disk
 from dgac.errors import DgacError
@@ -373,12 +374,16 @@ def build_model(
         for key in ("features_extractor_class", "features_extractor_kwargs"):
             if key in source.policy_kwargs:
                 policy_kwargs[key] = source.policy_kwargs[key]
-        # K bounded members of the preset's network joined (clone.members): policy layers K times as wide, and one
-        # more of K times the action's width.
+        # K members of the preset's network joined (clone.members): policy layers K times as wide, and for
+        # bounded members one more of K times the action's width; clipped members name themselves.
         preset_arch = policy_kwargs.get("net_arch", DEFAULT_NET_ARCH)
         action_dim = int(np.prod(source.action_space.shape or (1,)))
+        clipped = source.policy_kwargs.get("clipped_members")
         members = ensemble_members(source.policy_kwargs.get("net_arch"), preset_arch, action_dim)
-        if members is not None and members > 1 and isinstance(source.policy, ActorCriticPolicy):
+        if clipped is not None and isinstance(source.policy, ClippedMembersActorCriticPolicy):
+            policy_kwargs["net_arch"] = joined_net_arch(preset_arch, clipped)
+            policy_kwargs["clipped_members"] = clipped
+        elif members is not None and members > 1 and isinstance(source.policy, ActorCriticPolicy):
             policy_kwargs["net_arch"] = ensemble_net_arch(preset_arch, members, action_dim)
         for key in ("net_arch", "activation_fn"):
             if source.policy_kwargs.get(key) != policy_kwargs.get(key):
