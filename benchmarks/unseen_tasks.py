@@ -166,7 +166,7 @@ def make_report(out: Path, command: str) -> str:
             pooled.setdefault((env_id, DEFAULTS), []).extend(rs)
         elif method in ("teach-mean", "teach-mean-full"):
             pooled.setdefault((env_id, "teach-mean"), []).extend(rs)
-    columns = [m for m in (*REFERENCES, DEFAULTS, "teach-nofloor", "teach-mean", "teach-ensemble3", "bc", "paper")
+    columns = [m for m in (*REFERENCES, DEFAULTS, "teach-nofloor", "teach-mean", "teach-ensemble3", "teach-clipped3", "bc", "paper")
                if any(k[1] == m for k in pooled)]
     commits = sorted({(r["git"] or {"commit": "unknown"})["commit"][:10] for rs in records.values() for r in rs})
     lines = [
