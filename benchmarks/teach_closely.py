@@ -25,9 +25,12 @@ demonstrations were recorded from seeds 0-19). Methods (:data:`METHODS`):
 - ``teach-60k``: the default choice over 60,000 Adam steps (``--clone-max-steps 60000``);
 - ``teach-256`` / ``teach-mean-256`` / ``bc-256``: ``teach``, ``teach-mean`` and ``bc`` on 256x256 ReLU networks (preset
   ``paper:net_arch=256x256,activation=relu``, which fine-tuning must then use too);
-- ``teach-ensemble3``: ``teach`` with three clones joined (``--clone-members 3``);
+- ``teach-ensemble3``: three bounded clones joined (``--clone-members 3 --clone-join bounded``);
 - ``teach-clipped3``: three clones of the preset's network, each mean action clipped to the bounds before
-  the mean (``--clone-members 3 --clone-join clipped``).
+  the mean (``--clone-members 3 --clone-join clipped``, the defaults);
+- ``teach-one``: one clone of the defaults (``--clone-members 1``).
+The variants of the epoch choice (``teach-mean``, ``teach-median``, ``teach-nofloor``, ``teach-60k``) fit
+one clone, as they did when they ran.
 
 Normalised return: 0 is the mean first evaluation of the ``scratch`` runs of
 ``--baseline`` (the committed ``paper``-preset grid), 1 the demonstrator's mean over its
@@ -84,20 +87,23 @@ def _bc(demos: Demonstrations, seed: int) -> PretrainSettings:
 
 
 NO_CRITIC = CriticPretrainSettings(epochs=0)
-MEAN_CHOICE = CloneSettings(action_scale="bounds", holdout_statistic="mean", patience_steps=2_000, min_steps=0)
+MEAN_CHOICE = CloneSettings(action_scale="bounds", holdout_statistic="mean", patience_steps=2_000, min_steps=0, members=1)
 """The epoch choice on the held-out frames' mean error with a patience of 2,000 steps and no floor (``teach-mean``)."""
 
-NO_FLOOR = CloneSettings(min_steps=0)
+NO_FLOOR = CloneSettings(min_steps=0, members=1)
 """The default median choice among every pass, without the floor of 10,000 Adam steps (``teach-nofloor``)."""
 
-LONG_CHOICE = CloneSettings(max_steps=60_000)
+LONG_CHOICE = CloneSettings(max_steps=60_000, members=1)
 """The default choice over three times the budget (``teach-60k``): the 64x64 choices ended at the 20,000-step limit."""
 
-ENSEMBLE3 = CloneSettings(members=3)
+ENSEMBLE3 = CloneSettings(members=3, join="bounded")
 """Three bounded clones joined into one policy that averages their actions (``teach-ensemble3``)."""
 
 CLIPPED3 = CloneSettings(members=3, join="clipped")
 """Three clones of the preset's network whose clipped mean actions are averaged (``teach-clipped3``)."""
+
+ONE_CLONE = CloneSettings(members=1)
+"""One clone of the defaults (``teach-one``)."""
 
 METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     # The critic phase does not touch the actor (tests/pretraining/test_clone.py), so the
@@ -108,7 +114,7 @@ METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "teach-mean": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE, critic=NO_CRITIC),
     "teach-mean-full": lambda demos, seed: PretrainSettings(clone=MEAN_CHOICE),
     "teach-median": lambda demos, seed: PretrainSettings(
-        clone=CloneSettings(holdout_statistic="median", patience_steps=2_000, min_steps=0), critic=NO_CRITIC
+        clone=CloneSettings(holdout_statistic="median", patience_steps=2_000, min_steps=0, members=1), critic=NO_CRITIC
     ),
     "teach-nofloor": lambda demos, seed: PretrainSettings(clone=NO_FLOOR, critic=NO_CRITIC),
     "teach-60k": lambda demos, seed: PretrainSettings(clone=LONG_CHOICE, critic=NO_CRITIC),
@@ -117,6 +123,7 @@ METHODS: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "bc-256": _bc,
     "teach-ensemble3": lambda demos, seed: PretrainSettings(clone=ENSEMBLE3, critic=NO_CRITIC),
     "teach-clipped3": lambda demos, seed: PretrainSettings(clone=CLIPPED3, critic=NO_CRITIC),
+    "teach-one": lambda demos, seed: PretrainSettings(clone=ONE_CLONE, critic=NO_CRITIC),
 }
 """Pre-training of each method, by name, from the demonstrations and the seed."""
 PRESETS = {"teach-256": WIDE, "teach-mean-256": WIDE, "bc-256": WIDE}

@@ -37,10 +37,10 @@ def settings_for(variant: str, demos) -> PretrainSettings:  # noqa: ANN001
     base = variant.removesuffix("-256")
     crit = CriticPretrainSettings(epochs=0)
     clone = {
-        "teach": CloneSettings(),
-        "bc": CloneSettings(),
-        "teach-spread": CloneSettings(action_scale="spread"),
-        "teach-spread-noise": CloneSettings(action_scale="spread", observation_noise=0.1),
+        "teach": CloneSettings(members=1),
+        "bc": CloneSettings(members=1),
+        "teach-spread": CloneSettings(action_scale="spread", members=1),
+        "teach-spread-noise": CloneSettings(action_scale="spread", observation_noise=0.1, members=1),
     }[base]
     s = PretrainSettings(critic=crit, clone=clone)
     if base == "bc":

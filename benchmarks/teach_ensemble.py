@@ -40,7 +40,7 @@ from dgac.experiments.bench.results import git_state
 from dgac.experiments.runs.teach import pretrain_model
 from dgac.experiments.runs.training import EVAL_SEED_OFFSET
 from dgac.io import write_text
-from dgac.pretraining import CriticPretrainSettings, PretrainSettings, build_policy
+from dgac.pretraining import CloneSettings, CriticPretrainSettings, PretrainSettings, build_policy
 
 OUT = Path("benchmarks/results/teach-closely-ensemble/runs.jsonl")
 
@@ -64,7 +64,7 @@ def member_seed(seed: int, member: int) -> int:
 
 def run_one(env_id: str, seed: int, members: int, episodes: int, git: dict[str, Any] | None) -> dict[str, Any]:
     demos = dgac.load_demonstrations(f"data/demos/{env_id}/dataset", env=env_id)
-    settings = PretrainSettings(critic=CriticPretrainSettings(epochs=0))
+    settings = PretrainSettings(clone=CloneSettings(members=1), critic=CriticPretrainSettings(epochs=0))
     preset = get_preset(None, "ppo")
     cpu = time.process_time()
     models = [pretrain_model(demos, env_id, settings, preset, seed=member_seed(seed, j))[0] for j in range(members)]

@@ -49,7 +49,7 @@ from dgac.pretraining import CloneSettings, build_policy, policy_kwargs_for  # n
 from dgac.pretraining.clone import clone_policy, member_seed  # noqa: E402
 
 OUT = Path("benchmarks/results/teach-closely-ensemble-bounded/runs.jsonl")
-SETTINGS = CloneSettings()
+SETTINGS = CloneSettings(members=1)
 """The clone learner's defaults."""
 
 

@@ -50,7 +50,17 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from teach_closely import CLIPPED3, ENSEMBLE3, MEAN_CHOICE, NO_CRITIC, NO_FLOOR, _bc, recorded_settings, write_result  # noqa: E402
+from teach_closely import (  # noqa: E402
+    CLIPPED3,
+    ENSEMBLE3,
+    MEAN_CHOICE,
+    NO_CRITIC,
+    NO_FLOOR,
+    ONE_CLONE,
+    _bc,
+    recorded_settings,
+    write_result,
+)
 
 from dgac import io as _io  # noqa: E402  (dgac.io: the atomic writers)
 from dgac.algorithms.model_files import load_model  # noqa: E402
@@ -73,6 +83,7 @@ PRETRAIN: dict[str, Callable[[Demonstrations, int], PretrainSettings]] = {
     "paper": lambda demos, seed: PretrainSettings(method="paper"),
     "teach-ensemble3": lambda demos, seed: PretrainSettings(clone=ENSEMBLE3, critic=NO_CRITIC),
     "teach-clipped3": lambda demos, seed: PretrainSettings(clone=CLIPPED3, critic=NO_CRITIC),
+    "teach-one": lambda demos, seed: PretrainSettings(clone=ONE_CLONE, critic=NO_CRITIC),
 }
 """Pre-training methods, by name, from the demonstrations and the seed."""
 

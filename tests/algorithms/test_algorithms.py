@@ -253,7 +253,7 @@ def test_bc_actor_learner_clones_the_actor_and_runs_the_critic_phase(pendulum_de
         return
     # The on-policy critic phase does not read the actor: v' is the one the paper's actor phase gets.
     paper = pretrain(
-        pendulum_demos, replace(settings, actor=TINY["actor"], bc=None), get_preset(None, algo), seed=3
+        pendulum_demos, replace(settings, method="paper", actor=TINY["actor"], bc=None), get_preset(None, algo), seed=3
     ).critic.state_dict()
     critic = nets.critic.state_dict()
     assert all(torch.equal(critic[k], paper[k]) for k in paper)

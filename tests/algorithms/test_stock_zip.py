@@ -78,6 +78,23 @@ TRAIN_RUNS = [
 ]
 
 
+def stock_mean(policy: torch.nn.Module, obs: torch.Tensor) -> torch.Tensor:
+    """The mean action the stock form of dgac's ``policy`` gives: clipped members' plain join, otherwise its own."""
+    with torch.no_grad():
+        if isinstance(policy, ClippedMembersActorCriticPolicy):
+            features = policy.extract_features(obs, policy.pi_features_extractor)
+            return policy.member_means(policy.mlp_extractor.forward_actor(features)).mean(dim=1)
+        return policy.get_distribution(obs).distribution.mean
+
+
+def stock_actions(model: BaseAlgorithm, obs: np.ndarray) -> np.ndarray:
+    """The deterministic actions plain SB3 plays with the stock form of dgac's ``model``, clipped to the bounds."""
+    if not isinstance(model.policy, ClippedMembersActorCriticPolicy):
+        return model.predict(obs, deterministic=True)[0]
+    space = model.action_space
+    return np.clip(stock_mean(model.policy, torch.as_tensor(obs)).numpy(), space.low, space.high)
+
+
 def run_without_dgac(script: str, tmp_path: Path) -> subprocess.CompletedProcess[str]:
     """Run ``script`` in a Python where ``import dgac`` fails (checked first), and check that it imported none of dgac."""
     site = tmp_path / "no-dgac"
@@ -135,13 +152,14 @@ def test_every_zip_dgac_saves_loads_with_plain_sb3_where_dgac_is_not_installed(
         kinds.add(type(ours.policy))
         kinds.update(type(m) for m in ours.policy.modules() if isinstance(m, FixedObservationNormalizer))
         plain = np.load(tmp_path / f"{index}.npy")
-        # The same actions; to float rounding where the normaliser is folded into the first layers.
-        np.testing.assert_allclose(plain, ours.predict(obs, deterministic=True)[0], rtol=1e-5, atol=1e-5, err_msg=name)
+        # The same actions (clipped members': their plain join's); to float rounding where the normaliser is
+        # folded into the first layers.
+        np.testing.assert_allclose(plain, stock_actions(ours, obs), rtol=1e-5, atol=1e-5, err_msg=name)
         assert names[name] == ".".join(
             [stock_zip.stock_policy_class(type(ours.policy)).__module__, stock_zip.stock_policy_class(type(ours.policy)).__name__]
         )
     # Every piece of dgac's was among them.
-    assert {SplitLrActorCriticPolicy, AnchoredTD3Policy, FixedObservationNormalizer} <= kinds
+    assert {SplitLrActorCriticPolicy, AnchoredTD3Policy, FixedObservationNormalizer, ClippedMembersActorCriticPolicy} <= kinds
 
 
 def test_a_zip_names_only_stock_classes_outside_dgacs_own_field(saved: dict[str, tuple[str, Path]]) -> None:
@@ -244,10 +262,7 @@ def test_clipped_members_save_as_their_plain_join_and_come_back_exactly(
             for key, value in start.policy.state_dict().items():
                 assert torch.equal(ours.policy.state_dict()[key], value), key
         # Plain SB3 plays the plain join: the mean of the members' unclipped means, clipped by predict.
-        with torch.no_grad():
-            features = ours.policy.extract_features(torch.as_tensor(obs), ours.policy.pi_features_extractor)
-            unclipped = ours.policy.member_means(ours.policy.mlp_extractor.forward_actor(features)).mean(dim=1)
-        np.testing.assert_allclose(np.load(tmp_path / f"{name}.npy"), np.clip(unclipped.numpy(), -2, 2),
+        np.testing.assert_allclose(np.load(tmp_path / f"{name}.npy"), stock_actions(ours, obs),
                                    rtol=1e-5, atol=1e-5, err_msg=name)
 
 

@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from dgac.algorithms import get_adapter, get_preset
+from dgac.algorithms.policies import ClippedMembersActorCriticPolicy
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
 from dgac.pretraining import ActorPretrainSettings, CriticPretrainSettings, PretrainSettings, pretrain
@@ -50,7 +51,7 @@ def test_actor_and_critic_outputs_equal_exactly(pretrained, pendulum_demos: Demo
 
 
 def test_saved_model_loads_with_plain_ppo_load_without_dgac(pretrained, pendulum_demos: Demonstrations, tmp_path: Path) -> None:
-    from tests.algorithms.test_stock_zip import run_without_dgac
+    from tests.algorithms.test_stock_zip import run_without_dgac, stock_mean
 
     nets, model = pretrained
     path = tmp_path / "model.zip"
@@ -68,10 +69,12 @@ def test_saved_model_loads_with_plain_ppo_load_without_dgac(pretrained, pendulum
         f"np.save({str(tmp_path / 'out.npy')!r}, torch.cat([mean, value], 1).numpy())\n"
     )
     run_without_dgac(script, tmp_path)
-    ref_mean, _, _ = outputs(nets.actor, torch.as_tensor(obs))
+    ref_mean = stock_mean(nets.actor, torch.as_tensor(obs))  # clipped members: their plain join's
     _, _, ref_value = outputs(nets.critic, torch.as_tensor(obs))
     want = torch.cat([ref_mean, ref_value], 1).numpy()
-    if nets.settings.normalize_observations:  # folded into the stock policy's first layers: equal to float rounding
+    # A normaliser folded into the stock policy's first layers, and clipped members' heads averaged into one,
+    # are equal to float rounding.
+    if nets.settings.normalize_observations or isinstance(nets.actor, ClippedMembersActorCriticPolicy):
         np.testing.assert_allclose(np.load(tmp_path / "out.npy"), want, rtol=1e-5, atol=1e-5)
     else:
         np.testing.assert_array_equal(np.load(tmp_path / "out.npy"), want)

@@ -386,7 +386,7 @@ def _member_maker(demos: Demonstrations, *, bounded: bool = True):  # noqa: ANN2
 def test_an_ensemble_is_its_bounded_members_at_their_seeds_joined(pendulum_demos: Demonstrations) -> None:
     from dgac.pretraining.clone import hold_on_bounds
 
-    settings = CloneSettings(max_steps=12, min_steps=0, members=3)
+    settings = CloneSettings(max_steps=12, min_steps=0, members=3, join="bounded")
     make_member, make_joined = _member_maker(pendulum_demos)
     joined, report = clone_ensemble(make_member, make_joined, pendulum_demos, settings, epochs=None, seed=4)
     assert [member_seed(4, m) for m in range(3)] == [4, 2004, 3004]
@@ -420,7 +420,7 @@ def test_an_ensemble_is_its_bounded_members_at_their_seeds_joined(pendulum_demos
 
 
 def test_one_member_is_the_single_clone_bit_for_bit(pendulum_demos: Demonstrations) -> None:
-    settings = CloneSettings(max_steps=12, min_steps=0)
+    settings = CloneSettings(max_steps=12, min_steps=0, members=1)
     make_member, make_joined = _member_maker(pendulum_demos, bounded=False)
     policy, report = clone_ensemble(make_member, make_joined, pendulum_demos, settings, epochs=None, seed=4)
     single, single_report = clone_policy(lambda: make_member(4), pendulum_demos, settings, epochs=None, seed=4)
@@ -430,7 +430,7 @@ def test_one_member_is_the_single_clone_bit_for_bit(pendulum_demos: Demonstratio
 
 def test_an_ensemble_pretrains_end_to_end_into_the_wider_network(pendulum_demos: Demonstrations) -> None:
     settings = PretrainSettings(
-        clone=CloneSettings(max_steps=12, min_steps=0, members=2),
+        clone=CloneSettings(max_steps=12, min_steps=0, members=2, join="bounded"),
         critic=CriticPretrainSettings(epochs=1, steps_per_epoch=64, iterations=2),
     )
     nets = pretrain(pendulum_demos, settings, get_preset(None, "ppo"), seed=0)
@@ -447,7 +447,7 @@ def test_members_are_validated_and_off_policy_targets_refused(pendulum_demos: De
         with pytest.raises(DgacError, match=f"clone.members must be a whole number, 1 or more, got {bad}"):
             CloneSettings(members=bad)  # type: ignore[arg-type]
     settings = PretrainSettings(clone=CloneSettings(members=2))
-    with pytest.raises(DgacError, match=r"^clone.members 2 joins Gaussian actor-critic policies .* sac's actor is not one"):
+    with pytest.raises(DgacError, match=r"^clone.members 2 joins clones into one policy, and sac's actor is not a Gaussian"):
         pretrain(pendulum_demos, settings, get_preset(None, "sac"), seed=0)
 
 

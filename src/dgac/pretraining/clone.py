@@ -85,6 +85,13 @@ from dgac.data import Demonstrations
 from dgac.errors import DgacError
 from dgac.pretraining.bc import actor_parameters, deterministic_action, space_action_scale, state_independent_log_std
 
+DEFAULT_MEMBERS = 3
+"""Clones joined where ``CloneSettings.members`` is None and the target's actor can join them.
+
+Three clipped members returned more of the demonstrator's return than one clone on most of
+the six MuJoCo tasks and reached the robot's static fruit as often, at about twice one
+clone's cost (docs/teach-closely.md, "Clipped members, at one commit")."""
+
 HOLDOUT_FRACTION = 0.1
 """Share of the episodes held out to choose the epochs (at least one, and at least one left to fit)."""
 
@@ -254,11 +261,13 @@ class CloneSettings:
     A clone that fits its held-out episodes almost exactly would otherwise leave PPO a
     policy with next to no noise, whose likelihood ratios one Adam step of the preset's
     learning rate moves far past its clip range."""
-    members: int = 1
-    """Clones fitted, each at its own seed, and joined into one policy that averages their actions (1: one clone).
+    members: int | None = None
+    """Clones fitted at their own seeds, joined into one policy averaging their actions; unset: 3 where the target can join them, else 1.
 
-    Only a Gaussian actor-critic policy (PPO, A2C, TRPO without gSDE) on bounded actions can be joined."""
-    join: str = "bounded"
+    None is ``DEFAULT_MEMBERS`` where the target's actor can join them, 1 otherwise (resolved for the
+    target, ``PretrainSettings.for_target``). Only a Gaussian actor-critic policy (PPO, A2C, TRPO without
+    gSDE) on bounded actions can be joined."""
+    join: str = "clipped"
     """How several members are joined: ``bounded`` (each ends in tanh onto the bounds) or ``clipped`` (each clipped, then averaged)."""
 
     def __post_init__(self) -> None:
@@ -286,7 +295,7 @@ class CloneSettings:
             raise DgacError(f"clone.patience_steps must be positive or None, got {self.patience_steps}")
         if self.join not in JOINS:
             raise DgacError(f"clone.join must be one of {', '.join(JOINS)}, got {self.join!r}")
-        if not (isinstance(self.members, int) and self.members >= 1):
+        if self.members is not None and not (isinstance(self.members, int) and self.members >= 1):
             raise DgacError(f"clone.members must be a whole number, 1 or more, got {self.members}")
         if not self.observation_noise >= 0:
             raise DgacError(f"clone.observation_noise must be 0 or more, got {self.observation_noise}")
@@ -663,6 +672,8 @@ def clone_ensemble(
     Raises:
         DgacError: The members cannot be joined (not a Gaussian actor-critic policy, or gSDE).
     """
+    if settings.members is None:
+        raise ValueError("clone.members is not resolved for the target (PretrainSettings.for_target)")
     if settings.members == 1:
         return clone_policy(lambda: make_member(seed), demos, settings, epochs=epochs, seed=seed)
     policies, reports = [], []

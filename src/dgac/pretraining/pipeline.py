@@ -145,6 +145,8 @@ def joined_policy_kwargs(
 ) -> dict[str, Any]:
     """``policy_kwargs`` with the ``net_arch`` of ``settings``' joined clones (the same dict for one clone)."""
     members = settings.clone_members
+    if members is None:
+        raise ValueError("clone.members is not resolved for the target (PretrainSettings.for_target)")
     if members == 1:
         return policy_kwargs
     return JOINS[settings.clone.join].joined_policy_kwargs(policy_kwargs, members, _action_dim(demos))  # type: ignore[union-attr]
@@ -188,7 +190,7 @@ class Pretrainer:
             # names their join (joined_policy_kwargs).
             clone = settings.clone or CloneSettings()
             member_arch = hyperparams.policy_kwargs().get("net_arch", DEFAULT_NET_ARCH)
-            if clone.members > 1:
+            if clone.members is not None and clone.members > 1:
                 member_arch = JOINS[clone.join].member_net_arch(member_arch, _action_dim(demos))
             member_kwargs = {k: v for k, v in policy_kwargs.items() if k != "clipped_members"} | {"net_arch": member_arch}
             policy, report = clone_ensemble(
@@ -419,6 +421,7 @@ def pretrain(
     settings = replace(settings, actor=settings.actor.for_family(hyperparams.family))
     if settings.actor.learner is None:
         settings = replace(settings, actor=replace(settings.actor, learner=pretrainer.default_learner))
+    settings = settings.for_target(hyperparams, demos.action_space)
     policy_kwargs = joined_policy_kwargs(
         policy_kwargs_for(demos, hyperparams, normalize_observations=settings.normalize_observations), settings, demos
     )

@@ -5,10 +5,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import gymnasium as gym
+import numpy as np
+
 from dgac.algorithms.presets import OFF_POLICY, ON_POLICY, Hyperparams, check_ent_coef
 from dgac.errors import DgacError
 from dgac.pretraining.bc import BCSettings
-from dgac.pretraining.clone import CloneSettings
+from dgac.pretraining.clone import DEFAULT_MEMBERS, CloneSettings
 
 LEARNERS = ("ppo", "target", "bc", "clone")
 """Values of :attr:`ActorPretrainSettings.learner`."""
@@ -275,6 +278,25 @@ class CriticPretrainSettings:
             raise DgacError(f"critic.batch_size must be 0 (full batch) or positive, got {self.batch_size}")
 
 
+def join_obstacle(hyperparams: Hyperparams, action_space: gym.spaces.Space | None, join: str) -> str | None:
+    """Why clones of ``hyperparams``' actor cannot be joined into one policy by ``join``; None: they can.
+
+    A join (``clone.JOINS``) needs a Gaussian actor-critic policy on an action space with finite
+    bounds, which keep each member's actions, and the ``bounded`` join also a tanh network.
+    ``action_space`` None (not known yet) is taken to be bounded.
+    """
+    if hyperparams.family == OFF_POLICY:
+        return f"{hyperparams.algo}'s actor is not a Gaussian actor-critic policy (PPO, A2C, TRPO)"
+    if action_space is not None and not (
+        isinstance(action_space, gym.spaces.Box)
+        and np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))
+    ):
+        return "the action space has no finite bounds to keep each clone's actions within"
+    if join == "bounded" and hyperparams.activation != "tanh":
+        return f"the preset's {hyperparams.activation} network has no tanh layer to hold each clone's actions on the bounds"
+    return None
+
+
 @dataclass(frozen=True, kw_only=True)
 class PretrainSettings:
     """How to pre-train; the data and the target (algorithm, preset, seed) are :func:`~dgac.pretraining.pretrain`'s arguments."""
@@ -318,22 +340,48 @@ class PretrainSettings:
             object.__setattr__(self, "clone", CloneSettings())
 
     @property
-    def clone_members(self) -> int:
-        """Clones the actor phase joins: ``clone.members`` with the ``clone`` learner, 1 otherwise."""
+    def clone_members(self) -> int | None:
+        """Clones the actor phase joins: ``clone.members`` with the ``clone`` learner (None until
+        :meth:`for_target` resolves it), 1 otherwise."""
         return self.clone.members if self.actor.learner == "clone" and self.clone is not None else 1
+
+    def for_target(self, hyperparams: Hyperparams, action_space: gym.spaces.Space) -> PretrainSettings:
+        """These settings with ``clone.members`` resolved for the target model, so that recorded settings say what ran.
+
+        None becomes ``DEFAULT_MEMBERS`` where the clones can be joined (:func:`join_obstacle`), 1 otherwise.
+
+        Args:
+            hyperparams: The target algorithm's resolved preset.
+            action_space: The demonstrations' action space.
+
+        Raises:
+            DgacError: ``clone.members`` above 1 is given and the clones cannot be joined.
+        """
+        if self.actor.learner != "clone":
+            return self
+        clone = self.clone or CloneSettings()
+        if clone.members is None:
+            obstacle = join_obstacle(hyperparams, action_space, clone.join)
+            return replace(self, clone=replace(clone, members=DEFAULT_MEMBERS if obstacle is None else 1))
+        self._check_join(hyperparams, action_space)
+        return self
+
+    def _check_join(self, hyperparams: Hyperparams, action_space: gym.spaces.Space | None) -> None:
+        """Refuse several clones given explicitly where the target cannot join them."""
+        members = self.clone_members
+        if members is not None and members > 1:
+            obstacle = join_obstacle(hyperparams, action_space, self.clone.join)  # type: ignore[union-attr]
+            if obstacle is not None:
+                raise DgacError(f"clone.members {members} joins clones into one policy, and {obstacle}; use clone.members 1")
 
     def check_target(self, hyperparams: Hyperparams) -> None:
         """Refuse a target algorithm (``hyperparams.algo``) these settings cannot pre-train.
 
         Raises:
-            DgacError: ``actor.learner`` is ``ppo``, or several clones are to be joined, and the target is off-policy.
+            DgacError: ``actor.learner`` is ``ppo`` and the target is off-policy, or several clones are given and
+                its actor cannot join them (:func:`join_obstacle`, the action space not known yet).
         """
-        members = self.clone_members
-        if members > 1 and hyperparams.family == OFF_POLICY:
-            raise DgacError(
-                f"clone.members {members} joins Gaussian actor-critic policies (PPO, A2C, TRPO), and {hyperparams.algo}'s "
-                "actor is not one; use clone.members 1"
-            )
+        self._check_join(hyperparams, None)
         if self.actor.learner == "ppo" and hyperparams.family == OFF_POLICY:
             raise DgacError(
                 f"actor.learner 'ppo' cannot pre-train {hyperparams.algo}'s actor (it is not an SB3 ActorCriticPolicy); "

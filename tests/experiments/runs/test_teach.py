@@ -18,6 +18,7 @@ from dgac.experiments.runs.teach import (
     PRETRAINED_RECORD,
     TeachSettings,
     check_pretrained,
+    load_for_env,
     pretrain_record,
     teach,
 )
@@ -58,8 +59,10 @@ def test_a_pretrained_model_is_reused_only_with_its_settings_and_dataset(
     # Each phase's cost: the clone learner steps no E_pi; the critic regressed 1 epoch of 256 frames.
     assert record["cost"]["actor"]["steps"] == 0 and record["cost"]["critic"]["steps"] == 256
     assert record["cost"]["actor"]["wall_s"] > 0 and record["cost"]["critic"]["wall_s"] > 0  # measured, not left at 0
-    # What the clone learner did: the given epoch (one pass of 3 steps over 600 frames), no held-out fit.
-    assert record["clone"]["epochs"] == 1 and not record["clone"]["chosen"] and record["clone"]["steps"] == 3
+    # What the clone learner did: three clones joined (the default, resolved and recorded), each the given
+    # epoch (one pass of 3 steps over 600 frames), no held-out fit.
+    assert record["settings"]["clone"]["members"] == 3 and record["clone"]["member_epochs"] == [1, 1, 1]
+    assert record["clone"]["epochs"] == 1 and not record["clone"]["chosen"] and record["clone"]["steps"] == 9
     assert record["clone"]["choice_steps"] == 0 and record["clone"]["exploration_std"] == []
     assert "train_losses" not in record["clone"] and "holdout_losses" not in record["clone"]
     summary = json.loads((out / "teach_summary.json").read_text())
@@ -94,7 +97,7 @@ def test_a_pretrained_model_is_reused_only_with_its_settings_and_dataset(
 def test_the_record_names_the_target_beside_the_pretraining_settings(demos: Path) -> None:
     """As ``pretrained.json`` files hold it: env, algorithm, preset and seed beside the pre-training settings."""
     train = TrainSettings(env_id="Pendulum-v1", algo="sac", seed=4)
-    record = pretrain_record(SETTINGS.pretrain, train, demos)
+    record = pretrain_record(SETTINGS.pretrain, train, demos, load_for_env(demos, "Pendulum-v1"))
     settings = record["settings"]
     assert (settings["env_id"], settings["algo"], settings["preset"], settings["seed"]) == ("Pendulum-v1", "sac", "sb3", 4)
     assert set(settings) == {"env_id", "algo", "preset", "seed", *json.loads(json.dumps(asdict(SETTINGS.pretrain)))}
@@ -103,7 +106,9 @@ def test_the_record_names_the_target_beside_the_pretraining_settings(demos: Path
 
 def test_a_record_that_kept_the_off_policy_width_apart_is_accepted(tmp_path: Path, demos: Path) -> None:
     """``pretrained.json`` files record SAC's and TD3's kernel width as ``off_policy_sigma`` (None: 0.5)."""
-    record = pretrain_record(SETTINGS.pretrain, TrainSettings(env_id="Pendulum-v1", algo="sac"), demos)
+    record = pretrain_record(
+        SETTINGS.pretrain, TrainSettings(env_id="Pendulum-v1", algo="sac"), demos, load_for_env(demos, "Pendulum-v1")
+    )
     assert record["settings"]["actor"]["sigma"] == 0.5
     old = json.loads(json.dumps(record))
     old["settings"]["actor"].update(sigma=0.2, off_policy_sigma=None)

@@ -212,7 +212,7 @@ def test_an_ensemble_start_trains_on_its_wider_policy_layers_and_other_shapes_ar
 
     one = replace(SETTINGS, steps=2048, eval_every=2048)
     pretrain = PretrainSettings(
-        clone=CloneSettings(max_steps=12, min_steps=0, members=2), critic=CriticPretrainSettings(epochs=0)
+        clone=CloneSettings(max_steps=12, min_steps=0, members=2, join="bounded"), critic=CriticPretrainSettings(epochs=0)
     )
     model, _ = pretrain_model(pendulum_demos, "Pendulum-v1", pretrain, one.hyperparams, seed=2)  # type: ignore[arg-type]
     model.save(tmp_path / "ensemble.zip")

@@ -29,6 +29,8 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
+
 from dgac.algorithms import ALGORITHM_PRESETS
 from dgac.data.minari_io import dataset_digest
 from dgac.errors import DgacError
@@ -156,10 +158,16 @@ def _missing_demos(path: Path, env_id: str) -> DgacError:
     )
 
 
-def _demos_info(
-    path: Path, env_id: str, cache: dict[str, dict[str, Any]], *, allow_env_mismatch: bool
-) -> dict[str, Any]:
-    """Config entry of a dataset: its path, digest, size and the expert's mean return.
+@dataclass(frozen=True)
+class _Dataset:
+    """A grid's dataset, read once: its config entry and its action space (which resolves the clones joined)."""
+
+    config: dict[str, Any]
+    action_space: gym.spaces.Space
+
+
+def _demos_info(path: Path, env_id: str, cache: dict[str, _Dataset], *, allow_env_mismatch: bool) -> _Dataset:
+    """A dataset's config entry (its path, digest, size and the expert's mean return) and its action space.
 
     Checked against ``env_id`` (its id, spaces and bounds) here, before anything runs.
     """
@@ -170,7 +178,7 @@ def _demos_info(
         from dgac.experiments.runs.teach import load_for_env
 
         demos = load_for_env(path, env_id, allow_env_mismatch=allow_env_mismatch)
-        cache[key] = {
+        config = {
             "path": key,
             "sha256": dataset_digest(path),
             "episodes": demos.num_episodes,
@@ -178,6 +186,7 @@ def _demos_info(
             # Stored so the report can normalise returns from the result files alone.
             "expert_mean_return": round(float(demos.episode_returns().mean()), 6),
         }
+        cache[key] = _Dataset(config=config, action_space=demos.action_space)
     return cache[key]
 
 
@@ -195,7 +204,7 @@ def plan(
     """
     results = Path(results_dir).absolute()
     runs = Path(runs_dir).absolute()
-    cache: dict[str, dict[str, Any]] = {}
+    cache: dict[str, _Dataset] = {}
     specs: dict[str, RunSpec] = {}
     methods = list(dict.fromkeys(settings.methods))
     epochs = settings.actor_epochs or (settings.pretrain.actor.epochs,)
@@ -220,7 +229,7 @@ def _spec(
     seed: int,
     results: Path,
     runs: Path,
-    cache: dict[str, dict[str, Any]],
+    cache: dict[str, _Dataset],
     *,
     allow_env_mismatch: bool,
 ) -> RunSpec:
@@ -246,10 +255,11 @@ def _spec(
     # The preset's values, not only its name: a preset whose values change (as
     # ``paper`` did when it gained the reference PPO's value passes) makes new runs.
     config["hyperparams"] = asdict(ts.hyperparams)
-    pretrain = bc = demos = None
+    pretrain = bc = demos = dataset = None
     if method in PRETRAINED:
         path = demos_path(settings.demos_root, env_id)
-        config["demos"] = _demos_info(path, env_id, cache, allow_env_mismatch=allow_env_mismatch)
+        dataset = _demos_info(path, env_id, cache, allow_env_mismatch=allow_env_mismatch)
+        config["demos"] = dataset.config
         demos = os.fspath(path.absolute())
     if method == "dgac":
         pretrain = replace(
@@ -258,7 +268,7 @@ def _spec(
             actor=replace(settings.pretrain.actor, epochs=actor_epochs).for_family(ts.hyperparams.family),
             # Recorded with their values, so that a change of BCSettings' defaults makes new runs.
             bc=settings.bc if clones else None,
-        )
+        ).for_target(ts.hyperparams, dataset.action_space)  # type: ignore[union-attr]  # the clones joined as they run
         config["pretrain"] = asdict(pretrain)
         config["actor_learner_hyperparams"] = asdict(actor_learner_hyperparams(pretrain, ts.hyperparams))
     if method == "paper":

@@ -117,15 +117,19 @@ PRETRAINED_RECORD = "pretrained.json"
 """What :data:`PRETRAINED` was pre-trained with (the settings and the dataset's digest), its cost, and the clone learner's choices."""
 
 
-def pretrain_record(settings: PretrainSettings, train: TrainSettings, demos_source: str | os.PathLike[str]) -> dict[str, Any]:
+def pretrain_record(
+    settings: PretrainSettings, train: TrainSettings, demos_source: str | os.PathLike[str], demos: Demonstrations
+) -> dict[str, Any]:
     """What identifies a pre-trained model: the settings, the target (env, algorithm, preset, seed) and the dataset's SHA-256.
 
     The digest is over the dataset directory (the one holding ``data/``), as the
-    bench records it, so the same files read from elsewhere are the same dataset.
+    bench records it, so the same files read from elsewhere are the same dataset;
+    ``demos`` are its demonstrations, loaded.
     """
     data_dir = resolve_dataset_path(demos_source)
-    # The kernel width as it runs for the target, as pre-training resolves it.
+    # The kernel width and the clones joined as they run for the target, as pre-training resolves them.
     settings = replace(settings, actor=settings.actor.for_family(train.hyperparams.family))
+    settings = settings.for_target(train.hyperparams, demos.action_space)
     return {
         "settings": {
             "env_id": train.env_id,
@@ -279,9 +283,9 @@ def _teach(
 ) -> TeachResult:
     ts = settings.train.with_anchors_for(taught=True)
     pretrained_path = out / PRETRAINED
-    record = pretrain_record(settings.pretrain, ts, demos_source)
     # Checked on every run, resumed ones too: a dataset for another env is refused before any work.
     demos = load_for_env(demos_source, ts.env_id, allow_env_mismatch=allow_env_mismatch)
+    record = pretrain_record(settings.pretrain, ts, demos_source, demos)
     if pretrained_path.exists():
         check_pretrained(out, record)
     else:
