@@ -240,3 +240,17 @@ def test_report_names_each_methods_pre_training_and_anchors_where_the_runs_recor
         "| Hopper-v5 | paper's method | 2 | 40.0 | 1.25 | 0.35 | 55.0 | not reached | not reached |",
         "",
     ]
+
+
+def test_report_names_how_many_clones_a_teach_run_joined(tmp_path: Path) -> None:
+    """A teach run names its clones: one where its settings predate ``members``, else the number and the join."""
+    root = tmp_path / "results"
+    for seed, clone in enumerate(({"members": 3, "join": "clipped"}, {"action_scale": "bounds"})):
+        dgac = make_result("Hopper-v5", "dgac", seed, [50.0, 70.0, 90.0, 100.0])
+        dgac["config"]["pretrain"]["method"] = "teach"
+        dgac["config"]["pretrain"]["clone"] = clone
+        dgac["config"]["train"]["anchors"] = ["critic-first"]
+        write_result(root / "Hopper-v5" / f"ppo-dgac-seed{seed}.json", dgac)
+    write_report(root, tmp_path / "REPORT.md", tmp_path / "figures")
+    assert ("- dgac: pre-training `--method teach` (3 `clipped` members), `--method teach` (one clone); "
+            "fine-tuning anchors `critic-first` (2 runs).\n") in (tmp_path / "REPORT.md").read_text()

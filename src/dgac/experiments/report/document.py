@@ -263,8 +263,8 @@ def _method_lines(runs: Sequence[Run]) -> list[str]:
             continue
         parts = []
         if method in PIPELINE_METHODS:
-            pretraining = sorted({r.pretrain_method or "paper" for r in group})
-            parts.append("pre-training " + ", ".join(f"`--method {m}`" for m in pretraining))
+            pretraining = sorted({(r.pretrain_method or "paper", _clone_label(r)) for r in group})
+            parts.append("pre-training " + ", ".join(f"`--method {m}`{label}" for m, label in pretraining))
         elif method == "bc":
             parts.append("behaviour cloning (`bc`)")
         else:
@@ -273,6 +273,16 @@ def _method_lines(runs: Sequence[Run]) -> list[str]:
         parts.append("fine-tuning anchors " + ", ".join("none" if a == "none" else f"`{a}`" for a in anchors))
         lines.append(f"- {METHOD_LABELS[method]}: " + "; ".join(parts) + f" ({len(group)} runs).")
     return [*lines, ""]
+
+
+def _clone_label(run: Run) -> str:
+    """How many clones a ``teach`` run joined, and how, as `` (3 `clipped` members)``; empty for other methods."""
+    if run.pretrain_method != "teach" or run.clone_members is None:
+        return ""
+    if run.clone_members == 1:
+        return " (one clone)"
+    join = f" `{run.clone_join}`" if run.clone_join else ""
+    return f" ({run.clone_members}{join} members)"
 
 
 def write_report(

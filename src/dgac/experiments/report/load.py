@@ -59,6 +59,11 @@ class Run:
         pretrain_method: The pre-training method a pre-trained run recorded (``teach``,
             ``paper``); ``None`` for runs that recorded none and for the other methods.
         anchors: The fine-tuning anchors the run recorded; empty for none.
+        clone_members: The clones a pre-trained run fitted and joined, as it recorded
+            them (a run recorded before several clones existed fitted one); ``None``
+            where the run recorded no clone settings and for the other methods.
+        clone_join: How those clones were joined (``clipped``, ``bounded``); ``None``
+            where the run recorded no join.
         eval_wall_time_s: Training wall-clock time at each evaluation (pre-training
             not included), shape ``(len(timesteps),)``, float64; empty if not recorded.
     """
@@ -85,6 +90,8 @@ class Run:
     pretrain_changes: tuple[str, ...] = ()
     pretrain_method: str | None = None
     anchors: tuple[str, ...] = ()
+    clone_members: int | None = None
+    clone_join: str | None = None
     eval_wall_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.float64))
 
 
@@ -107,6 +114,15 @@ def _pretrain_changes(pretrain: dict[str, Any], algo: str) -> tuple[str, ...]:
             if key not in _NAMED_SETTINGS and name in defaults and value != defaults[name]:
                 changes.append(f"{key}={value}")
     return tuple(changes)
+
+
+def _clone_members(config: dict[str, Any]) -> int | None:
+    """The clones a pre-trained run joined; 1 for a run whose clone settings predate ``members``."""
+    clone = config["pretrain"].get("clone")
+    if not isinstance(clone, dict):
+        return None
+    members = clone.get("members")
+    return 1 if members is None else int(members)
 
 
 def _actor_epochs(config: dict[str, Any]) -> int | None:
@@ -175,6 +191,8 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
                 pretrain_changes=_pretrain_changes(config["pretrain"], config["algo"]) if pipeline else (),
                 pretrain_method=config["pretrain"].get("method") if pipeline else None,
                 anchors=tuple(config["train"].get("anchors") or ()),
+                clone_members=_clone_members(config) if pipeline else None,
+                clone_join=(config["pretrain"].get("clone") or {}).get("join") if pipeline else None,
                 eval_wall_time_s=eval_wall,
             )
         )
