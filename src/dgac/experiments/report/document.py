@@ -77,8 +77,9 @@ def _robot_section(results_dir: Path, out_path: Path, figures: Path) -> tuple[li
         "",
         (f"The 53-joint humanoid reaching for a fruit ({tasks}), from the {len(runs)} result files in [{rel(results_dir)}]({rel(results_dir)}). "
          "Return = sum over the 200-step episode of minus the fingertip-to-fruit distance (m); success = the "
-         "fingertip within 3 cm of the fruit at the episode's last step. dgac pre-trains on the scripted IK "
-         "teacher's 20 demonstrations (`data/demos/dgac/<task>/`)."),
+         "fingertip within 3 cm of the fruit at the episode's last step. dgac and bc learn from the demonstrations "
+         "each result file names (`config.demos.path`; the shipped ones are the scripted IK teacher's 20, "
+         "`data/demos/dgac/<task>/`)."),
         "",
     ]
     if not runs:
