@@ -161,8 +161,7 @@ class ClippedMembersActorCriticPolicy(SplitLrActorCriticPolicy):
                  clipped_members: int, **kwargs: Any) -> None:
         if isinstance(clipped_members, bool) or not isinstance(clipped_members, int) or clipped_members < 2:
             raise DgacError(f"clipped_members must be a whole number, 2 or more, got {clipped_members!r}")
-        if not (isinstance(action_space, gym.spaces.Box)
-                and np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
+        if not (isinstance(action_space, gym.spaces.Box) and action_space.is_bounded()):
             raise DgacError(f"clipped members need an action space with finite bounds, got {action_space}")
         if kwargs.get("use_sde"):
             raise DgacError("clipped members cannot use gSDE: its noise reads the last hidden layer of every member")

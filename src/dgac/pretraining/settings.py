@@ -6,7 +6,6 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
 from dgac.algorithms.presets import OFF_POLICY, ON_POLICY, Hyperparams, check_ent_coef
 from dgac.errors import DgacError
@@ -287,10 +286,7 @@ def join_obstacle(hyperparams: Hyperparams, action_space: gym.spaces.Space | Non
     """
     if hyperparams.family == OFF_POLICY:
         return f"{hyperparams.algo}'s actor is not a Gaussian actor-critic policy (PPO, A2C, TRPO)"
-    if action_space is not None and not (
-        isinstance(action_space, gym.spaces.Box)
-        and np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))
-    ):
+    if action_space is not None and not (isinstance(action_space, gym.spaces.Box) and action_space.is_bounded()):
         return "the action space has no finite bounds to keep each clone's actions within"
     if join == "bounded" and hyperparams.activation != "tanh":
         return f"the preset's {hyperparams.activation} network has no tanh layer to hold each clone's actions on the bounds"
