@@ -142,6 +142,20 @@ def read_model_file(path: str | os.PathLike[str]) -> ModelFile:
     return ModelFile(path=path, data=data, members=members)
 
 
+def policy_kwargs_of(path: str | os.PathLike[str] | ModelFile) -> dict[str, Any]:
+    """The ``policy_kwargs`` a model zip builds its policy with (dgac's on top of SB3's), read without unpickling.
+
+    Raises:
+        DgacError: One line, as :func:`read_model_file`, or for kwargs that hold
+            objects dgac does not rebuild.
+    """
+    file = path if isinstance(path, ModelFile) else read_model_file(path)
+    wrapper = file.pickled("policy_kwargs")
+    stored = _policy_kwargs(file.path, wrapper) if wrapper is not None else {}
+    extras = stock_zip.read_extras(file.path, file.data, file.members)
+    return {**stored, **(extras.policy_kwargs if extras is not None else {})}
+
+
 def _check_members(path: str, infos: list[zipfile.ZipInfo]) -> None:
     names = [info.filename for info in infos]
     if len(names) > MAX_MEMBERS:

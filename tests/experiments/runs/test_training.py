@@ -10,8 +10,10 @@ import torch
 from stable_baselines3 import PPO
 
 from dgac.algorithms import get_preset
+from dgac.algorithms.model_files import load_model
 from dgac.algorithms.stock_zip import saving_class
 from dgac.algorithms.value_fit import PPOWithValueFit
+from dgac.data import Demonstrations
 from dgac.errors import DgacError
 from dgac.experiments.runs import training
 from dgac.experiments.runs.training import TrainSettings, read_progress, train
@@ -170,6 +172,41 @@ def test_a_resumed_run_keeps_the_class_its_preset_builds(tmp_path: Path, monkeyp
     assert type(resumed) is saving_class(PPOWithValueFit) and resumed.value_epochs == 3
     _crash_at_step(2100, monkeypatch, SETTINGS, tmp_path / "sb3")
     assert type(training._load_checkpoint(training.latest_checkpoint(tmp_path / "sb3"), SETTINGS)) is saving_class(PPO)
+
+
+def test_a_run_started_from_clipped_members_resumes_to_the_uninterrupted_result(
+    pendulum_demos: Demonstrations, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The default pre-training joins clipped members, so the run's policy class is the
+    # start's, not the preset's: its checkpoint must load as that class.
+    from dgac import _io
+    from dgac.algorithms.policies import ClippedMembersActorCriticPolicy
+    from dgac.data import save_demonstrations
+    from dgac.experiments.runs.teach import load_for_env, pretrain_model
+    from dgac.pretraining import CloneSettings, CriticPretrainSettings, PretrainSettings
+
+    settings = PretrainSettings(
+        clone=CloneSettings(max_steps=12, min_steps=0, members=2, join="clipped"),
+        critic=CriticPretrainSettings(epochs=1, steps_per_epoch=256, iterations=2),
+    )
+    demos = load_for_env(save_demonstrations(pendulum_demos, tmp_path / "demos"), "Pendulum-v1")
+    start, _ = pretrain_model(demos, "Pendulum-v1", settings, get_preset(None, "ppo"), seed=1)
+    _io.save_zip(tmp_path / "start.zip", start.save)
+    run = TrainSettings(env_id="Pendulum-v1", steps=512, eval_every=256, eval_episodes=1, seed=2,
+                        preset="paper:n_steps=128,batch_size=128,n_epochs=2,value_epochs=2")
+    whole = train(run, tmp_path / "whole", init=tmp_path / "start.zip")
+    _crash_at_step(300, monkeypatch, run, tmp_path / "run", init=tmp_path / "start.zip")
+    checkpoint = training._load_checkpoint(training.latest_checkpoint(tmp_path / "run"), run)
+    assert isinstance(checkpoint.policy, ClippedMembersActorCriticPolicy) and checkpoint.policy.clipped_members == 2
+    resumed = train(run, tmp_path / "run", init=tmp_path / "start.zip")
+    assert [(r["timesteps"], r["eval_mean_return"]) for r in resumed.progress] == [
+        (r["timesteps"], r["eval_mean_return"]) for r in whole.progress
+    ]
+    expected = load_model(whole.model_path).policy.state_dict()
+    got = load_model(resumed.model_path).policy.state_dict()
+    assert expected.keys() == got.keys()
+    for key in expected:
+        assert torch.equal(expected[key], got[key]), key
 
 
 def test_other_settings_in_the_same_directory_are_refused(tmp_path: Path) -> None:

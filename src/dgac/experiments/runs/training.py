@@ -312,6 +312,10 @@ def _remove_checkpoints_other_than(out_dir: Path, timesteps: int) -> None:
             shutil.rmtree(folder, ignore_errors=True)
 
 
+# The policy kwargs a run takes from the model it started from (build_model), not from its preset.
+_START_NETWORK = ("net_arch", "clipped_members", "features_extractor_class", "features_extractor_kwargs")
+
+
 def _load_checkpoint(path: Path, settings: TrainSettings, *, trust_model_file: bool = False) -> BaseAlgorithm:
     """A run's checkpoint as an instance of the class its preset builds (one-line error for another algorithm's).
 
@@ -328,9 +332,13 @@ def _load_checkpoint(path: Path, settings: TrainSettings, *, trust_model_file: b
         )
     if trust_model_file:
         return model_files.load_model(path, algorithm_class=built, trust=True)
+    # The run's policy class follows the network it started from (clipped members
+    # name themselves in their kwargs), so the reference is built with that network.
+    stored = model_files.policy_kwargs_of(path)
+    policy_kwargs = hyperparams.policy_kwargs() | {k: stored[k] for k in _START_NETWORK if k in stored}
     env = make_env(settings.env_id)
     try:
-        reference = get_adapter(settings.algo).build(env, hyperparams, hyperparams.policy_kwargs(), seed=settings.seed)
+        reference = get_adapter(settings.algo).build(env, hyperparams, policy_kwargs, seed=settings.seed)
         return model_files.load_model(path, env=env, algorithm_class=built, reference=reference)
     finally:
         env.close()
