@@ -1,7 +1,8 @@
-"""Anchors: parsing, the critic-first freeze, the decaying demonstration cloning, the widening std, and exact resumes."""
+"""Anchors: parsing, the critic-first freeze, the decaying cloning of demonstrations and of the taught policy, the widening std, and exact resumes."""
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from pathlib import Path
@@ -20,6 +21,7 @@ from dgac.finetuning import (
     DemoCloning,
     ExplorationStdWidening,
     FrozenActorWarmup,
+    TaughtPolicyCloning,
     build_anchors,
     parse_anchor,
 )
@@ -39,12 +41,13 @@ def test_specs_parse_into_their_class_and_parameters() -> None:
 @pytest.mark.parametrize(
     ("spec", "message"),
     [
-        ("hold", r"^unknown anchor 'hold'; choose from critic-first, demo-bc, widen-std$"),
+        ("hold", r"^unknown anchor 'hold'; choose from critic-first, demo-bc, keep-taught, widen-std$"),
         ("demo-bc:lr=1", r"^anchor 'demo-bc:lr=1': write field=value with a field of learning_rate, decay, steps, "),
         ("demo-bc:steps=x", r"^anchor 'demo-bc:steps=x': steps must be a number, got 'x'$"),
         ("demo-bc:decay=nan", r"^anchor 'demo-bc:decay=nan': decay must be finite, got 'nan'$"),
         ("demo-bc:learning_rate=-1", r"^demo-bc: learning_rate must be positive, got -1.0$"),
         ("demo-bc:decay=1.5", r"^demo-bc: decay must be in \(0, 1\], got 1.5$"),
+        ("keep-taught:batch_size=0", r"^keep-taught: batch_size must be positive, got 0$"),
         ("critic-first:updates=0", r"^critic-first: updates must be positive, got 0$"),
         ("widen-std:steps=0", r"^widen-std: steps must be positive, got 0$"),
         ("widen-std:target=-1", r"^widen-std: target must be positive, got -1.0$"),
@@ -185,6 +188,59 @@ def test_demo_cloning_needs_demonstrations_and_anchors_need_an_on_policy_algorit
         build_anchors(("critic-first",), AnchorContext(demos=None), sac)
 
 
+def _taught_context(model: PPO) -> AnchorContext:
+    taught = copy.deepcopy(model.policy)
+    taught.set_training_mode(False)
+    return AnchorContext(demos=None, taught=taught)
+
+
+def test_keep_taught_clones_the_taught_policys_actions_on_the_rollout_in_plain_sgd_steps() -> None:
+    model = _model()
+    context = _taught_context(model)
+    (anchor,) = build_anchors(("keep-taught:learning_rate=0.5,decay=0.5,steps=1,batch_size=300",), context, model)
+    assert isinstance(anchor, TaughtPolicyCloning)
+    model.learn(512, callback=anchor)  # two updates: the second anchor step is at half the first's size
+    assert anchor.step_size() == 0.25
+    # Replay the last anchor step by hand from the weights before it: the same draw on the
+    # last rollout's 256 states, the taught policy's mean actions as targets, one SGD step.
+    policy = model.policy
+    before = [p.detach().clone() for p in actor_parameters(policy)]
+    state = np.random.get_state()
+    anchor._after_update()
+    after = [p.detach().clone() for p in actor_parameters(policy)]
+    np.random.set_state(state)
+    with torch.no_grad():
+        for p, value in zip(actor_parameters(policy), before, strict=True):
+            p.copy_(value)
+    index = np.random.randint(0, 256, size=300)
+    obs = torch.as_tensor(model.rollout_buffer.observations.reshape(256, 3)[index], dtype=torch.float32)
+    with torch.no_grad():
+        target = deterministic_action(context.taught, obs)
+    loss = ((deterministic_action(policy, obs) - target) * 0.5).pow(2).mean()  # Pendulum's actions span [-2, 2]
+    grads = torch.autograd.grad(loss, list(actor_parameters(policy)))
+    for value, grad, got in zip(before, grads, after, strict=True):
+        torch.testing.assert_close(got, value - 0.25 * grad)
+    # The taught copy did not move.
+    assert all(torch.equal(a, b) for a, b in zip(context.taught.state_dict().values(),
+                                                 _taught_context(_model()).taught.state_dict().values(), strict=True))
+
+
+def test_keep_taught_holds_the_policy_near_its_start_and_needs_one() -> None:
+    plain, anchored = _model(), _model()
+    context = _taught_context(anchored)
+    plain.learn(1024)
+    anchored.learn(1024, callback=CallbackList(build_anchors(("keep-taught:learning_rate=0.5,steps=20",), context, anchored)))
+    obs = torch.as_tensor(np.random.default_rng(0).uniform(-1, 1, size=(256, 3)), dtype=torch.float32)
+
+    def drift(model: PPO) -> float:
+        with torch.no_grad():
+            return float((deterministic_action(model.policy, obs) - deterministic_action(context.taught, obs)).abs().mean())
+
+    assert drift(anchored) < 0.5 * drift(plain)
+    with pytest.raises(DgacError, match=r"^anchor 'keep-taught' holds a taught policy, and a run from scratch has none: give --init$"):
+        build_anchors(("keep-taught",), AnchorContext(demos=None), _model())
+
+
 def test_an_anchored_run_resumes_exactly(
     tmp_path: Path, pendulum_demos: Demonstrations, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -193,7 +249,8 @@ def test_an_anchored_run_resumes_exactly(
 
     save_demonstrations(pendulum_demos, tmp_path / "demos")
     settings = TrainSettings(env_id="Pendulum-v1", steps=1024, eval_every=256, eval_episodes=1, seed=4, preset=PRESET,
-                             anchors=("critic-first:updates=1", "demo-bc:steps=2", "widen-std:steps=2048,target=4"))
+                             anchors=("critic-first:updates=1", "demo-bc:steps=2", "keep-taught:steps=2",
+                                      "widen-std:steps=2048,target=4"))
     _model(seed=5).save(tmp_path / "start.zip")
     kwargs = {"init": tmp_path / "start.zip", "demos": tmp_path / "demos"}
     whole = train(settings, tmp_path / "whole", **kwargs)
@@ -207,6 +264,8 @@ def test_an_anchored_run_resumes_exactly(
         patch.setattr(training.EvaluationCallback, "_on_step", step_then_crash)
         with pytest.raises(KeyboardInterrupt):
             train(settings, tmp_path / "run", **kwargs)
+    # The taught policy is read back from the run directory, not from --init.
+    _model(seed=6).save(tmp_path / "start.zip")
     resumed = train(settings, tmp_path / "run", **kwargs)
     assert [r["eval_mean_return"] for r in resumed.progress] == [r["eval_mean_return"] for r in whole.progress]
     expected, got = PPO.load(whole.model_path).policy.state_dict(), PPO.load(resumed.model_path).policy.state_dict()
@@ -216,11 +275,12 @@ def test_an_anchored_run_resumes_exactly(
 
 def test_a_taught_on_policy_start_fine_tunes_with_critic_first_unless_told_otherwise(tmp_path: Path) -> None:
     from dgac.experiments.runs.training import TrainSettings, train
-    from dgac.finetuning import default_anchors, needs_demos
+    from dgac.finetuning import default_anchors, needs_demos, needs_taught
 
     assert default_anchors(on_policy=True, taught=True) == ("critic-first",)
     assert default_anchors(on_policy=True, taught=False) == default_anchors(on_policy=False, taught=True) == ()
     assert needs_demos(("critic-first",)) is False and needs_demos(("critic-first", "demo-bc:steps=1")) is True
+    assert needs_taught(("demo-bc",)) is False and needs_taught(("critic-first", "keep-taught:steps=1")) is True
     base = {"env_id": "Pendulum-v1", "steps": 256, "eval_every": 256, "eval_episodes": 1, "preset": PRESET}
     assert TrainSettings(**base).with_anchors_for(taught=True).anchors == ("critic-first",)
     assert TrainSettings(**base).with_anchors_for(taught=False).anchors == ()

@@ -18,9 +18,11 @@ from dgac.finetuning.anchors import (
     DemoCloning,
     ExplorationStdWidening,
     FrozenActorWarmup,
+    TaughtPolicyCloning,
     build_anchors,
     default_anchors,
     needs_demos,
+    needs_taught,
     parse_anchor,
 )
 
@@ -33,8 +35,10 @@ __all__ = [
     "DemoCloning",
     "ExplorationStdWidening",
     "FrozenActorWarmup",
+    "TaughtPolicyCloning",
     "build_anchors",
     "default_anchors",
     "needs_demos",
+    "needs_taught",
     "parse_anchor",
 ]

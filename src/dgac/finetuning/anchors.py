@@ -40,10 +40,13 @@ class AnchorContext:
     Attributes:
         demos: The demonstrations the policy was taught from, or None if the run has none.
         start_timesteps: The step count the policy was taught at (0: the run's start).
+        taught: A frozen copy of the policy as it was taught (the run's start), or None
+            for a run from scratch or one whose anchors do not need it.
     """
 
     demos: Demonstrations | None
     start_timesteps: int = 0
+    taught: ActorCriticPolicy | None = None
 
 
 class Anchor(BaseCallback):
@@ -52,11 +55,13 @@ class Anchor(BaseCallback):
     Class attributes:
         name: The registry key.
         needs_demos: Whether the run must have demonstrations.
+        needs_taught: Whether the run must keep a copy of the policy as it was taught.
         Parameters: The frozen dataclass of its settings (fields changed after a colon).
     """
 
     name: ClassVar[str] = ""
     needs_demos: ClassVar[bool] = False
+    needs_taught: ClassVar[bool] = False
 
     @dataclass(frozen=True, kw_only=True)
     class Parameters:
@@ -106,12 +111,35 @@ class Anchor(BaseCallback):
         """Called right after each update of the algorithm, with :meth:`update_index` counting it."""
 
 
-class DemoCloning(Anchor):
-    """Behaviour cloning on the demonstrations after each update, with a step size that decays per update.
+@dataclass(frozen=True, kw_only=True)
+class CloningParameters:
+    """Settings of an anchor that clones target actions in plain SGD steps after each update."""
+
+    label: ClassVar[str] = ""
+
+    learning_rate: float = 0.1
+    """SGD step size at the first update (DAPG's lambda_0, on the cloning loss)."""
+    decay: float = 0.95
+    """Factor the step size is multiplied by at each update (DAPG's lambda_1)."""
+    steps: int = 8
+    """Gradient steps on the cloning loss after each update."""
+    batch_size: int = 256
+    """Frames per step."""
+
+    def __post_init__(self) -> None:
+        for name in ("learning_rate", "steps", "batch_size"):
+            if not getattr(self, name) > 0:
+                raise DgacError(f"{self.label}: {name} must be positive, got {getattr(self, name)}")
+        if not 0 < self.decay <= 1:
+            raise DgacError(f"{self.label}: decay must be in (0, 1], got {self.decay}")
+
+
+class _ActionCloning(Anchor):
+    """Plain SGD steps on a cloning loss after each update, with a step size that decays per update.
 
     DAPG (Rajeswaran et al. 2018) adds the demonstrations' log-likelihood to the
-    policy gradient with the weight ``lambda_0 lambda_1^k``. This anchor keeps that
-    schedule but takes the clone's own loss (squared error of the mean action,
+    policy gradient with the weight ``lambda_0 lambda_1^k``. These anchors keep that
+    schedule but take the clone's own loss (squared error of the mean action,
     each dimension scaled by half its range, as :mod:`dgac.pretraining.bc`) in
     separate plain gradient steps after the algorithm's update: the log-std is
     left to RL (a likelihood term would shrink it, and exploration with it), and
@@ -120,46 +148,24 @@ class DemoCloning(Anchor):
     The steps are SGD's, on an optimiser of their own, for two reasons. A step of
     the policy's Adam would also re-apply the momentum of the algorithm's last
     update, and Adam's steps have about the same size whatever the gradient's, so
-    they would move a policy that still matches the demonstrations as much as one
-    that has drifted. A gradient step is zero where the clone still fits and grows
-    with the drift, which is what an anchor should do.
+    they would move a policy that still matches its target as much as one that has
+    drifted. A gradient step is zero where the clone still fits and grows with the
+    drift, which is what an anchor should do. Subclasses say what is cloned
+    (:meth:`_targets`).
     """
 
-    name = "demo-bc"
-    needs_demos = True
-
-    @dataclass(frozen=True, kw_only=True)
-    class Parameters:
-        """Settings of ``demo-bc``."""
-
-        learning_rate: float = 0.1
-        """SGD step size at the first update (DAPG's lambda_0, on the cloning loss)."""
-        decay: float = 0.95
-        """Factor the step size is multiplied by at each update (DAPG's lambda_1)."""
-        steps: int = 8
-        """Gradient steps on the cloning loss after each update."""
-        batch_size: int = 256
-        """Demonstration frames per step."""
-
-        def __post_init__(self) -> None:
-            for name in ("learning_rate", "steps", "batch_size"):
-                if not getattr(self, name) > 0:
-                    raise DgacError(f"demo-bc: {name} must be positive, got {getattr(self, name)}")
-            if not 0 < self.decay <= 1:
-                raise DgacError(f"demo-bc: decay must be in (0, 1], got {self.decay}")
-
     def _on_learn_start(self) -> None:
-        demos = self.context.demos
-        assert demos is not None
         policy = self.model.policy
         if not isinstance(policy, ActorCriticPolicy):
-            raise DgacError("anchor 'demo-bc' needs an actor-critic policy")
-        self._observations = torch.as_tensor(demos.all_observations(), dtype=torch.float32)
-        self._actions = torch.as_tensor(demos.all_actions(), dtype=torch.float32)
+            raise DgacError(f"anchor {self.name!r} needs an actor-critic policy")
         self._scale = torch.as_tensor(space_action_scale(policy.action_space), dtype=torch.float32)
         self._parameters = list(actor_parameters(policy))
         # Plain SGD keeps no state, so a resumed run steps exactly as the uninterrupted one.
         self._optimizer = torch.optim.SGD(self._parameters, lr=self.parameters.learning_rate)
+
+    def _targets(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The observations ``(n, *obs_shape)`` and the mean actions ``(n, action_dim)`` to clone, float32."""
+        raise NotImplementedError
 
     def step_size(self) -> float:
         """The step size at the current update: ``learning_rate * decay^(k - 1)`` for the k-th update."""
@@ -167,6 +173,7 @@ class DemoCloning(Anchor):
         return p.learning_rate * p.decay ** max(0, self.update_index() - 1)
 
     def _after_update(self) -> None:
+        observations, actions = self._targets()
         step_size = self.step_size()
         policy = self.model.policy
         for group in self._optimizer.param_groups:
@@ -174,9 +181,9 @@ class DemoCloning(Anchor):
         policy.set_training_mode(True)
         loss = torch.zeros(())
         for _ in range(self.parameters.steps):
-            index = torch.as_tensor(np.random.randint(0, len(self._observations), size=self.parameters.batch_size))
-            obs = policy.obs_to_tensor(self._observations[index].numpy())[0]
-            error = (deterministic_action(policy, obs) - self._actions[index]) * self._scale
+            index = torch.as_tensor(np.random.randint(0, len(observations), size=self.parameters.batch_size))
+            obs = policy.obs_to_tensor(observations[index].numpy())[0]
+            error = (deterministic_action(policy, obs) - actions[index]) * self._scale
             loss = error.pow(2).mean()
             self._optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -184,8 +191,75 @@ class DemoCloning(Anchor):
         # Left without gradients, so the algorithm's next update starts as it would have.
         self._optimizer.zero_grad(set_to_none=True)
         policy.set_training_mode(False)
-        self.logger.record("anchor/demo_bc_step_size", step_size)
-        self.logger.record("anchor/demo_bc_loss", float(loss.item()))
+        key = self.name.replace("-", "_")
+        self.logger.record(f"anchor/{key}_step_size", step_size)
+        self.logger.record(f"anchor/{key}_loss", float(loss.item()))
+
+
+class DemoCloning(_ActionCloning):
+    """Behaviour cloning on the demonstrations after each update (DAPG's decaying weight; see the base class)."""
+
+    name = "demo-bc"
+    needs_demos = True
+
+    @dataclass(frozen=True, kw_only=True)
+    class Parameters(CloningParameters):
+        """Settings of ``demo-bc``."""
+
+        label: ClassVar[str] = "demo-bc"
+
+    def _on_learn_start(self) -> None:
+        super()._on_learn_start()
+        demos = self.context.demos
+        assert demos is not None
+        self._observations = torch.as_tensor(demos.all_observations(), dtype=torch.float32)
+        self._actions = torch.as_tensor(demos.all_actions(), dtype=torch.float32)
+
+    def _targets(self) -> tuple[torch.Tensor, torch.Tensor]:
+        return self._observations, self._actions
+
+
+class TaughtPolicyCloning(_ActionCloning):
+    """Cloning the taught policy's own mean actions on the last rollout's states, after each update.
+
+    The "BC term toward the pre-trained policy, with a decaying coefficient" of
+    fine-tuning's literature. ``demo-bc`` pulls the policy back on the
+    demonstrations' states only, but a taught gait is lost on the states the
+    policy visits and the demonstrations miss, where nothing holds it. This anchor
+    clones, on the states of the rollout just trained on, the actions of a frozen
+    copy of the policy as it was taught (:attr:`AnchorContext.taught`); the loss,
+    SGD steps and schedule are ``demo-bc``'s.
+    """
+
+    name = "keep-taught"
+    needs_taught = True
+
+    @dataclass(frozen=True, kw_only=True)
+    class Parameters(CloningParameters):
+        """Settings of ``keep-taught``."""
+
+        label: ClassVar[str] = "keep-taught"
+
+    def _on_learn_start(self) -> None:
+        super()._on_learn_start()
+        if not isinstance(self.model.rollout_buffer.observations, np.ndarray):
+            raise DgacError("anchor 'keep-taught' needs a Box observation space (not a Dict one)")
+        self._rollout: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    def _before_update(self) -> None:
+        taught = self.context.taught
+        assert taught is not None
+        buffer = self.model.rollout_buffer
+        observations = buffer.observations.reshape(-1, *buffer.obs_shape)
+        with torch.no_grad():
+            actions = deterministic_action(taught, taught.obs_to_tensor(observations)[0])
+        self._rollout = (torch.as_tensor(observations, dtype=torch.float32), actions.float())
+
+    def _targets(self) -> tuple[torch.Tensor, torch.Tensor]:
+        # Set by the rollout's end, which comes before each update; a checkpoint is
+        # written only after the anchor's step, so a resume never needs it.
+        assert self._rollout is not None
+        return self._rollout
 
 
 class FrozenActorWarmup(Anchor):
@@ -307,7 +381,9 @@ class ExplorationStdWidening(Anchor):
         self.logger.record("anchor/std_bound", bound)
 
 
-ANCHORS: dict[str, type[Anchor]] = {cls.name: cls for cls in (DemoCloning, FrozenActorWarmup, ExplorationStdWidening)}
+ANCHORS: dict[str, type[Anchor]] = {
+    cls.name: cls for cls in (DemoCloning, TaughtPolicyCloning, FrozenActorWarmup, ExplorationStdWidening)
+}
 """The registered anchors by name."""
 
 TAUGHT_ON_POLICY_ANCHORS: tuple[str, ...] = ("critic-first",)
@@ -354,6 +430,11 @@ def needs_demos(specs: tuple[str, ...]) -> bool:
     return any(parse_anchor(spec)[0].needs_demos for spec in specs)
 
 
+def needs_taught(specs: tuple[str, ...]) -> bool:
+    """Whether any of the anchors ``specs`` name draws on a copy of the policy as it was taught."""
+    return any(parse_anchor(spec)[0].needs_taught for spec in specs)
+
+
 def build_anchors(specs: tuple[str, ...], context: AnchorContext, model: BaseAlgorithm) -> list[Anchor]:
     """The anchors ``specs`` name, for ``model``; one-line errors for what cannot apply."""
     anchors = []
@@ -361,6 +442,8 @@ def build_anchors(specs: tuple[str, ...], context: AnchorContext, model: BaseAlg
         cls, parameters = parse_anchor(spec)
         if cls.needs_demos and context.demos is None:
             raise DgacError(f"anchor {cls.name!r} needs the demonstrations: give --demos (teach passes its own)")
+        if cls.needs_taught and context.taught is None:
+            raise DgacError(f"anchor {cls.name!r} holds a taught policy, and a run from scratch has none: give --init")
         if not isinstance(model, OnPolicyAlgorithm):
             raise DgacError(f"anchor {cls.name!r} applies to on-policy algorithms (ppo, a2c, trpo)")
         anchors.append(cls(parameters, context))

@@ -25,10 +25,12 @@ duplicated.
 
 from __future__ import annotations
 
+import copy
 import csv
 import io
 import json
 import os
+import pickle
 import shutil
 import time
 from dataclasses import asdict, dataclass, replace
@@ -36,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.monitor import Monitor
@@ -51,7 +54,14 @@ from dgac.data.minari_io import dataset_on_disk
 from dgac.errors import DgacError
 from dgac.experiments.runs import resume
 from dgac.experiments.runs.evaluation import evaluate, make_env
-from dgac.finetuning.anchors import NO_ANCHORS, AnchorContext, build_anchors, default_anchors, parse_anchor
+from dgac.finetuning.anchors import (
+    NO_ANCHORS,
+    AnchorContext,
+    build_anchors,
+    default_anchors,
+    needs_taught,
+    parse_anchor,
+)
 
 PROGRESS_FIELDS = ("timesteps", "eval_mean_return", "eval_std_return", "eval_episodes", "wall_time_s")
 SUCCESS_FIELD = "eval_success_rate"
@@ -79,7 +89,7 @@ class TrainSettings:
     eval_episodes: int = 5
     """Episodes per evaluation."""
     anchors: tuple[str, ...] | None = None
-    """Anchors holding the taught policy in fine-tuning, ``critic-first``, ``demo-bc``, ``widen-std`` (``name:field=value``) or ``none``; None: ``critic-first`` for a taught ppo, a2c, trpo start."""
+    """Anchors holding the taught policy in fine-tuning, ``critic-first``, ``demo-bc``, ``keep-taught``, ``widen-std`` (``name:field=value``) or ``none``; None: ``critic-first`` for a taught ppo, a2c, trpo start."""
 
     def __post_init__(self) -> None:
         for name in ("steps", "eval_every", "eval_episodes"):
@@ -353,6 +363,34 @@ def _cut_monitor(path: Path, episodes: int) -> None:
     _io.write_text(path, "".join(lines[: header + episodes]))
 
 
+TAUGHT_POLICY = "taught-policy.pth"
+"""The run directory's copy of the policy's weights as it was taught, for the anchors that hold it."""
+
+
+def _taught_policy(out: Path, model: BaseAlgorithm, *, at_start: bool) -> ActorCriticPolicy:
+    """A frozen copy of the policy as the run started: written beside the run at its start, read back on a resume.
+
+    Kept in the run directory, so that a resumed run holds the same policy even if
+    its ``--init`` file has changed or gone since.
+    """
+    path = out / TAUGHT_POLICY
+    taught = copy.deepcopy(model.policy)
+    if at_start:
+        with _io.atomic_path(path) as tmp:
+            torch.save(taught.state_dict(), tmp)
+    elif not path.is_file():
+        raise DgacError(f"{out} has no {TAUGHT_POLICY} for its keep-taught anchor; delete the run directory to start over")
+    else:
+        try:
+            taught.load_state_dict(torch.load(path, map_location="cpu", weights_only=True))
+        except (RuntimeError, ValueError, KeyError, EOFError, pickle.UnpicklingError) as exc:
+            raise DgacError(f"{path} is not the taught policy's weights ({exc}); delete the run directory to start over") from None
+    taught.set_training_mode(False)
+    for parameter in taught.parameters():
+        parameter.requires_grad_(False)
+    return taught
+
+
 def build_model(
     settings: TrainSettings, env: Any, *, init: str | None, tensorboard_log: str | None, trust_model_file: bool = False
 ) -> BaseAlgorithm:
@@ -520,7 +558,12 @@ def _train_locked(
     anchor_demos = (
         None if demos_str is None else load_demonstrations(demos_str, env=env, allow_env_mismatch=allow_env_mismatch)
     )
-    context = AnchorContext(demos=anchor_demos)
+    taught = (
+        _taught_policy(out, model, at_start=checkpoint is None)
+        if init_str is not None and needs_taught(settings.anchors or ())
+        else None
+    )
+    context = AnchorContext(demos=anchor_demos, taught=taught)
     # Anchors first: their step after an update belongs to it, before it is evaluated and checkpointed.
     anchors = build_anchors(settings.anchors or (), context, model)
     remaining = settings.steps - run.done
