@@ -99,6 +99,19 @@ def test_demo_cloning_step_size_decays_per_update(pendulum_demos: Demonstrations
     assert sizes == [2.0, 1.0, 0.5]
 
 
+def _anchor_step_then_undo(anchor: object, policy: torch.nn.Module) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+    """The actor's parameters before and after one anchor step; then the weights and NumPy's generator are put back."""
+    before = [p.detach().clone() for p in actor_parameters(policy)]
+    state = np.random.get_state()
+    anchor._after_update()  # type: ignore[attr-defined]
+    after = [p.detach().clone() for p in actor_parameters(policy)]
+    np.random.set_state(state)
+    with torch.no_grad():
+        for p, value in zip(actor_parameters(policy), before, strict=True):
+            p.copy_(value)
+    return before, after
+
+
 def test_demo_cloning_is_a_plain_gradient_step_that_leaves_the_policy_optimiser_alone(
     pendulum_demos: Demonstrations,
 ) -> None:
@@ -110,14 +123,7 @@ def test_demo_cloning_is_a_plain_gradient_step_that_leaves_the_policy_optimiser_
     policy = model.policy
     adam = policy.optimizer.state
     adam_state = {id(p): {k: v.clone() for k, v in st.items() if torch.is_tensor(v)} for p, st in adam.items()}
-    before = [p.detach().clone() for p in actor_parameters(policy)]
-    state = np.random.get_state()
-    anchor._after_update()
-    after = [p.detach().clone() for p in actor_parameters(policy)]
-    np.random.set_state(state)
-    with torch.no_grad():
-        for p, value in zip(actor_parameters(policy), before, strict=True):
-            p.copy_(value)
+    before, after = _anchor_step_then_undo(anchor, policy)
     index = torch.as_tensor(np.random.randint(0, 600, size=600))
     obs = torch.as_tensor(pendulum_demos.all_observations()[index.numpy()], dtype=torch.float32)
     target = torch.as_tensor(pendulum_demos.all_actions()[index.numpy()], dtype=torch.float32)
@@ -203,21 +209,13 @@ def test_keep_taught_clones_the_taught_policys_actions_on_the_rollout_in_plain_s
     assert anchor.step_size() == 0.25
     # Replay the last anchor step by hand from the weights before it: the same draw on the
     # last rollout's 256 states, the taught policy's mean actions as targets, one SGD step.
-    policy = model.policy
-    before = [p.detach().clone() for p in actor_parameters(policy)]
-    state = np.random.get_state()
-    anchor._after_update()
-    after = [p.detach().clone() for p in actor_parameters(policy)]
-    np.random.set_state(state)
-    with torch.no_grad():
-        for p, value in zip(actor_parameters(policy), before, strict=True):
-            p.copy_(value)
+    before, after = _anchor_step_then_undo(anchor, model.policy)
     index = np.random.randint(0, 256, size=300)
     obs = torch.as_tensor(model.rollout_buffer.observations.reshape(256, 3)[index], dtype=torch.float32)
     with torch.no_grad():
         target = deterministic_action(context.taught, obs)
-    loss = ((deterministic_action(policy, obs) - target) * 0.5).pow(2).mean()  # Pendulum's actions span [-2, 2]
-    grads = torch.autograd.grad(loss, list(actor_parameters(policy)))
+    loss = ((deterministic_action(model.policy, obs) - target) * 0.5).pow(2).mean()  # actions span [-2, 2]
+    grads = torch.autograd.grad(loss, list(actor_parameters(model.policy)))
     for value, grad, got in zip(before, grads, after, strict=True):
         torch.testing.assert_close(got, value - 0.25 * grad)
     # The taught copy did not move.
