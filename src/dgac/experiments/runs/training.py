@@ -335,7 +335,8 @@ def _load_checkpoint(path: Path, settings: TrainSettings, *, trust_model_file: b
     """
     hyperparams = settings.hyperparams
     built = hyperparams.algorithm_class()
-    saved_by = model_files.algorithm_of(path)  # also checks that the file is an SB3 model
+    file = model_files.read_model_file(path)
+    saved_by = model_files.algorithm_of(file)  # also checks that the file is an SB3 model
     if not issubclass(built, saved_by):
         raise DgacError(
             f"{path} holds a {saved_by.__name__} model, the run is {settings.algo}; delete it to start over"
@@ -344,7 +345,7 @@ def _load_checkpoint(path: Path, settings: TrainSettings, *, trust_model_file: b
         return model_files.load_model(path, algorithm_class=built, trust=True)
     # The run's policy class follows the network it started from (clipped members
     # name themselves in their kwargs), so the reference is built with that network.
-    stored = model_files.policy_kwargs_of(path)
+    stored = model_files.policy_kwargs_of(file)
     policy_kwargs = hyperparams.policy_kwargs() | {k: stored[k] for k in _START_NETWORK if k in stored}
     env = make_env(settings.env_id)
     try:
