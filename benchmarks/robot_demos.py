@@ -22,12 +22,26 @@ from pathlib import Path
 import gymnasium as gym
 import torch
 
-from dgac.data import save_demonstrations
+from dgac.data import Demonstrations, save_demonstrations
 from dgac.data.recording import record_episodes
 from dgac.envs import INMOOV_REACH_ID, INMOOV_REACH_MOVING_ID  # (importing dgac.envs registers the dgac/ envs)
 from dgac.robot.teacher import ACTION_NOISE, IKReachTeacher
 
 ENVS = (INMOOV_REACH_ID, INMOOV_REACH_MOVING_ID)
+
+
+def save_first_episodes(
+    full: Demonstrations, counts: list[int], out: Path, *, env_id: str, algorithm_name: str
+) -> None:
+    """Save the first N episodes of ``full`` as ``out/n<N>/<env_id>/dataset`` for each N in ``counts``.
+
+    Each dataset's metadata gives the mean and std return of its own episodes.
+    """
+    for n in counts:
+        returns = full.episode_returns()[:n]
+        facts = {"episodes": n, "expert_mean_return": float(returns.mean()), "expert_std_return": float(returns.std())}
+        part = replace(full, episodes=full.episodes[:n], metadata={**full.metadata, **facts})
+        save_demonstrations(part, out / f"n{n}" / env_id / "dataset", algorithm_name=algorithm_name)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -63,17 +77,7 @@ def main(argv: list[str] | None = None) -> int:
                 )
         finally:
             env.close()
-        for n in args.counts:
-            returns = full.episode_returns()[:n]
-            facts = {
-                "episodes": n,
-                "expert_mean_return": float(returns.mean()),
-                "expert_std_return": float(returns.std()),
-            }
-            part = replace(full, episodes=full.episodes[:n], metadata={**full.metadata, **facts})
-            save_demonstrations(
-                part, out / f"n{n}" / env_id / "dataset", algorithm_name="dgac inverse-kinematics teacher"
-            )
+        save_first_episodes(full, args.counts, out, env_id=env_id, algorithm_name="dgac inverse-kinematics teacher")
         print(f"{env_id}: {args.episodes} episodes from seed {args.seed}; saved the first {args.counts}", flush=True)
     return 0
 

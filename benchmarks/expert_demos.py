@@ -1,0 +1,57 @@
+"""Record an expert model's demonstrations once and save their first N episodes as separate datasets.
+
+Usage (the demonstrations of benchmarks/results/teach-closely-demos):
+
+    nice -n 10 .venv/bin/python benchmarks/expert_demos.py --out /tmp/demos --episodes 100 --counts 20 50 100 \
+        --envs Walker2d-v5 Humanoid-v5
+
+writes ``OUT/n<N>/<env>/dataset`` for each count N and each task, recorded by the
+expert that made the shipped dataset (``--demos-root/<env>/expert.zip``) with
+deterministic actions, exactly as ``dgac record --expert`` does; the layout
+``benchmarks/teach_closely.py --demos-root OUT/n<N>`` reads. Episode ``i`` resets
+with seed ``--seed + i``, so the first N episodes of a longer recording are the
+recording of N episodes on the same machine: one recording serves every count. (The
+shipped 20 episodes were recorded on another machine; floating-point differences
+make this machine's episodes drift from them within an episode, so the counts are
+compared among themselves, with ``--reference-root OUT/n<largest>`` as the
+normalisation's 1.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import torch
+from robot_demos import save_first_episodes  # the same script folder
+
+from dgac.experiments.demos.teachers import record_demonstrations
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--envs", nargs="+", required=True, help="tasks with an expert at DEMOS_ROOT/<env>/expert.zip")
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--counts", nargs="+", type=int, default=[20, 50, 100])
+    parser.add_argument("--seed", type=int, default=0, help="first reset seed (evaluations use 1,000,000 and up)")
+    parser.add_argument("--demos-root", type=Path, default=Path("data/demos"))
+    args = parser.parse_args(argv)
+    if any(not 0 < n <= args.episodes for n in args.counts):
+        parser.error(f"--counts must lie in 1..--episodes ({args.episodes})")
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    for env_id in args.envs:
+        expert = args.demos_root / env_id / "expert.zip"
+        with tempfile.TemporaryDirectory() as scratch:
+            full = record_demonstrations(
+                env_id, Path(scratch) / "dataset", expert=expert, episodes=args.episodes, seed=args.seed
+            )
+        save_first_episodes(full, args.counts, out, env_id=env_id, algorithm_name=f"SB3 expert {expert}")
+        print(f"{env_id}: {args.episodes} episodes from seed {args.seed}; saved the first {args.counts}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
