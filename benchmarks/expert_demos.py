@@ -2,12 +2,13 @@
 
 Usage (the demonstrations of benchmarks/results/teach-closely-demos):
 
-    nice -n 10 .venv/bin/python benchmarks/expert_demos.py --out /tmp/demos --episodes 100 --counts 20 50 100 \
+    nice -n 10 .venv/bin/python benchmarks/expert_demos.py --out /tmp/demos --counts 20 50 100 \
         --envs Walker2d-v5 Humanoid-v5
 
 writes ``OUT/n<N>/<env>/dataset`` for each count N and each task, recorded by the
 expert that made the shipped dataset (``--demos-root/<env>/expert.zip``) with
-deterministic actions, exactly as ``dgac record --expert`` does; the layout
+deterministic actions, exactly as ``dgac record --expert`` does (the largest count is
+that recording, written in place; the others are its first episodes); the layout
 ``benchmarks/teach_closely.py --demos-root OUT/n<N>`` reads. Episode ``i`` resets
 with seed ``--seed + i``, so the first N episodes of a longer recording are the
 recording of N episodes on the same machine: one recording serves every count. (The
@@ -20,7 +21,6 @@ normalisation's 1.)
 from __future__ import annotations
 
 import argparse
-import tempfile
 from pathlib import Path
 
 import torch
@@ -33,23 +33,23 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", required=True)
     parser.add_argument("--envs", nargs="+", required=True, help="tasks with an expert at DEMOS_ROOT/<env>/expert.zip")
-    parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--counts", nargs="+", type=int, default=[20, 50, 100])
     parser.add_argument("--seed", type=int, default=0, help="first reset seed (evaluations use 1,000,000 and up)")
     parser.add_argument("--demos-root", type=Path, default=Path("data/demos"))
     args = parser.parse_args(argv)
-    if any(not 0 < n <= args.episodes for n in args.counts):
-        parser.error(f"--counts must lie in 1..--episodes ({args.episodes})")
+    if min(args.counts) < 1:
+        parser.error("--counts must be positive")
+    episodes = max(args.counts)
     torch.set_num_threads(1)
     out = Path(args.out)
     for env_id in args.envs:
         expert = args.demos_root / env_id / "expert.zip"
-        with tempfile.TemporaryDirectory() as scratch:
-            full = record_demonstrations(
-                env_id, Path(scratch) / "dataset", expert=expert, episodes=args.episodes, seed=args.seed
-            )
-        save_first_episodes(full, args.counts, out, env_id=env_id, algorithm_name=f"SB3 expert {expert}")
-        print(f"{env_id}: {args.episodes} episodes from seed {args.seed}; saved the first {args.counts}", flush=True)
+        full = record_demonstrations(
+            env_id, out / f"n{episodes}" / env_id / "dataset", expert=expert, episodes=episodes, seed=args.seed
+        )
+        smaller = [n for n in args.counts if n < episodes]
+        save_first_episodes(full, smaller, out, env_id=env_id, algorithm_name=f"SB3 expert {expert}")
+        print(f"{env_id}: {episodes} episodes from seed {args.seed}; saved the first {args.counts}", flush=True)
     return 0
 
 

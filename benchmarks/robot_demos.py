@@ -37,8 +37,9 @@ def save_first_episodes(
 
     Each dataset's metadata gives the mean and std return of its own episodes.
     """
+    returns_all = full.episode_returns()
     for n in counts:
-        returns = full.episode_returns()[:n]
+        returns = returns_all[:n]
         facts = {"episodes": n, "expert_mean_return": float(returns.mean()), "expert_std_return": float(returns.std())}
         part = replace(full, episodes=full.episodes[:n], metadata={**full.metadata, **facts})
         save_demonstrations(part, out / f"n{n}" / env_id / "dataset", algorithm_name=algorithm_name)
