@@ -537,6 +537,10 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
         help=("another grid's result directory whose runs stand in for the methods this grid lacks on the tasks "
               "it has (a grid of dgac variants against the main grid's PPO and bc); default: none"),
     )
+    p.add_argument(
+        "--seeds", type=int, nargs="+", default=None,
+        help="report only the runs of these seeds, of the grid and the baseline (default: every seed)",
+    )
     p.set_defaults(run=_report)
 
 
@@ -549,7 +553,9 @@ def _report(args: argparse.Namespace) -> int:
         robot = None
     else:
         robot = args.robot_results or (ROBOT_RESULTS if Path(ROBOT_RESULTS).is_dir() else None)
-    written = write_report(args.results, out, figures, robot_results=robot, baseline_results=args.baseline_results)
+    written = write_report(
+        args.results, out, figures, robot_results=robot, baseline_results=args.baseline_results, seeds=args.seeds
+    )
     _console().print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 

@@ -240,6 +240,39 @@ def test_report_names_each_methods_pre_training_and_anchors_where_the_runs_recor
         "| Hopper-v5 | paper's method | 2 | 40.0 | 1.25 | 0.35 | 55.0 | not reached | not reached |",
         "",
     ]
+    # Per seed, the pre-trained methods only: bc [0, 0, 30, 80] / [0, 0, 50, 100] (a start of 0 has no share;
+    # its lowest after step 0 is at step 10), dgac [50, 70, 90, 100] on both seeds, paper [40, 50, 60, 70].
+    per_seed = lines[lines.index("## Keep and improve, per seed") + 5:]
+    assert per_seed[:8] == [
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| Hopper-v5 | bc | 0 | 0.0 | n/a | 10 | 80.0 | 80.0 | 0.40 | 27.5 |",
+        "| Hopper-v5 | bc | 1 | 0.0 | n/a | 10 | 100.0 | 100.0 | 0.50 | 37.5 |",
+        "| Hopper-v5 | dgac | 0 | 50.0 | 1.40 | 10 | 100.0 | 100.0 | 0.50 | 77.5 |",
+        "| Hopper-v5 | dgac | 1 | 50.0 | 1.40 | 10 | 100.0 | 100.0 | 0.50 | 77.5 |",
+        "| Hopper-v5 | paper's method | 0 | 40.0 | 1.25 | 10 | 70.0 | 70.0 | 0.35 | 55.0 |",
+        "| Hopper-v5 | paper's method | 1 | 40.0 | 1.25 | 10 | 70.0 | 70.0 | 0.35 | 55.0 |",
+        "",
+    ]
+
+
+def test_report_of_some_seeds_reads_only_their_runs_of_the_grid_and_the_baseline(results: Path, tmp_path: Path) -> None:
+    variants = tmp_path / "variants"
+    for seed, returns in enumerate(([10.0, 20.0, 30.0, 40.0], [30.0, 20.0, 50.0, 60.0])):
+        data = make_result("Hopper-v5", "dgac", seed, returns)
+        data["config"]["train"]["anchors"] = ["critic-first"]
+        write_result(variants / "Hopper-v5" / f"ppo-dgac-seed{seed}.json", data)
+    out = tmp_path / "REPORT.md"
+    write_report(variants, out, tmp_path / "figures", baseline_results=results, seeds=[1])
+    text = out.read_text()
+    assert "from the 1 result files of seeds 1 (`--seeds`) in [variants](variants)" in text
+    assert "Baseline: 2 runs from" in text
+    # Seed 1 alone: scratch [0, 20, 60, 110] (80 % of 110 first at step 30), bc [0, 0, 50, 100] (step 30),
+    # dgac [30, 20, 50, 60] (never).
+    assert "| Hopper-v5 | 1/1/1 | 47.5 / 37.5 / 40.0 | 110.0 / 100.0 / 60.0 | 30 / 30 / not reached |" in text
+    assert "| Hopper-v5 | dgac | 1 | 30.0 | 0.67 | 10 | 60.0 | 60.0 | 0.30 | 40.0 |" in text
+    assert "| Hopper-v5 | dgac | 0 |" not in text
+    with pytest.raises(DgacError, match=r"no result file in .*variants is of seeds 2, 7 \(its seeds: 0, 1\); give --seeds"):
+        write_report(variants, out, tmp_path / "figures", seeds=[7, 2])
 
 
 def test_report_names_how_many_clones_a_teach_run_joined(tmp_path: Path) -> None:

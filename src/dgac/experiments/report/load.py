@@ -203,6 +203,21 @@ def _run_order(run: Run) -> tuple[str, str, int, int, int]:
     return (run.env_id, run.algo, METHODS.index(run.method), run.actor_epochs or 0, run.seed)
 
 
+def of_seeds(runs: Sequence[Run], seeds: Sequence[int] | None, results_dir: str | os.PathLike[str]) -> list[Run]:
+    """The runs of ``seeds`` (all of them for None); a one-line error if none of ``results_dir``'s runs has one."""
+    if seeds is None:
+        return list(runs)
+    wanted = set(seeds)
+    kept = [r for r in runs if r.seed in wanted]
+    if not kept:
+        have = ", ".join(map(str, sorted({r.seed for r in runs}))) or "none"
+        raise DgacError(
+            f"no result file in {results_dir} is of seeds {', '.join(map(str, sorted(wanted)))} "
+            f"(its seeds: {have}); give --seeds from those"
+        )
+    return kept
+
+
 def with_baseline(runs: Sequence[Run], baseline: Sequence[Run]) -> list[Run]:
     """``runs`` and, for each (task, algorithm) they cover, the ``baseline`` runs of the methods they lack there.
 

@@ -199,6 +199,38 @@ def keep_and_improve_section(grid: Grid) -> list[str]:
     return ["## Keep and improve", "", intro, "", *markdown_table(header, rows or [["—"] * len(header)], align)]
 
 
+def keep_and_improve_per_seed_section(grid: Grid) -> list[str]:
+    """Per task, pre-trained method and seed: what its own curve kept of its start and where it ended."""
+    intro = (
+        "Per seed of each pre-trained method (PPO as the target algorithm): its evaluation at step 0, its "
+        "lowest after step 0 as a share of that and the step it came at, its best and final evaluations, the "
+        "final as a share of the demonstrator's mean, and the mean of its evaluations (the curve mean of one seed)."
+    )
+    rows = []
+    for env_id in grid.envs:
+        for method in grid.methods:
+            if method not in PRETRAINED:
+                continue
+            for run in grid.group(env_id, method):
+                returns, steps = run.returns, run.timesteps
+                start = float(returns[0]) if steps[0] == 0 else None
+                after = returns[1:] if start is not None else returns
+                low = int(np.argmin(after)) + (1 if start is not None else 0) if len(after) else None
+                lowest = float(returns[low]) / start if low is not None and start and start > 0 else None
+                expert = run.expert_return if run.expert_return is not None else grid.expert_return(env_id)
+                final = float(returns[-1])
+                rows.append([
+                    env_id, METHOD_LABELS[method], str(run.seed), format_number(start), format_number(lowest, 2),
+                    f"{int(steps[low]):,}" if low is not None else "n/a", format_number(float(returns.max())),
+                    format_number(final), format_number(final / expert if expert else None, 2),
+                    f"{returns.mean():.1f}",
+                ])  # fmt: skip
+    header = ["task", "method", "seed", "start", "lowest / start", "lowest at step", "best", "final",
+              "final / demonstrator", "curve mean"]  # fmt: skip
+    align = ["---", "---", *["---:"] * 8]
+    return ["## Keep and improve, per seed", "", intro, "", *markdown_table(header, rows or [["—"] * len(header)], align)]
+
+
 def table1_section(grid: Grid) -> list[str]:
     lines = [
         "## Table 1: steps to reach x % of PPO's maximum, as a ratio to PPO's",
