@@ -214,6 +214,7 @@ def test_report_names_each_methods_pre_training_and_anchors_where_the_runs_recor
         dgac = make_result("Hopper-v5", "dgac", seed, [50.0, 70.0, 90.0, 100.0])
         dgac["config"]["pretrain"]["method"] = "teach"
         dgac["config"]["train"]["anchors"] = ["critic-first"]
+        dgac["eval"]["eval_std_return"][0] = 20.0 * (seed + 1)  # the population std of 5 episodes
         write_result(results / "Hopper-v5" / f"ppo-dgac-seed{seed}.json", dgac)
         paper = make_result("Hopper-v5", "paper", seed, [40.0, 50.0, 60.0, 70.0])
         paper["config"]["pretrain"]["method"] = "paper"
@@ -231,13 +232,14 @@ def test_report_names_each_methods_pre_training_and_anchors_where_the_runs_recor
     table = lines[lines.index("## Keep and improve") + 5:]
     # Mean curves at steps 0-30, after 1-4 s of training each: scratch [0, 10, 50, 100] (80 % of its maximum
     # first at step 30, 4 s), bc [0, 0, 40, 90] (step 30, 4 s + 2 s of pre-training), dgac [50, 70, 90, 100]
-    # (step 20, 3 + 2 s), the paper's method [40, 50, 60, 70] (never); the demonstrator's mean is 200.
+    # (step 20, 3 + 2 s), the paper's method [40, 50, 60, 70] (never); the demonstrator's mean is 200. dgac's
+    # start has standard errors 20 / sqrt(4) and 40 / sqrt(4) on its seeds: sqrt(10^2 + 20^2) / 2 / 50 = 0.224.
     assert table[:6] == [
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
-        "| Hopper-v5 | from scratch | 2 | 0.0 | n/a | 0.50 | 40.0 | 4 | 1.00 |",
-        "| Hopper-v5 | bc | 2 | 0.0 | n/a | 0.45 | 32.5 | 6 | 1.50 |",
-        "| Hopper-v5 | dgac | 2 | 50.0 | 1.40 | 0.50 | 77.5 | 5 | 1.25 |",
-        "| Hopper-v5 | paper's method | 2 | 40.0 | 1.25 | 0.35 | 55.0 | not reached | not reached |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| Hopper-v5 | from scratch | 2 | 0.0 | n/a | n/a | 0.50 | 40.0 | 4 | 1.00 |",
+        "| Hopper-v5 | bc | 2 | 0.0 | n/a | n/a | 0.45 | 32.5 | 6 | 1.50 |",
+        "| Hopper-v5 | dgac | 2 | 50.0 | 0.22 | 1.40 | 0.50 | 77.5 | 5 | 1.25 |",
+        "| Hopper-v5 | paper's method | 2 | 40.0 | 0.00 | 1.25 | 0.35 | 55.0 | not reached | not reached |",
         "",
     ]
     # Per seed, the pre-trained methods only: bc [0, 0, 30, 80] / [0, 0, 50, 100] (a start of 0 has no share;

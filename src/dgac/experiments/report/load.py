@@ -66,6 +66,8 @@ class Run:
             where the run recorded no join.
         eval_wall_time_s: Training wall-clock time at each evaluation (pre-training
             not included), shape ``(len(timesteps),)``, float64; empty if not recorded.
+        start_sem: Standard error of the first evaluation's mean return over its episodes
+            (their sample std / sqrt(episodes)); ``None`` where not recorded or of one episode.
     """
 
     env_id: str
@@ -93,6 +95,7 @@ class Run:
     clone_members: int | None = None
     clone_join: str | None = None
     eval_wall_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.float64))
+    start_sem: float | None = None
 
 
 _NAMED_SETTINGS = {"actor.epochs", "actor.learner", "critic.epochs"}
@@ -194,9 +197,18 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[Run]:
                 clone_members=_clone_members(config) if pipeline else None,
                 clone_join=(config["pretrain"].get("clone") or {}).get("join") if pipeline else None,
                 eval_wall_time_s=eval_wall,
+                start_sem=_start_sem(data["eval"]),
             )
         )
     return sorted(runs, key=_run_order)
+
+
+def _start_sem(evaluations: dict[str, Any]) -> float | None:
+    """The first evaluation's standard error; the file holds its episodes' population std (numpy's ddof 0)."""
+    stds, episodes = evaluations.get("eval_std_return"), evaluations.get("eval_episodes")
+    if not stds or not episodes or int(episodes[0]) < 2:
+        return None
+    return float(stds[0]) / float(np.sqrt(int(episodes[0]) - 1))
 
 
 def _run_order(run: Run) -> tuple[str, str, int, int, int]:

@@ -166,7 +166,9 @@ def keep_and_improve_section(grid: Grid) -> list[str]:
     """Per task and method: does fine-tuning keep what was taught, pass the demonstrator, and at what wall-clock cost."""
     intro = (
         "Per task (PPO as the target algorithm), over each method's mean curve: its value at step 0 (before any "
-        "target-env step), its lowest value after step 0 as a share of that (no forgetting: >= 0.9), the final "
+        "target-env step) and that value's standard error as a share of it (from each seed's evaluation "
+        "episodes: how precisely the start, and so the 0.9 below, is known), its lowest value after step 0 "
+        "as a share of the start (no forgetting: >= 0.9), the final "
         "return as a share of the demonstrator's mean over its recorded episodes, the curve mean, and the "
         "wall-clock seconds (pre-training included) until the mean curve first reaches 80 % of the maximum of "
         "PPO-from-scratch's, with their ratio to PPO from scratch's."
@@ -183,19 +185,22 @@ def keep_and_improve_section(grid: Grid) -> list[str]:
             steps, curve, _ = mean_curve(runs)
             start = float(curve[0]) if steps[0] == 0 else None
             lowest = (float(curve[1:].min()) / start) if start and start > 0 and len(curve) > 1 else None
+            sems = [r.start_sem for r in runs]
+            sem = math.sqrt(sum(v * v for v in sems)) / len(runs) if None not in sems else None  # type: ignore[operator]
+            precision = sem / start if sem is not None and start and start > 0 else None
             expert = runs[0].expert_return if runs[0].expert_return is not None else grid.expert_return(env_id)
             final = float(np.mean([r.returns[-1] for r in runs]))
             why, reached = _steps_at(grid, env_id, method, 0.8)
             seconds = _seconds_to(runs, reached) if reached is not None else None
             ratio = seconds / scratch_time if seconds is not None and scratch_time else None
             rows.append([
-                env_id, METHOD_LABELS[method], str(len(runs)), format_number(start), format_number(lowest, 2),
-                format_number(final / expert if expert else None, 2), f"{curve.mean():.1f}",
+                env_id, METHOD_LABELS[method], str(len(runs)), format_number(start), format_number(precision, 2),
+                format_number(lowest, 2), format_number(final / expert if expert else None, 2), f"{curve.mean():.1f}",
                 why or format_number(seconds, 0), why or format_number(ratio, 2),
             ])  # fmt: skip
-    header = ["task", "method", "runs", "start", "lowest / start", "final / demonstrator", "curve mean",
-              "seconds to 80 %", "ratio to scratch"]  # fmt: skip
-    align = ["---", "---", *["---:"] * 7]
+    header = ["task", "method", "runs", "start", "s.e. / start", "lowest / start", "final / demonstrator",
+              "curve mean", "seconds to 80 %", "ratio to scratch"]  # fmt: skip
+    align = ["---", "---", *["---:"] * 8]
     return ["## Keep and improve", "", intro, "", *markdown_table(header, rows or [["—"] * len(header)], align)]
 
 
