@@ -51,6 +51,8 @@ def test_report_writes_markdown_and_plot(tmp_path: Path, capsys: pytest.CaptureF
     assert "| Hopper-v5 | 1.0 ± n/a (n=1) | not run yet | not run yet |" in out.read_text()
     assert main(["report", "--results", str(tmp_path / "res"), "--out", str(out), "--seeds", "0"]) == 0
     assert "from the 1 result files of seeds 0 (`--seeds`)" in out.read_text()
+    assert main(["report", "--results", str(tmp_path / "res"), "--out", str(out), "--compare-results", str(tmp_path / "res")]) == 0
+    assert "## Against" in out.read_text()
     assert main(["report", "--results", str(tmp_path / "res"), "--out", str(out), "--seeds", "3", "4"]) == 2
     assert _one_line_error(capsys).startswith("dgac: error: no result file in ")
     assert main(["report", "--results", str(tmp_path / "none"), "--out", str(out)]) == 2

@@ -541,6 +541,11 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
         "--seeds", type=int, nargs="+", default=None,
         help="report only the runs of these seeds, of the grid and the baseline (default: every seed)",
     )
+    p.add_argument(
+        "--compare-results", default=None,
+        help=("another grid's result directory whose runs of the same task, method and seed are set beside "
+              "this grid's (a variant of dgac against the grid it varies); default: none"),
+    )
     p.set_defaults(run=_report)
 
 
@@ -554,7 +559,8 @@ def _report(args: argparse.Namespace) -> int:
     else:
         robot = args.robot_results or (ROBOT_RESULTS if Path(ROBOT_RESULTS).is_dir() else None)
     written = write_report(
-        args.results, out, figures, robot_results=robot, baseline_results=args.baseline_results, seeds=args.seeds
+        args.results, out, figures, robot_results=robot, baseline_results=args.baseline_results, seeds=args.seeds,
+        compare_results=args.compare_results,
     )
     _console().print(f"wrote {', '.join(str(p) for p in written)}")
     return 0

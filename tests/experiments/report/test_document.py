@@ -289,3 +289,29 @@ def test_report_names_how_many_clones_a_teach_run_joined(tmp_path: Path) -> None
     write_report(root, tmp_path / "REPORT.md", tmp_path / "figures")
     assert ("- dgac: pre-training `--method teach` (3 `clipped` members), `--method teach` (one clone); "
             "fine-tuning anchors `critic-first` (2 runs).\n") in (tmp_path / "REPORT.md").read_text()
+
+
+def test_a_variant_grid_reads_beside_the_grid_it_varies_on_the_seeds_both_have(results: Path, tmp_path: Path) -> None:
+    variants = tmp_path / "variants"
+    for seed, returns in enumerate(([10.0, 20.0, 30.0, 40.0], [30.0, 20.0, 50.0, 60.0], [0.0] * 4)):
+        write_result(variants / "Hopper-v5" / f"ppo-dgac-seed{seed}.json", make_result("Hopper-v5", "dgac", seed, returns))
+    out = tmp_path / "REPORT.md"
+    write_report(variants, out, tmp_path / "figures", compare_results=results)
+    text = out.read_text()
+    rel = Path(os.path.relpath(results, tmp_path)).as_posix()
+    lines = text.splitlines()
+    table = lines[lines.index(f"## Against [{rel}]({rel})") + 6:]
+    # Seeds 0 and 1 in both (seed 2 only here): the variant's mean curve [20, 20, 40, 50] against the grid's
+    # [60, 80, 90, 100], then each seed; the demonstrator's mean is 200.
+    assert table[:4] == [
+        "| Hopper-v5 | dgac | 0, 1 | 20.0 (60.0) | 1.00 (1.33) | 50.0 (100.0) | 0.25 (0.50) | 32.5 (82.5) |",
+        "| Hopper-v5 | dgac | 0 | 10.0 (50.0) | 2.00 (1.40) | 40.0 (100.0) | 0.20 (0.50) | 25.0 (77.5) |",
+        "| Hopper-v5 | dgac | 1 | 30.0 (70.0) | 0.67 (1.29) | 60.0 (100.0) | 0.30 (0.50) | 40.0 (87.5) |",
+        "",
+    ]
+    write_report(variants, out, tmp_path / "figures", compare_results=results, seeds=[1])
+    lines = out.read_text().splitlines()
+    table = lines[lines.index(f"## Against [{rel}]({rel})") + 6:]
+    assert table[:2] == ["| Hopper-v5 | dgac | 1 | 30.0 (70.0) | 0.67 (1.29) | 60.0 (100.0) | 0.30 (0.50) | 40.0 (87.5) |", ""]
+    with pytest.raises(DgacError, match="no result directory at"):
+        write_report(variants, out, tmp_path / "figures", compare_results=tmp_path / "nowhere")

@@ -41,6 +41,7 @@ from dgac.experiments.report.tables import (
     NOT_RUN,
     Grid,
     aggregate_section,
+    comparison_section,
     exploration_section,
     format_mean_std,
     format_number,
@@ -136,6 +137,7 @@ def build_report(
     robot_results: str | os.PathLike[str] | None = None,
     baseline_results: str | os.PathLike[str] | None = None,
     seeds: Sequence[int] | None = None,
+    compare_results: str | os.PathLike[str] | None = None,
 ) -> tuple[str, list[Path]]:
     """The report's markdown and the plots it links (the plots are written; the markdown is returned).
 
@@ -148,11 +150,15 @@ def build_report(
             with: see :func:`with_baseline`. None: the grid's own runs only.
         seeds: Report only the runs of these seeds, of the grid and of the baseline (a
             pilot on a few seeds against the same seeds of a larger grid). None: every seed.
+        compare_results: Another grid's result files, whose runs of the same task, method and
+            seed the section "Against" sets beside this grid's (a variant of dgac against the
+            grid it varies). None: no such section.
     """
     runs = of_seeds(load_runs(results_dir), seeds, results_dir)
     own = len(runs)
     if baseline_results is not None:
         runs = with_baseline(runs, of_seeds(load_runs(baseline_results), seeds, baseline_results))
+    compared = None if compare_results is None else of_seeds(load_runs(compare_results), seeds, compare_results)
     if robot_results is not None:
         load_runs(robot_results)  # a bad directory is an error before any plot is written
     out_path = Path(out)
@@ -192,6 +198,9 @@ def build_report(
     if _records_methods(runs):
         lines += keep_and_improve_section(grid)
         lines += keep_and_improve_per_seed_section(grid)
+    if compared is not None:
+        rel_compared = Path(os.path.relpath(Path(compare_results).absolute(), out_path.absolute().parent)).as_posix()
+        lines += comparison_section(grid, Grid(compared), f"[{rel_compared}]({rel_compared})")
     written: list[Path] = []
     curves = figures / "learning_curves.png"
     if plot_curves(grid, curves):
@@ -300,10 +309,12 @@ def write_report(
     robot_results: str | os.PathLike[str] | None = None,
     baseline_results: str | os.PathLike[str] | None = None,
     seeds: Sequence[int] | None = None,
+    compare_results: str | os.PathLike[str] | None = None,
 ) -> list[Path]:
     """Write ``out`` (markdown) and its plots from the result files alone; return the paths written."""
     text, written = build_report(
-        results_dir, out, figures_dir, robot_results=robot_results, baseline_results=baseline_results, seeds=seeds
+        results_dir, out, figures_dir, robot_results=robot_results, baseline_results=baseline_results, seeds=seeds,
+        compare_results=compare_results,
     )
     _io.write_text(out, text)
     return [Path(out), *written]

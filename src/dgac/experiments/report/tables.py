@@ -236,6 +236,48 @@ def keep_and_improve_per_seed_section(grid: Grid) -> list[str]:
     return ["## Keep and improve, per seed", "", intro, "", *markdown_table(header, rows or [["—"] * len(header)], align)]
 
 
+def _curve_figures(runs: Sequence[Run], expert: float | None) -> tuple[float | None, float | None, float, float | None, float]:
+    """(start, lowest / start, final, final / demonstrator, curve mean) of the mean curve of ``runs``."""
+    steps, curve, _ = mean_curve(runs)
+    start = float(curve[0]) if steps[0] == 0 else None
+    lowest = (float(curve[1:].min()) / start) if start and start > 0 and len(curve) > 1 else None
+    final = float(np.mean([r.returns[-1] for r in runs]))
+    return start, lowest, final, (final / expert if expert else None), float(curve.mean())
+
+
+def comparison_section(grid: Grid, other: Grid, name: str) -> list[str]:
+    """Each pre-trained method of ``grid`` against ``other``'s runs of the same task, method and seeds."""
+    intro = (
+        "Each pre-trained method's runs against the other grid's runs of the same task, method and seed "
+        "(`--compare-results`; the other grid's in brackets). First over the mean curve of the seeds both "
+        "have, then per seed: the start, the lowest value after step 0 as a share of the start, the final "
+        "return (over seeds: the mean of the finals) and its share of the demonstrator's mean, the curve mean."
+    )
+    digits = (1, 2, 1, 2, 1)
+    rows = []
+    for env_id in grid.envs:
+        for algo in grid.algos:
+            for method in grid.methods:
+                if method not in PRETRAINED:
+                    continue
+                mine = {r.seed: r for r in grid.group(env_id, method, algo=algo)}
+                theirs = {r.seed: r for r in other.group(env_id, method, algo=algo)}
+                shared = sorted(set(mine) & set(theirs))
+                if not shared:
+                    continue
+                label = METHOD_LABELS[method] + ("" if algo == "ppo" else f" ({algo})")
+                expert = mine[shared[0]].expert_return or grid.expert_return(env_id)
+                for seeds in (shared, *([k] for k in shared if len(shared) > 1)):
+                    a = _curve_figures([mine[k] for k in seeds], expert)
+                    b = _curve_figures([theirs[k] for k in seeds], expert)
+                    cells = [f"{format_number(x, d)} ({format_number(y, d)})" for x, y, d in zip(a, b, digits, strict=True)]
+                    rows.append([env_id, label, ", ".join(map(str, seeds)), *cells])
+    header = ["task", "method", "seeds", "start", "lowest / start", "final", "final / demonstrator", "curve mean"]
+    align = ["---", "---", "---", *["---:"] * 5]
+    body = markdown_table(header, rows, align) if rows else ["No run shares a task, method and seed with it.", ""]
+    return [f"## Against {name}", "", intro, "", *body]
+
+
 def table1_section(grid: Grid) -> list[str]:
     lines = [
         "## Table 1: steps to reach x % of PPO's maximum, as a ratio to PPO's",
