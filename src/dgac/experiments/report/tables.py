@@ -182,20 +182,17 @@ def keep_and_improve_section(grid: Grid) -> list[str]:
             runs = grid.group(env_id, method)
             if not runs:
                 continue
-            steps, curve, _ = mean_curve(runs)
-            start = float(curve[0]) if steps[0] == 0 else None
-            lowest = (float(curve[1:].min()) / start) if start and start > 0 and len(curve) > 1 else None
+            expert = runs[0].expert_return if runs[0].expert_return is not None else grid.expert_return(env_id)
+            start, lowest, _, final_share, curve_mean = _curve_figures(runs, expert)
             sems = [r.start_sem for r in runs]
             sem = math.sqrt(sum(v * v for v in sems)) / len(runs) if None not in sems else None  # type: ignore[operator]
             precision = sem / start if sem is not None and start and start > 0 else None
-            expert = runs[0].expert_return if runs[0].expert_return is not None else grid.expert_return(env_id)
-            final = float(np.mean([r.returns[-1] for r in runs]))
             why, reached = _steps_at(grid, env_id, method, 0.8)
             seconds = _seconds_to(runs, reached) if reached is not None else None
             ratio = seconds / scratch_time if seconds is not None and scratch_time else None
             rows.append([
                 env_id, METHOD_LABELS[method], str(len(runs)), format_number(start), format_number(precision, 2),
-                format_number(lowest, 2), format_number(final / expert if expert else None, 2), f"{curve.mean():.1f}",
+                format_number(lowest, 2), format_number(final_share, 2), f"{curve_mean:.1f}",
                 why or format_number(seconds, 0), why or format_number(ratio, 2),
             ])  # fmt: skip
     header = ["task", "method", "runs", "start", "s.e. / start", "lowest / start", "final / demonstrator",
