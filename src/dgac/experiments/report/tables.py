@@ -215,17 +215,14 @@ def keep_and_improve_per_seed_section(grid: Grid) -> list[str]:
                 continue
             for run in grid.group(env_id, method):
                 returns, steps = run.returns, run.timesteps
-                start = float(returns[0]) if steps[0] == 0 else None
+                expert = run.expert_return if run.expert_return is not None else grid.expert_return(env_id)
+                start, lowest, final, final_share, curve_mean = _curve_figures([run], expert)
                 after = returns[1:] if start is not None else returns
                 low = int(np.argmin(after)) + (1 if start is not None else 0) if len(after) else None
-                lowest = float(returns[low]) / start if low is not None and start and start > 0 else None
-                expert = run.expert_return if run.expert_return is not None else grid.expert_return(env_id)
-                final = float(returns[-1])
                 rows.append([
                     env_id, METHOD_LABELS[method], str(run.seed), format_number(start), format_number(lowest, 2),
                     f"{int(steps[low]):,}" if low is not None else "n/a", format_number(float(returns.max())),
-                    format_number(final), format_number(final / expert if expert else None, 2),
-                    f"{returns.mean():.1f}",
+                    format_number(final), format_number(final_share, 2), f"{curve_mean:.1f}",
                 ])  # fmt: skip
     header = ["task", "method", "seed", "start", "lowest / start", "lowest at step", "best", "final",
               "final / demonstrator", "curve mean"]  # fmt: skip
