@@ -19,6 +19,7 @@ from tests.conftest import on_readonly_fs
 TINY_PRETRAIN = [
     "--actor-epochs", "1", "--actor-steps-per-epoch", "256", "--actor-n-envs", "2",
     "--critic-epochs", "1", "--critic-steps-per-epoch", "256", "--critic-iterations", "2",
+    "--clone-exploration-std", "preset",
 ]
 TINY_TRAIN = ["--steps", "512", "--eval-every", "256", "--eval-episodes", "1", "--preset", "sb3:n_steps=256,batch_size=64"]
 

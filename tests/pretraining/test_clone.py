@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+from dataclasses import replace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -202,7 +205,7 @@ def test_a_negative_floor_is_refused() -> None:
 def test_given_epochs_win_and_only_the_actor_moves(pendulum_demos: Demonstrations) -> None:
     make = _make(pendulum_demos)
     before = make().state_dict()
-    policy, report = clone_policy(make, pendulum_demos, CloneSettings(learning_rate=3e-3), epochs=40, seed=0)
+    policy, report = clone_policy(make, pendulum_demos, CloneSettings(learning_rate=3e-3, exploration_std="preset"), epochs=40, seed=0)
     assert report.epochs == 40 and not report.chosen and report.choice_steps == 0 and report.holdout_losses == []
     assert report.train_losses[-1] < 0.2 * report.train_losses[0]
     actor = {id(p) for p in actor_parameters(policy)}
@@ -309,7 +312,7 @@ def test_the_holdout_std_is_the_held_out_error_between_the_floor_and_the_presets
 
 
 def test_holdout_exploration_std_sets_the_policys_std_to_its_held_out_error(pendulum_demos: Demonstrations) -> None:
-    settings = CloneSettings(max_steps=60, min_steps=0, exploration_std="holdout")
+    settings = CloneSettings(max_steps=60, min_steps=0, exploration_std="holdout", exploration_std_floor=0.05)
     policy, report = clone_policy(_make(pendulum_demos), pendulum_demos, settings, epochs=None, seed=0)
     fit = holdout_fit(_make(pendulum_demos), pendulum_demos, settings, seed=0)
     assert report.epochs == fit.epochs and report.holdout_episodes == fit.held
@@ -351,9 +354,39 @@ def test_given_epochs_with_holdout_std_fit_as_many_passes_held_out(pendulum_demo
 def test_the_preset_std_leaves_the_log_std_bit_for_bit(pendulum_demos: Demonstrations) -> None:
     make = _make(pendulum_demos)
     before = make().log_std.detach().clone()
-    policy, report = clone_policy(make, pendulum_demos, CloneSettings(max_steps=10, min_steps=0), epochs=None, seed=0)
+    settings = CloneSettings(max_steps=10, min_steps=0, exploration_std="preset")
+    policy, report = clone_policy(make, pendulum_demos, settings, epochs=None, seed=0)
     assert torch.equal(policy.log_std, before) and report.exploration_std == []
     assert len(report.holdout_rms) == 1
+
+
+def test_given_epochs_still_fit_held_out_episodes_for_the_default_exploration_std(pendulum_demos: Demonstrations) -> None:
+    policy, report = clone_policy(_make(pendulum_demos), pendulum_demos, CloneSettings(), epochs=3, seed=0)
+    fit = holdout_fit(_make(pendulum_demos), pendulum_demos, CloneSettings(), seed=0, passes=3)
+    assert not report.chosen and report.epochs == 3 and report.holdout_rms == [float(fit.rms[0])]
+    # Pendulum's actions lie in [-2, 2]: the default floor is 0.1 of the half-range 2.
+    assert report.exploration_std == [min(max(float(fit.rms[0]), 0.2), float(np.exp(get_preset(None, "ppo").log_std_init)))]
+
+
+@pytest.mark.parametrize(
+    ("settings", "epochs", "message"),
+    [
+        (CloneSettings(), None, "to choose the actor's epochs and to set the exploration std, but the demonstrations "
+         "have 1; record at least 2 episodes, or give --actor-epochs N and --clone-exploration-std preset"),
+        (CloneSettings(), 2, "to set the exploration std, but the demonstrations have 1; record at least 2 episodes, "
+         "or give --clone-exploration-std preset"),
+        (CloneSettings(exploration_std="preset"), None, "to choose the actor's epochs, but the demonstrations have 1; "
+         "record at least 2 episodes, or give --actor-epochs N"),
+    ],
+)
+def test_one_episode_names_every_setting_that_avoids_holding_one_out(
+    pendulum_demos: Demonstrations, settings: CloneSettings, epochs: int | None, message: str
+) -> None:
+    one = replace(pendulum_demos, episodes=pendulum_demos.episodes[:1])
+    with pytest.raises(DgacError, match="^pre-training holds out a demonstration episode " + re.escape(message) + "$"):
+        clone_policy(_make(one), one, settings, epochs=epochs, seed=0)
+    _, report = clone_policy(_make(one), one, CloneSettings(exploration_std="preset"), epochs=2, seed=0)
+    assert report.choice_steps == 0 and report.exploration_std == []
 
 
 def test_an_unknown_exploration_std_is_refused_by_name() -> None:
@@ -370,6 +403,11 @@ def test_a_policy_without_a_state_independent_std_keeps_its_own(pendulum_demos: 
     )
     nets = pretrain(pendulum_demos, settings, get_preset(None, "sac"), seed=0)
     assert nets.clone_report is not None and nets.clone_report.exploration_std == []
+    # With the epochs given, the default rule has nothing to set, so no episode is held out at all.
+    given = replace(settings, actor=ActorPretrainSettings(epochs=2), clone=CloneSettings())
+    nets = pretrain(pendulum_demos, given, get_preset(None, "sac"), seed=0)
+    assert nets.clone_report is not None and nets.clone_report.choice_steps == 0
+    assert nets.clone_report.holdout_episodes == [] and nets.clone_report.exploration_std == []
 
 
 def _member_maker(demos: Demonstrations, *, bounded: bool = True):  # noqa: ANN202
@@ -393,10 +431,12 @@ def test_an_ensemble_is_its_bounded_members_at_their_seeds_joined(pendulum_demos
     alone = [clone_policy(
         lambda: hold_on_bounds(make_member(4), pendulum_demos), pendulum_demos, settings, epochs=None, seed=4
     )]
-    # Member 0 chose the epochs; the others are fitted for as many, without a held-out fit of their own.
+    # Member 0 chose the epochs (and the exploration std); the others are fitted for as many, without a held-out
+    # fit of their own.
     for at in (2004, 3004):
         alone.append(clone_policy(
-            lambda at=at: hold_on_bounds(make_member(at), pendulum_demos), pendulum_demos, settings,
+            lambda at=at: hold_on_bounds(make_member(at), pendulum_demos), pendulum_demos,
+            replace(settings, exploration_std="preset"),
             epochs=alone[0][1].epochs, seed=at,
         ))
     obs = torch.as_tensor(pendulum_demos.all_observations(), dtype=torch.float32)

@@ -34,18 +34,18 @@ depend on the data made from the data:
   (docs/teach-closely.md measures both).
 
 - **exploration std** (:data:`EXPLORATION_STDS`, by name): the std of the
-  Gaussian policy that fine-tuning starts exploring with. ``preset`` (the
-  default) keeps the preset's initial log-std; ``holdout`` sets each action
-  dimension's std to the clone's root-mean-square error on the held-out
-  episodes, in the env's units: the maximum-likelihood std of the expert's
+  Gaussian policy that fine-tuning starts exploring with. ``holdout`` (the
+  default) sets each action dimension's std to the clone's root-mean-square
+  error on the held-out episodes, in the env's units: the maximum-likelihood std of the expert's
   action around the clone's mean on states it was not fitted to, so the policy
   explores about as far as its imitation is unsure (docs/fine-tuning.md,
   "Pilot: Walker2d-v5's early fall", measures why the preset's std loses a
   taught gait, and "Pilot: the exploration std from the held-out error" this
   rule). It lies between
   ``exploration_std_floor`` of half the action range and the preset's std.
-  Only policies with a state-independent std have one to set (PPO, A2C, TRPO
-  without gSDE); SAC and TD3 explore their own way.
+  ``preset`` keeps the preset's initial log-std. Only policies with a
+  state-independent std have one to set (PPO, A2C, TRPO without gSDE); SAC and
+  TD3 explore their own way, and for them the rule fits nothing.
 
 - **members**: ``CloneSettings.members`` clones at their own seeds (:func:`member_seed`),
   joined exactly into one policy that averages their actions (:func:`clone_ensemble`), in
@@ -253,9 +253,9 @@ class CloneSettings:
 
     A regulariser against covariate shift: the policy is asked to act as the expert
     did also slightly off the demonstrated states. 0: none."""
-    exploration_std: str = "preset"
-    """The std fine-tuning starts exploring with: ``preset`` (the preset's) or ``holdout`` (the held-out error)."""
-    exploration_std_floor: float = 0.05
+    exploration_std: str = "holdout"
+    """The std fine-tuning starts exploring with: ``holdout`` (the held-out error) or ``preset`` (the preset's)."""
+    exploration_std_floor: float = 0.1
     """Smallest ``holdout`` exploration std, as a share of half each action dimension's range.
 
     A clone that fits its held-out episodes almost exactly would otherwise leave PPO a
@@ -531,6 +531,19 @@ def _set_exploration_std(
     return [float(x) for x in std.reshape(-1)]
 
 
+def _check_an_episode_can_be_held_out(demos: Demonstrations, *, choose_epochs: bool, std_from_holdout: bool) -> None:
+    """Refuse, naming every setting that would avoid it, a held-out fit of demonstrations with one episode."""
+    if demos.num_episodes >= 2:
+        return
+    uses = [("choose the actor's epochs", "--actor-epochs N"), ("set the exploration std", "--clone-exploration-std preset")]
+    needed = [use for use, wanted in zip(uses, (choose_epochs, std_from_holdout), strict=True) if wanted]
+    raise DgacError(
+        f"pre-training holds out a demonstration episode to {' and to '.join(use for use, _ in needed)}, but the "
+        f"demonstrations have {demos.num_episodes}; record at least 2 episodes, or give "
+        f"{' and '.join(fix for _, fix in needed)}"
+    )
+
+
 def clone_policy(
     make_policy: Callable[[], BasePolicy],
     demos: Demonstrations,
@@ -551,8 +564,11 @@ def clone_policy(
     chosen = epochs is None
     if epochs is not None and epochs <= 0:
         raise DgacError(f"actor.epochs must be positive, got {epochs}")
+    # Only a policy with a state-independent std has one to set; for the others the rule has nothing to do.
+    std_from_holdout = settings.exploration_std != "preset" and state_independent_log_std(make_policy()) is not None
     fit: HoldoutFit | None = None
-    if chosen or settings.exploration_std != "preset":
+    if chosen or std_from_holdout:
+        _check_an_episode_can_be_held_out(demos, choose_epochs=chosen, std_from_holdout=std_from_holdout)
         # Given epochs skip the choice; an exploration std from the held-out error still needs a held-out fit
         # of as many passes.
         fit = holdout_fit(make_policy, demos, settings, seed=seed, passes=epochs)

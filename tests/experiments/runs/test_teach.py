@@ -60,10 +60,11 @@ def test_a_pretrained_model_is_reused_only_with_its_settings_and_dataset(
     assert record["cost"]["actor"]["steps"] == 0 and record["cost"]["critic"]["steps"] == 256
     assert record["cost"]["actor"]["wall_s"] > 0 and record["cost"]["critic"]["wall_s"] > 0  # measured, not left at 0
     # What the clone learner did: three clones joined (the default, resolved and recorded), each the given
-    # epoch (one pass of 3 steps over 600 frames), no held-out fit.
+    # epoch (one pass of 3 steps over 600 frames); member 0's held-out fit of as many passes (2 steps over the
+    # 400 frames of the 2 episodes not held out) only sets the exploration std (the default, ``holdout``).
     assert record["settings"]["clone"]["members"] == 3 and record["clone"]["member_epochs"] == [1, 1, 1]
     assert record["clone"]["epochs"] == 1 and not record["clone"]["chosen"] and record["clone"]["steps"] == 9
-    assert record["clone"]["choice_steps"] == 0 and record["clone"]["exploration_std"] == []
+    assert record["clone"]["choice_steps"] == 2 and len(record["clone"]["exploration_std"]) == 1
     assert "train_losses" not in record["clone"] and "holdout_losses" not in record["clone"]
     summary = json.loads((out / "teach_summary.json").read_text())
     assert summary["pretrain_cost"] == record["cost"]
