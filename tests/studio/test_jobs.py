@@ -56,7 +56,8 @@ class FakeSteps:
 @pytest.fixture
 def dataset(workspace: Workspace) -> str:
     _episode(workspace, 3)
-    return save_dataset(workspace, name="demos", task="static", numbers=[1])["name"]
+    _episode(workspace, 4)
+    return save_dataset(workspace, name="demos", task="static", numbers=[1, 2])["name"]
 
 
 @pytest.fixture
@@ -158,6 +159,13 @@ def test_requests_are_validated(workspace: Workspace, dataset: str) -> None:
         jobs.start(TeachRequest(run="r", dataset="../../demos-v0"))
     with pytest.raises(NotFound, match="no run 'ghost'"):
         jobs.run_status("ghost")
+    one = save_dataset(workspace, name="one", task="static", numbers=[1])["name"]
+    with pytest.raises(DgacError, match=(
+        r"^dataset 'one-v0' has 1 episode\(s\); teaching holds one episode out to measure how closely the taught "
+        r"policy imitates: save a dataset of at least 2 episodes$"
+    )):
+        jobs.start(TeachRequest(run="r", dataset=one))
+    assert not workspace.run_dir("r").exists()
 
 
 def test_the_commands_are_dgac_teach_train_and_compare(tmp_path: Path) -> None:

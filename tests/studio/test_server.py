@@ -143,9 +143,13 @@ def test_a_second_teach_while_one_runs_is_refused(client: TestClient, studio: St
     fake = FakeSteps(tmp_path / "marker.txt")
     fake.how["teach"] = "wait"
     studio.jobs = Jobs(studio.workspace, command_factory=fake)
-    client.post("/api/teacher", headers=AUTH)
-    wait_for(lambda: studio.session.status()["mode"] == "idle", "the teacher's episode")
-    client.post("/api/datasets", headers=AUTH, json={"name": "d", "task": "static", "episodes": [1]})
+    for _ in range(2):
+        client.post("/api/teacher", headers=AUTH)
+        wait_for(lambda: studio.session.status()["mode"] == "idle", "the teacher's episode")
+    client.post("/api/datasets", headers=AUTH, json={"name": "one", "task": "static", "episodes": [1]})
+    refused = client.post("/api/runs", headers=AUTH, json={"run": "first", "dataset": "one-v0"})
+    assert refused.status_code == 400 and refused.json()["error"].startswith("dataset 'one-v0' has 1 episode(s);")
+    client.post("/api/datasets", headers=AUTH, json={"name": "d", "task": "static", "episodes": [1, 2]})
     started = client.post("/api/runs", headers=AUTH, json={"run": "first", "dataset": "d-v0", "steps": 400})
     assert started.status_code == 200 and started.json()["active"]
     second = client.post("/api/runs", headers=AUTH, json={"run": "second", "dataset": "d-v0"})

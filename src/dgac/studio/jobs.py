@@ -185,6 +185,14 @@ class Jobs:
         env_id = manifest.get("env_id")
         if env_id not in ENV_TASKS:
             raise DgacError(f"dataset {request.dataset!r} has no studio task in its manifest; save it again")
+        episodes = manifest.get("recorded_episodes")
+        if not isinstance(episodes, int) or episodes < 2:
+            # ``dgac teach``'s default pre-training holds an episode out (the exploration std, and the actor's
+            # epochs unless given), which the studio does not turn off; say so before a child process fails on it.
+            raise DgacError(
+                f"dataset {request.dataset!r} has {episodes} episode(s); teaching holds one episode out to measure "
+                "how closely the taught policy imitates: save a dataset of at least 2 episodes"
+            )
         run_dir = self.workspace.run_dir(request.run)
         with self._lock:
             self._check_free()
