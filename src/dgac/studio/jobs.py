@@ -185,7 +185,7 @@ class Jobs:
         env_id = manifest.get("env_id")
         if env_id not in ENV_TASKS:
             raise DgacError(f"dataset {request.dataset!r} has no studio task in its manifest; save it again")
-        episodes = manifest.get("recorded_episodes")
+        episodes = manifest.get("recorded_episodes", len(manifest.get("studio_episodes") or []))
         if not isinstance(episodes, int) or episodes < 2:
             # ``dgac teach``'s default pre-training holds an episode out (the exploration std, and the actor's
             # epochs unless given), which the studio does not turn off; say so before a child process fails on it.
