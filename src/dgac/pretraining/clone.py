@@ -564,8 +564,11 @@ def clone_policy(
     chosen = epochs is None
     if epochs is not None and epochs <= 0:
         raise DgacError(f"actor.epochs must be positive, got {epochs}")
-    # Only a policy with a state-independent std has one to set; for the others the rule has nothing to do.
-    std_from_holdout = settings.exploration_std != "preset" and state_independent_log_std(make_policy()) is not None
+    # The policy to fit; ``make_policy`` builds the same one each call, so building it before the held-out fit
+    # changes nothing. Only a policy with a state-independent std has one to set; for the others the rule has
+    # nothing to do.
+    policy = make_policy()
+    std_from_holdout = settings.exploration_std != "preset" and state_independent_log_std(policy) is not None
     fit: HoldoutFit | None = None
     if chosen or std_from_holdout:
         _check_an_episode_can_be_held_out(demos, choose_epochs=chosen, std_from_holdout=std_from_holdout)
@@ -574,7 +577,6 @@ def clone_policy(
         fit = holdout_fit(make_policy, demos, settings, seed=seed, passes=epochs)
         epochs = fit.epochs
     assert epochs is not None
-    policy = make_policy()
     regression = _Regression(policy, demos, settings, seed=seed + 1)
     obs, act = _frames(demos, range(demos.num_episodes))
     rng = np.random.default_rng(seed + 1)
