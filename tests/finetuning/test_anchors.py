@@ -1,4 +1,4 @@
-"""Anchors: parsing, the critic-first freeze, the decaying cloning of demonstrations and of the taught policy, the widening std, and exact resumes."""
+"""Anchors: parsing, the critic-first freeze, the decaying cloning of demonstrations and of the taught policy, the widening std, the std-scaled learning rate, and exact resumes."""
 
 from __future__ import annotations
 
@@ -21,9 +21,11 @@ from dgac.finetuning import (
     DemoCloning,
     ExplorationStdWidening,
     FrozenActorWarmup,
+    StdScaledLearningRate,
     TaughtPolicyCloning,
     build_anchors,
     parse_anchor,
+    std_lr_scale,
 )
 from dgac.pretraining.bc import actor_parameters, deterministic_action
 
@@ -36,12 +38,13 @@ def test_specs_parse_into_their_class_and_parameters() -> None:
     assert parse_anchor("critic-first") == (FrozenActorWarmup, FrozenActorWarmup.Parameters(updates=2))
     assert parse_anchor("widen-std:target=0.3") == (
         ExplorationStdWidening, ExplorationStdWidening.Parameters(steps=200_000, target=0.3))
+    assert parse_anchor("lr-by-std:reference=0.5") == (StdScaledLearningRate, StdScaledLearningRate.Parameters(reference=0.5))
 
 
 @pytest.mark.parametrize(
     ("spec", "message"),
     [
-        ("hold", r"^unknown anchor 'hold'; choose from critic-first, demo-bc, keep-taught, widen-std$"),
+        ("hold", r"^unknown anchor 'hold'; choose from critic-first, demo-bc, keep-taught, lr-by-std, widen-std$"),
         ("demo-bc:lr=1", r"^anchor 'demo-bc:lr=1': write field=value with a field of learning_rate, decay, steps, "),
         ("demo-bc:steps=x", r"^anchor 'demo-bc:steps=x': steps must be a number, got 'x'$"),
         ("demo-bc:decay=nan", r"^anchor 'demo-bc:decay=nan': decay must be finite, got 'nan'$"),
@@ -51,6 +54,7 @@ def test_specs_parse_into_their_class_and_parameters() -> None:
         ("critic-first:updates=0", r"^critic-first: updates must be positive, got 0$"),
         ("widen-std:steps=0", r"^widen-std: steps must be positive, got 0$"),
         ("widen-std:target=-1", r"^widen-std: target must be positive, got -1.0$"),
+        ("lr-by-std:reference=0", r"^lr-by-std: reference must be positive, got 0.0$"),
     ],
 )
 def test_bad_specs_get_one_line_errors(spec: str, message: str) -> None:
@@ -169,6 +173,58 @@ def test_widen_std_keeps_a_wider_std_and_needs_a_state_independent_one() -> None
     sde = PPO("MlpPolicy", "Pendulum-v1", use_sde=True, n_steps=64, batch_size=64)
     (anchor,) = build_anchors(("widen-std",), AnchorContext(demos=None), sde)
     with pytest.raises(DgacError, match=r"^anchor 'widen-std' needs a Gaussian policy with a state-independent std"):
+        sde.learn(64, callback=anchor)
+
+
+def test_std_lr_scale_keeps_the_kl_of_an_equal_shift_in_every_dimension() -> None:
+    # (mean((1 / 0.5)^2, (1 / 0.25)^2))^(-1/2) = 10^(-1/2)
+    assert std_lr_scale(np.array([0.5, 0.25]), 1.0) == pytest.approx(10**-0.5, rel=1e-12)
+    assert std_lr_scale(np.array([0.1, 0.1, 0.1]), 0.6) == pytest.approx(1 / 6, rel=1e-12)
+    assert std_lr_scale(np.array([2.0, 4.0]), 1.0) == 1.0  # never above the preset's rate
+
+
+LR_PRESET = "paper:n_steps=256,batch_size=256,n_epochs=1"
+"""One full-batch epoch: each update is exactly one optimizer step."""
+
+
+def _split_lr_model() -> PPO:
+    model = scratch_model("Pendulum-v1", algo="ppo", preset=LR_PRESET, seed=3)
+    assert isinstance(model, PPO)
+    with torch.no_grad():  # a quarter of the preset's std: the actor's rate is a quarter of the preset's
+        model.policy.log_std.fill_(model.policy.log_std_init - math.log(4))
+    return model
+
+
+def test_lr_by_std_scales_the_actors_step_and_leaves_the_value_nets() -> None:
+    plain = _split_lr_model()
+    before = {k: v.clone() for k, v in plain.policy.state_dict().items()}
+    plain.learn(256)  # one update, one Adam step
+    plain_after = plain.policy.state_dict()
+    scaled = _split_lr_model()  # made after the plain run's learn: a model's seed also seeds the global generators
+    (anchor,) = build_anchors(("lr-by-std",), AnchorContext(demos=None), scaled)
+    scaled.learn(256, callback=anchor)
+    # Set from the std before the update (the update then moves the std a little).
+    assert scaled.policy.optimizer.actor_lr_scale == pytest.approx(0.25, rel=1e-6)
+    assert anchor.lr_scale() != scaled.policy.optimizer.actor_lr_scale
+    scaled_after = scaled.policy.state_dict()
+    value_keys = {k for k in before if k.startswith(("mlp_extractor.value_net", "value_net"))}
+    assert value_keys and len(value_keys) < len(before)
+    for key in before:
+        plain_step, scaled_step = plain_after[key] - before[key], scaled_after[key] - before[key]
+        if key in value_keys:
+            assert torch.equal(scaled_step, plain_step), key
+        else:  # Adam's first step is proportional to its learning rate
+            torch.testing.assert_close(scaled_step, 0.25 * plain_step, rtol=1e-4, atol=1e-7)  # float32 weights
+
+
+def test_lr_by_std_needs_an_optimizer_with_an_actor_rate_and_a_state_independent_std() -> None:
+    stock = _model()  # the sb3 preset: SB3's own policy and Adam
+    (anchor,) = build_anchors(("lr-by-std",), AnchorContext(demos=None), stock)
+    with pytest.raises(DgacError, match=r"^anchor 'lr-by-std' needs an optimizer that steps the actor at its own rate"):
+        stock.learn(256, callback=anchor)
+    sde = PPO("MlpPolicy", "Pendulum-v1", use_sde=True, n_steps=64, batch_size=64)
+    (anchor,) = build_anchors(("lr-by-std",), AnchorContext(demos=None), sde)
+    with pytest.raises(DgacError, match=r"^anchor 'lr-by-std' needs a Gaussian policy with a state-independent std"):
         sde.learn(64, callback=anchor)
 
 

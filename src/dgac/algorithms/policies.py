@@ -39,6 +39,11 @@ class _ValueScaled:
         value_params: Those of them that only the value estimate depends on.
         value_lr_scale: Value learning rate divided by the policy learning rate.
         **kwargs: As for the optimizer.
+
+    Attributes:
+        actor_lr_scale: Factor on the learning rate of every parameter but the value
+            net's (1: the schedule's rate). Not part of the state dict; set by
+            fine-tuning's ``lr-by-std`` before each update.
     """
 
     param_groups: list[dict[str, Any]]
@@ -53,12 +58,17 @@ class _ValueScaled:
     ) -> None:
         super().__init__(params, **kwargs)  # type: ignore[call-arg]
         self.value_lr_scale = float(value_lr_scale)
+        self.actor_lr_scale = 1.0
         self._value_ids = frozenset(id(p) for p in value_params)
 
     def step(self, closure: Callable[[], float] | None = None) -> Any:
         (group,) = self.param_groups
         self.param_groups = [
-            {**group, "params": [p for p in group["params"] if id(p) not in self._value_ids]},
+            {
+                **group,
+                "params": [p for p in group["params"] if id(p) not in self._value_ids],
+                "lr": group["lr"] * self.actor_lr_scale,
+            },
             {
                 **group,
                 "params": [p for p in group["params"] if id(p) in self._value_ids],

@@ -18,12 +18,14 @@ from dgac.finetuning.anchors import (
     DemoCloning,
     ExplorationStdWidening,
     FrozenActorWarmup,
+    StdScaledLearningRate,
     TaughtPolicyCloning,
     build_anchors,
     default_anchors,
     needs_demos,
     needs_taught,
     parse_anchor,
+    std_lr_scale,
 )
 
 __all__ = [
@@ -35,10 +37,12 @@ __all__ = [
     "DemoCloning",
     "ExplorationStdWidening",
     "FrozenActorWarmup",
+    "StdScaledLearningRate",
     "TaughtPolicyCloning",
     "build_anchors",
     "default_anchors",
     "needs_demos",
     "needs_taught",
     "parse_anchor",
+    "std_lr_scale",
 ]

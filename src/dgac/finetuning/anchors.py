@@ -381,8 +381,70 @@ class ExplorationStdWidening(Anchor):
         self.logger.record("anchor/std_bound", bound)
 
 
+def std_lr_scale(stds: np.ndarray, reference: float) -> float:
+    """The actor's learning-rate factor for exploration stds ``stds`` ``(action_dim,)``: ``(mean_i (reference / std_i)^2)^(-1/2)``, at most 1."""
+    ratios = reference / np.asarray(stds, dtype=np.float64)
+    return float(min(1.0, np.mean(ratios**2) ** -0.5))
+
+
+class StdScaledLearningRate(Anchor):
+    """The actor's learning rate follows its exploration std, so an update keeps the preset's size in the likelihood.
+
+    PPO's clip and KL stop measure a step in the mean action against the std: a
+    shift d of one dimension's mean moves a sample's log-likelihood by about
+    d / std and adds d^2 / (2 std^2) to the KL. Adam's step in the parameters, and
+    so in d, is about the learning rate whatever the std. Table A.1's 3e-4 was set
+    for its std of 0.61; at the held-out std of a taught policy (often 0.1) one
+    minibatch step already passes the KL stop several times over (the teach grid's
+    runs: approximate KL 0.06-0.2 on the first updates against ``target_kl`` 0.01),
+    so each update is one large step on 64 samples. Before each update this
+    multiplies the learning rate of the actor (not the value net's) by
+    :func:`std_lr_scale` of the current stds: the factor at which an equal shift in
+    every dimension has the KL it has at ``reference`` in every dimension. It
+    depends on the policy's std alone, so a resumed run steps exactly as the
+    uninterrupted one. A departure from the paper, which trains at the preset's std.
+    """
+
+    name = "lr-by-std"
+
+    @dataclass(frozen=True, kw_only=True)
+    class Parameters:
+        """Settings of ``lr-by-std``."""
+
+        reference: float | None = None
+        """The std the preset's learning rate is meant for, in the env's action units; None: the preset's (its ``log_std_init``)."""
+
+        def __post_init__(self) -> None:
+            if self.reference is not None and not self.reference > 0:
+                raise DgacError(f"lr-by-std: reference must be positive, got {self.reference}")
+
+    def _on_learn_start(self) -> None:
+        policy = self.model.policy
+        log_std = state_independent_log_std(policy)
+        if log_std is None:
+            raise DgacError("anchor 'lr-by-std' needs a Gaussian policy with a state-independent std (not gSDE)")
+        if not hasattr(policy.optimizer, "actor_lr_scale"):
+            raise DgacError(
+                "anchor 'lr-by-std' needs an optimizer that steps the actor at its own rate: fine-tune a start "
+                "dgac taught, or use a preset with value_learning_rate (as paper's); trpo's step is KL-bounded already"
+            )
+        self._log_std = log_std
+        reference = self.parameters.reference
+        self._reference = math.exp(policy.log_std_init) if reference is None else reference
+
+    def lr_scale(self) -> float:
+        """The factor on the actor's learning rate for the policy's current std."""
+        return std_lr_scale(self._log_std.detach().exp().cpu().numpy(), self._reference)
+
+    def _before_update(self) -> None:
+        scale = self.lr_scale()
+        self.model.policy.optimizer.actor_lr_scale = scale
+        self.logger.record("anchor/actor_lr_scale", scale)
+
+
 ANCHORS: dict[str, type[Anchor]] = {
-    cls.name: cls for cls in (DemoCloning, TaughtPolicyCloning, FrozenActorWarmup, ExplorationStdWidening)
+    cls.name: cls
+    for cls in (DemoCloning, TaughtPolicyCloning, FrozenActorWarmup, ExplorationStdWidening, StdScaledLearningRate)
 }
 """The registered anchors by name."""
 

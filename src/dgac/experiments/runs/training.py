@@ -89,7 +89,7 @@ class TrainSettings:
     eval_episodes: int = 5
     """Episodes per evaluation."""
     anchors: tuple[str, ...] | None = None
-    """Anchors holding the taught policy in fine-tuning, ``critic-first``, ``demo-bc``, ``keep-taught``, ``widen-std`` (``name:field=value``) or ``none``; None: ``critic-first`` for a taught ppo, a2c, trpo start."""
+    """Anchors holding the taught policy in fine-tuning, ``critic-first``, ``demo-bc``, ``keep-taught``, ``widen-std``, ``lr-by-std`` (``name:field=value``) or ``none``; None: ``critic-first`` for a taught ppo, a2c, trpo start."""
 
     def __post_init__(self) -> None:
         for name in ("steps", "eval_every", "eval_episodes"):
