@@ -183,29 +183,31 @@ def test_std_lr_scale_keeps_the_kl_of_an_equal_shift_in_every_dimension() -> Non
     assert std_lr_scale(np.array([2.0, 4.0]), 1.0) == 1.0  # never above the preset's rate
 
 
-LR_PRESET = "paper:n_steps=256,batch_size=256,n_epochs=1"
+ONE_STEP = "n_steps=256,batch_size=256,n_epochs=1"
 """One full-batch epoch: each update is exactly one optimizer step."""
 
 
-def _split_lr_model() -> PPO:
-    model = scratch_model("Pendulum-v1", algo="ppo", preset=LR_PRESET, seed=3)
+def _one_step_model(preset: str) -> PPO:
+    model = scratch_model("Pendulum-v1", algo="ppo", preset=f"{preset}:{ONE_STEP}", seed=3)
     assert isinstance(model, PPO)
     with torch.no_grad():  # a quarter of the preset's std: the actor's rate is a quarter of the preset's
         model.policy.log_std.fill_(model.policy.log_std_init - math.log(4))
     return model
 
 
-def test_lr_by_std_scales_the_actors_step_and_leaves_the_value_nets() -> None:
-    plain = _split_lr_model()
+@pytest.mark.parametrize("preset", ["paper", "sb3"])  # dgac's value-scaled Adam; SB3's own policy and Adam
+def test_lr_by_std_scales_the_actors_step_and_leaves_the_value_nets(preset: str) -> None:
+    plain = _one_step_model(preset)
     before = {k: v.clone() for k, v in plain.policy.state_dict().items()}
     plain.learn(256)  # one update, one Adam step
     plain_after = plain.policy.state_dict()
-    scaled = _split_lr_model()  # made after the plain run's learn: a model's seed also seeds the global generators
+    scaled = _one_step_model(preset)  # made after the plain run's learn: a model's seed also seeds the global generators
     (anchor,) = build_anchors(("lr-by-std",), AnchorContext(demos=None), scaled)
     scaled.learn(256, callback=anchor)
     # Set from the std before the update (the update then moves the std a little).
     assert scaled.policy.optimizer.actor_lr_scale == pytest.approx(0.25, rel=1e-6)
     assert anchor.lr_scale() != scaled.policy.optimizer.actor_lr_scale
+    assert scaled.policy.optimizer.state_dict()["param_groups"][0]["lr"] == plain.policy.optimizer.param_groups[0]["lr"]
     scaled_after = scaled.policy.state_dict()
     value_keys = {k for k in before if k.startswith(("mlp_extractor.value_net", "value_net"))}
     assert value_keys and len(value_keys) < len(before)
@@ -217,11 +219,13 @@ def test_lr_by_std_scales_the_actors_step_and_leaves_the_value_nets() -> None:
             torch.testing.assert_close(scaled_step, 0.25 * plain_step, rtol=1e-4, atol=1e-7)  # float32 weights
 
 
-def test_lr_by_std_needs_an_optimizer_with_an_actor_rate_and_a_state_independent_std() -> None:
-    stock = _model()  # the sb3 preset: SB3's own policy and Adam
-    (anchor,) = build_anchors(("lr-by-std",), AnchorContext(demos=None), stock)
-    with pytest.raises(DgacError, match=r"^anchor 'lr-by-std' needs an optimizer that steps the actor at its own rate"):
-        stock.learn(256, callback=anchor)
+def test_lr_by_std_refuses_trpo_and_a_state_dependent_std() -> None:
+    from sb3_contrib import TRPO
+
+    trpo = TRPO("MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=64)
+    (anchor,) = build_anchors(("lr-by-std",), AnchorContext(demos=None), trpo)
+    with pytest.raises(DgacError, match=r"^anchor 'lr-by-std' applies to ppo and a2c: trpo bounds each step by its KL"):
+        trpo.learn(64, callback=anchor)
     sde = PPO("MlpPolicy", "Pendulum-v1", use_sde=True, n_steps=64, batch_size=64)
     (anchor,) = build_anchors(("lr-by-std",), AnchorContext(demos=None), sde)
     with pytest.raises(DgacError, match=r"^anchor 'lr-by-std' needs a Gaussian policy with a state-independent std"):
@@ -304,7 +308,7 @@ def test_an_anchored_run_resumes_exactly(
     save_demonstrations(pendulum_demos, tmp_path / "demos")
     settings = TrainSettings(env_id="Pendulum-v1", steps=1024, eval_every=256, eval_episodes=1, seed=4, preset=PRESET,
                              anchors=("critic-first:updates=1", "demo-bc:steps=2", "keep-taught:steps=2",
-                                      "widen-std:steps=2048,target=4"))
+                                      "widen-std:steps=2048,target=4", "lr-by-std:reference=8"))
     _model(seed=5).save(tmp_path / "start.zip")
     kwargs = {"init": tmp_path / "start.zip", "demos": tmp_path / "demos"}
     whole = train(settings, tmp_path / "whole", **kwargs)

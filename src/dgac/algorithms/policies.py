@@ -96,6 +96,35 @@ VALUE_SCALED: dict[type[torch.optim.Optimizer], type[torch.optim.Optimizer]] = {
 """The value-scaled version of each optimizer SB3's on-policy algorithms use."""
 
 
+def value_parameters(policy: ActorCriticPolicy) -> Iterable[torch.nn.Parameter]:
+    """The parameters of an actor-critic policy that only its value estimate depends on."""
+    yield from policy.mlp_extractor.value_net.parameters()
+    yield from policy.value_net.parameters()
+    if not policy.share_features_extractor:
+        yield from policy.vf_features_extractor.parameters()
+
+
+def give_actor_its_own_rate(policy: ActorCriticPolicy) -> None:
+    """Give ``policy`` an optimizer with an ``actor_lr_scale`` (see :class:`_ValueScaled`), keeping its steps.
+
+    A policy dgac built has one already. For SB3's own policy (a stock zip, or a
+    preset without ``value_learning_rate``) its Adam or RMSprop is replaced by the
+    value-scaled version with scale 1, over the same parameters, settings and state,
+    so its steps are the stock optimizer's until the scale is changed.
+    """
+    optimizer = policy.optimizer
+    if hasattr(optimizer, "actor_lr_scale"):
+        return
+    cls = VALUE_SCALED.get(type(optimizer))
+    if cls is None:
+        raise DgacError(f"an actor learning rate of its own needs Adam or RMSprop, got {type(optimizer).__name__}")
+    (group,) = optimizer.param_groups  # SB3 builds one group over every parameter
+    settings = {k: v for k, v in group.items() if k != "params"}
+    replacement = cls(group["params"], value_params=value_parameters(policy), value_lr_scale=1.0, **settings)
+    replacement.load_state_dict(optimizer.state_dict())
+    policy.optimizer = replacement
+
+
 class SplitLrActorCriticPolicy(ActorCriticPolicy):
     """``ActorCriticPolicy`` with a separate learning rate for the value net.
 
@@ -134,10 +163,7 @@ class SplitLrActorCriticPolicy(ActorCriticPolicy):
 
     def value_parameters(self) -> Iterable[torch.nn.Parameter]:
         """Parameters that only the value estimate depends on."""
-        yield from self.mlp_extractor.value_net.parameters()
-        yield from self.value_net.parameters()
-        if not self.share_features_extractor:
-            yield from self.vf_features_extractor.parameters()
+        return value_parameters(self)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

@@ -23,11 +23,13 @@ from typing import Any, ClassVar
 
 import numpy as np
 import torch
+from sb3_contrib import TRPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy
 
+from dgac.algorithms.policies import give_actor_its_own_rate
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
 from dgac.pretraining.bc import actor_parameters, deterministic_action, space_action_scale, state_independent_log_std
@@ -423,11 +425,9 @@ class StdScaledLearningRate(Anchor):
         log_std = state_independent_log_std(policy)
         if log_std is None:
             raise DgacError("anchor 'lr-by-std' needs a Gaussian policy with a state-independent std (not gSDE)")
-        if not hasattr(policy.optimizer, "actor_lr_scale"):
-            raise DgacError(
-                "anchor 'lr-by-std' needs an optimizer that steps the actor at its own rate: fine-tune a start "
-                "dgac taught, or use a preset with value_learning_rate (as paper's); trpo's step is KL-bounded already"
-            )
+        if isinstance(self.model, TRPO):
+            raise DgacError("anchor 'lr-by-std' applies to ppo and a2c: trpo bounds each step by its KL already")
+        give_actor_its_own_rate(policy)
         self._log_std = log_std
         reference = self.parameters.reference
         self._reference = math.exp(policy.log_std_init) if reference is None else reference
