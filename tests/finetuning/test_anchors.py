@@ -55,6 +55,7 @@ def test_specs_parse_into_their_class_and_parameters() -> None:
         ("widen-std:steps=0", r"^widen-std: steps must be positive, got 0$"),
         ("widen-std:target=-1", r"^widen-std: target must be positive, got -1.0$"),
         ("lr-by-std:reference=0", r"^lr-by-std: reference must be positive, got 0.0$"),
+        ("lr-by-std:steps=0", r"^lr-by-std: steps must be positive, got 0$"),
     ],
 )
 def test_bad_specs_get_one_line_errors(spec: str, message: str) -> None:
@@ -217,6 +218,25 @@ def test_lr_by_std_scales_the_actors_step_and_leaves_the_value_nets(preset: str)
             assert torch.equal(scaled_step, plain_step), key
         else:  # Adam's first step is proportional to its learning rate
             torch.testing.assert_close(scaled_step, 0.25 * plain_step, rtol=1e-4, atol=1e-7)  # float32 weights
+
+
+def test_lr_by_std_lets_go_over_its_steps() -> None:
+    model = _one_step_model("paper")
+    (anchor,) = build_anchors(("lr-by-std:steps=1024",), AnchorContext(demos=None), model)
+    seen: list[float] = []
+    before_update = anchor._before_update
+
+    def record() -> None:
+        before_update()
+        seen.append(model.policy.optimizer.actor_lr_scale)
+
+    anchor._before_update = record  # type: ignore[method-assign]
+    model.learn(1280, callback=anchor)  # five updates, at 256, 512, ..., 1280 steps
+    # The std factor is 0.25 (to PPO's tiny steps in the log-std), let go by k / 1024 after k steps.
+    assert seen[0] == pytest.approx(0.25 + 0.75 * 256 / 1024, rel=1e-3)
+    assert seen[2] == pytest.approx(0.25 + 0.75 * 768 / 1024, rel=1e-3)
+    assert seen[3:] == [1.0, 1.0]
+    assert parse_anchor("lr-by-std:steps=5")[1] == StdScaledLearningRate.Parameters(steps=5)
 
 
 def test_lr_by_std_refuses_trpo_and_a_state_dependent_std() -> None:

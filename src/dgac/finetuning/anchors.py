@@ -402,8 +402,9 @@ class StdScaledLearningRate(Anchor):
     so each update is one large step on 64 samples. Before each update this
     multiplies the learning rate of the actor (not the value net's) by
     :func:`std_lr_scale` of the current stds: the factor at which an equal shift in
-    every dimension has the KL it has at ``reference`` in every dimension. It
-    depends on the policy's std alone, so a resumed run steps exactly as the
+    every dimension has the KL it has at ``reference`` in every dimension (SB3's own
+    policy is given the value-scaled version of its optimizer for it, which steps as
+    its own did). It depends on the policy's std alone, so a resumed run steps exactly as the
     uninterrupted one. A departure from the paper, which trains at the preset's std.
     """
 
@@ -415,10 +416,14 @@ class StdScaledLearningRate(Anchor):
 
         reference: float | None = None
         """The std the preset's learning rate is meant for, in the env's action units; None: the preset's (its ``log_std_init``)."""
+        steps: int | None = None
+        """Env steps since the policy was taught over which the factor rises linearly to 1; None: it stays."""
 
         def __post_init__(self) -> None:
             if self.reference is not None and not self.reference > 0:
                 raise DgacError(f"lr-by-std: reference must be positive, got {self.reference}")
+            if self.steps is not None and self.steps <= 0:
+                raise DgacError(f"lr-by-std: steps must be positive, got {self.steps}")
 
     def _on_learn_start(self) -> None:
         policy = self.model.policy
@@ -433,8 +438,14 @@ class StdScaledLearningRate(Anchor):
         self._reference = math.exp(policy.log_std_init) if reference is None else reference
 
     def lr_scale(self) -> float:
-        """The factor on the actor's learning rate for the policy's current std."""
-        return std_lr_scale(self._log_std.detach().exp().cpu().numpy(), self._reference)
+        """The factor on the actor's learning rate: :func:`std_lr_scale` of the current std, let go over ``steps``."""
+        scale = std_lr_scale(self._log_std.detach().exp().cpu().numpy(), self._reference)
+        steps = self.parameters.steps
+        if steps is None:
+            return scale
+        # Depends on the step count alone besides the std, so a resumed run lets go exactly as the uninterrupted one.
+        gone = min(1.0, max(0, self.num_timesteps - self.context.start_timesteps) / steps)
+        return scale + (1.0 - scale) * gone
 
     def _before_update(self) -> None:
         scale = self.lr_scale()
@@ -478,7 +489,7 @@ def parse_anchor(spec: str) -> tuple[type[Anchor], Any]:
             raise DgacError(f"anchor {spec!r}: write field=value with a field of {', '.join(fields)}, got {item!r}")
         kind = fields[key].type
         try:
-            value = int(text) if kind in (int, "int") else float(text)
+            value = int(text) if kind in (int, "int", "int | None") else float(text)
         except ValueError:
             raise DgacError(f"anchor {spec!r}: {key} must be a number, got {text!r}") from None
         if isinstance(value, float) and not math.isfinite(value):
