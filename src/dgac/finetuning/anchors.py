@@ -91,12 +91,15 @@ class Anchor(BaseCallback):
     def _on_step(self) -> bool:
         return True
 
+    def steps_since_taught(self) -> int:
+        """Env steps since the policy was taught (0 before it)."""
+        return max(0, self.num_timesteps - self.context.start_timesteps)
+
     def update_index(self) -> int:
         """k of the k-th update since the policy was taught: the one just made, or the one due on the new rollout."""
         model = self.model
         assert isinstance(model, OnPolicyAlgorithm)
-        per_update = model.n_steps * model.n_envs
-        return max(0, (self.num_timesteps - self.context.start_timesteps) // per_update)
+        return self.steps_since_taught() // (model.n_steps * model.n_envs)
 
     def _after_update_if_new(self) -> None:
         if self.num_timesteps > self._anchored_at:
@@ -369,10 +372,10 @@ class ExplorationStdWidening(Anchor):
 
     def std_bound(self) -> float | None:
         """The std's lower bound after the update at the current step; None once ``steps`` have passed."""
-        since_taught = self.num_timesteps - self.context.start_timesteps
+        since_taught = self.steps_since_taught()
         if since_taught >= self.parameters.steps:
             return None
-        return self._target * max(0, since_taught) / self.parameters.steps
+        return self._target * since_taught / self.parameters.steps
 
     def _after_update(self) -> None:
         bound = self.std_bound()
@@ -444,7 +447,7 @@ class StdScaledLearningRate(Anchor):
         if steps is None:
             return scale
         # Depends on the step count alone besides the std, so a resumed run lets go exactly as the uninterrupted one.
-        gone = min(1.0, max(0, self.num_timesteps - self.context.start_timesteps) / steps)
+        gone = min(1.0, self.steps_since_taught() / steps)
         return scale + (1.0 - scale) * gone
 
     def _before_update(self) -> None:
