@@ -54,14 +54,18 @@ def test_normalizer_uses_demo_statistics(pendulum_demos: Demonstrations) -> None
     torch.testing.assert_close(features.std(0, unbiased=False), torch.ones(3), atol=1e-3, rtol=0)
 
 
-# ------------------------------------------------------------ the anchored TD3 actor loss
+# ---------------------------------------------------- the anchored SAC / TD3 actor loss
 def _td3(preset: str, seed: int = 0):
+    return _off_policy("td3", preset, seed)
+
+
+def _off_policy(algo: str, preset: str, seed: int = 0):
     import gymnasium as gym
 
     from dgac.algorithms import get_adapter
 
-    hp = get_preset(preset, "td3")
-    return get_adapter("td3").build(gym.make("Pendulum-v1"), hp, hp.policy_kwargs(), seed=seed)
+    hp = get_preset(preset, algo)
+    return get_adapter(algo).build(gym.make("Pendulum-v1"), hp, hp.policy_kwargs(), seed=seed)
 
 
 def test_the_anchored_q1_forward_is_td3_plus_bc_with_the_prior_in_place_of_the_data() -> None:
@@ -103,10 +107,78 @@ def q_target(policy, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
     return policy.critic_target.q_networks[0](torch.cat([obs, actions], dim=1))
 
 
-def test_the_anchor_leaves_the_networks_and_the_random_stream_as_without_it() -> None:
-    plain = _td3("sb3", seed=4).policy
+def test_the_q_filter_anchors_only_where_the_critic_rates_the_prior_higher() -> None:
+    policy = _td3("sb3:actor_anchor_alpha=0.5,actor_anchor_q_filter=true").policy
+    generator = torch.Generator().manual_seed(1)
+    obs = torch.randn(64, 3, generator=generator)
+    actions = torch.rand(64, 1, generator=generator) * 2 - 1
+    q, prior = q_at(policy, obs, actions), policy.actor_prior(obs)
+    higher = (q_at(policy, obs, prior) > q).to(q.dtype)
+    assert 0 < higher.sum() < len(higher)  # both kinds of state are in the batch
+    expected = q - q.abs().mean() / 0.5 * higher * ((actions - prior) ** 2).mean(dim=1, keepdim=True)
+    torch.testing.assert_close(policy.critic.q1_forward(obs, actions), expected, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("q_filter", [False, True])
+def test_the_anchored_sac_critic_lowers_every_q_net_by_the_anchor_only_at_actions_with_a_gradient(q_filter: bool) -> None:
+    from dgac.algorithms.policies import AnchoredSACPolicy
+
+    policy = _off_policy("sac", f"sb3:actor_anchor_alpha=0.5,actor_anchor_q_filter={str(q_filter).lower()}").policy
+    assert isinstance(policy, AnchoredSACPolicy)
+    generator = torch.Generator().manual_seed(0)
+    obs = torch.randn(64, 3, generator=generator)
+    actions = torch.rand(64, 1, generator=generator) * 2 - 1
+
+    def plain(a: torch.Tensor) -> torch.Tensor:
+        return torch.cat([net(torch.cat([obs, a], dim=1)) for net in policy.critic.q_networks], dim=1)
+
+    values = plain(actions)
+    # The critic's loss (the replay buffer's actions, no gradient) and the target are SB3's.
+    torch.testing.assert_close(torch.cat(policy.critic(obs, actions), dim=1), values, rtol=0, atol=0)
+    torch.testing.assert_close(
+        torch.cat(policy.critic_target(obs, actions.clone().requires_grad_(True)), dim=1),
+        torch.cat([net(torch.cat([obs, actions], dim=1)) for net in policy.critic_target.q_networks], dim=1),
+    )
+    prior = policy.actor_prior(obs, deterministic=True)
+    lowest = values.min(dim=1, keepdim=True).values
+    weight = lowest.abs().mean() / 0.5
+    if q_filter:
+        higher = (plain(prior).min(dim=1, keepdim=True).values > lowest).to(lowest.dtype)
+        assert 0 < higher.sum() < len(higher)
+        weight = weight * higher
+    term = weight * ((actions - prior) ** 2).mean(dim=1, keepdim=True)
+    ours = actions.clone().requires_grad_(True)
+    anchored = torch.cat(policy.critic(obs, ours), dim=1)
+    torch.testing.assert_close(anchored, values - term, rtol=0, atol=1e-6)
+    # Only the action carries a gradient: the weight, the filter and the prior are constants.
+    anchored.min(dim=1).values.sum().backward()
+    theirs = actions.clone().requires_grad_(True)
+    (plain(theirs).min(dim=1, keepdim=True).values - weight * ((theirs - prior) ** 2).mean(dim=1, keepdim=True)).sum().backward()
+    torch.testing.assert_close(ours.grad, theirs.grad)
+
+
+def test_sacs_own_training_step_anchors_its_actor_loss_once_and_its_critic_loss_never() -> None:
+    """SB3's SAC calls the critic at actions with a gradient in its actor loss only."""
+    model = _off_policy("sac", "sb3:actor_anchor_alpha=0.5,learning_starts=20", seed=0)
+    model.learn(40)
+    calls: list[int] = []
+    prior = model.policy.critic.prior
+    assert prior is not None
+
+    def counted(obs: torch.Tensor) -> torch.Tensor:
+        calls.append(len(obs))
+        return prior(obs)
+
+    model.policy.critic.prior = counted
+    model.train(gradient_steps=3, batch_size=16)
+    assert calls == [16, 16, 16]
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac"])
+def test_the_anchor_leaves_the_networks_and_the_random_stream_as_without_it(algo: str) -> None:
+    plain = _off_policy(algo, "sb3", seed=4).policy
     plain_stream = torch.get_rng_state()
-    anchored = _td3("sb3:actor_anchor_alpha=2.5", seed=4).policy
+    anchored = _off_policy(algo, "sb3:actor_anchor_alpha=2.5,actor_anchor_q_filter=true", seed=4).policy
     # Building the prior draws nothing from torch's generator (it is made under a fork).
     assert torch.equal(torch.get_rng_state(), plain_stream)
     ours = {k: v for k, v in anchored.state_dict().items() if not k.startswith("actor_prior.")}
@@ -120,28 +192,31 @@ def test_the_anchor_leaves_the_networks_and_the_random_stream_as_without_it() ->
     assert not optimised & {id(p) for p in anchored.actor_prior.parameters()}
 
 
-def test_an_unanchored_state_anchors_to_its_own_actor_and_an_anchored_one_keeps_its_prior() -> None:
-    start = _td3("sb3", seed=1).policy.state_dict()
-    policy = _td3("sb3:actor_anchor_alpha=0.5", seed=2).policy
+@pytest.mark.parametrize("algo", ["td3", "sac"])
+def test_an_unanchored_state_anchors_to_its_own_actor_and_an_anchored_one_keeps_its_prior(algo: str) -> None:
+    start = _off_policy(algo, "sb3", seed=1).policy.state_dict()
+    policy = _off_policy(algo, "sb3:actor_anchor_alpha=0.5", seed=2).policy
     policy.load_state_dict(start)
     for key, value in policy.actor_prior.state_dict().items():
         torch.testing.assert_close(value, start["actor." + key], rtol=0, atol=0)
     # A state that has a prior (a checkpoint of an anchored run) keeps it, whatever its actor is now.
     saved = policy.state_dict()
     saved = {**saved, **{k: v + 1.0 for k, v in saved.items() if k.startswith("actor.mu.")}}
-    other = _td3("sb3:actor_anchor_alpha=0.5", seed=3).policy
+    other = _off_policy(algo, "sb3:actor_anchor_alpha=0.5", seed=3).policy
     other.load_state_dict(saved)
     for key, value in other.actor_prior.state_dict().items():
         torch.testing.assert_close(value, start["actor." + key], rtol=0, atol=0)
 
 
-def test_fine_tuning_moves_the_actor_but_not_its_anchor_and_a_saved_model_resumes_with_it(tmp_path) -> None:
-    from stable_baselines3 import TD3
+@pytest.mark.parametrize("algo", ["td3", "sac"])
+def test_fine_tuning_moves_the_actor_but_not_its_anchor_and_a_saved_model_resumes_with_it(tmp_path, algo: str) -> None:
+    from stable_baselines3 import SAC, TD3
+    from stable_baselines3.sac.policies import SACPolicy
     from stable_baselines3.td3.policies import TD3Policy
 
     from dgac.algorithms.model_files import load_model
 
-    model = _td3("sb3:actor_anchor_alpha=0.5,learning_starts=50", seed=0)
+    model = _off_policy(algo, "sb3:actor_anchor_alpha=0.5,actor_anchor_q_filter=true,learning_starts=50", seed=0)
     prior = {k: v.clone() for k, v in model.policy.actor_prior.state_dict().items()}
     actor = {k: v.clone() for k, v in model.policy.actor.state_dict().items()}
     model.learn(200)
@@ -150,11 +225,13 @@ def test_fine_tuning_moves_the_actor_but_not_its_anchor_and_a_saved_model_resume
         torch.testing.assert_close(model.policy.actor_prior.state_dict()[key], value, rtol=0, atol=0)
     model.save(tmp_path / "anchored.zip")
     loaded = load_model(tmp_path / "anchored.zip")
-    assert loaded.policy.actor_anchor_alpha == 0.5
+    assert loaded.policy.actor_anchor_alpha == 0.5 and loaded.policy.actor_anchor_q_filter is True
+    assert loaded.policy.critic.actor_anchor_q_filter is True
     for key, value in prior.items():
         torch.testing.assert_close(loaded.policy.actor_prior.state_dict()[key], value, rtol=0, atol=0)
-    # Plain TD3 loads it as its own policy: the same actor, without the anchor.
-    plain = TD3.load(tmp_path / "anchored.zip", device="cpu")
-    assert type(plain.policy) is TD3Policy
+    # Plain SB3 loads it as its own policy: the same actor, without the anchor.
+    algorithm, stock = {"td3": (TD3, TD3Policy), "sac": (SAC, SACPolicy)}[algo]
+    plain = algorithm.load(tmp_path / "anchored.zip", device="cpu")
+    assert type(plain.policy) is stock
     for key, value in model.policy.actor.state_dict().items():
         torch.testing.assert_close(plain.policy.actor.state_dict()[key], value, rtol=0, atol=0)

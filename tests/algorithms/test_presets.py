@@ -103,7 +103,7 @@ def test_a_preset_name_can_change_fields_after_a_colon() -> None:
 @pytest.mark.parametrize(
     ("name", "message"),
     [
-        ("sb3:foo=1", r"^preset 'sb3:foo=1': sac has no hyperparameter 'foo'; choose from activation, batch_size, "),
+        ("sb3:foo=1", r"^preset 'sb3:foo=1': sac has no hyperparameter 'foo'; choose from activation, actor_anchor_alpha, "),
         ("sb3:gamma", r"^preset 'sb3:gamma': write each change as field=value, got 'gamma'$"),
         ("sb3:learning_starts=1.5", r"^preset 'sb3:learning_starts=1.5': learning_starts must be int, got '1.5'$"),
         ("sb3:net_arch=big", r"^preset 'sb3:net_arch=big': net_arch must be sizes such as 256x256, got 'big'$"),
@@ -116,16 +116,22 @@ def test_bad_preset_changes_are_one_line_errors(name: str, message: str) -> None
         get_preset(name, "sac")
 
 
-def test_td3s_actor_anchor_is_a_fine_tuning_setting_that_needs_a_start() -> None:
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_the_actor_anchor_is_a_fine_tuning_setting_that_needs_a_start(algo: str) -> None:
+    from stable_baselines3.sac.policies import SACPolicy
     from stable_baselines3.td3.policies import TD3Policy
 
-    from dgac.algorithms.policies import AnchoredTD3Policy
+    from dgac.algorithms.policies import AnchoredSACPolicy, AnchoredTD3Policy
 
-    anchored, plain = get_preset("sb3:actor_anchor_alpha=0.5", "td3"), get_preset("sb3", "td3")
-    assert anchored.policy_class() is AnchoredTD3Policy and plain.policy_class() is TD3Policy
+    stock, ours = {"sac": (SACPolicy, AnchoredSACPolicy), "td3": (TD3Policy, AnchoredTD3Policy)}[algo]
+    anchored, plain = get_preset("sb3:actor_anchor_alpha=0.5", algo), get_preset("sb3", algo)
+    filtered = get_preset("sb3:actor_anchor_alpha=0.5,actor_anchor_q_filter=true", algo)
+    assert anchored.policy_class() is ours and filtered.policy_class() is ours and plain.policy_class() is stock
     assert anchored.policy_kwargs() == {**plain.policy_kwargs(), "actor_anchor_alpha": 0.5}
-    assert anchored.without_fine_tuning() == plain and plain.without_fine_tuning() == plain
-    assert anchored.needs_start() and not plain.needs_start()
+    assert filtered.policy_kwargs() == {**anchored.policy_kwargs(), "actor_anchor_q_filter": True}
+    for changed in (anchored, filtered):
+        assert changed.without_fine_tuning() == plain and changed.needs_start()
+    assert plain.without_fine_tuning() == plain and not plain.needs_start()
     assert not any(get_preset(None, algo).needs_start() for algo in ("ppo", "a2c", "trpo", "sac", "td3"))
 
 
@@ -134,7 +140,13 @@ def test_td3s_actor_anchor_is_a_fine_tuning_setting_that_needs_a_start() -> None
     [
         ("sb3:actor_anchor_alpha=0", "td3", r"^actor_anchor_alpha must be positive \(or none\), got 0.0$"),
         ("sb3:actor_anchor_alpha=-1", "td3", r"^actor_anchor_alpha must be positive \(or none\), got -1.0$"),
-        ("sb3:actor_anchor_alpha=0.5", "sac", r"^preset 'sb3:actor_anchor_alpha=0.5': sac has no hyperparameter 'actor_anchor_alpha'"),
+        ("sb3:actor_anchor_alpha=0", "sac", r"^actor_anchor_alpha must be positive \(or none\), got 0.0$"),
+        (
+            "sb3:actor_anchor_q_filter=true",
+            "sac",
+            r"^actor_anchor_q_filter filters the actor's anchor: set actor_anchor_alpha too$",
+        ),
+        ("sb3:actor_anchor_alpha=0.5", "ppo", r"^preset 'sb3:actor_anchor_alpha=0.5': ppo has no hyperparameter 'actor_anchor_alpha'"),
     ],
 )
 def test_a_bad_actor_anchor_is_a_one_line_error(name: str, algo: str, message: str) -> None:

@@ -199,7 +199,7 @@ def _algorithm_from(policy_modules: list[str], data: Mapping[str, Any], path: st
     # SB3 archives do not name their algorithm. Off-policy policies live in the
     # algorithm's own module (stable_baselines3.sac.policies); on-policy ones share
     # ActorCriticPolicy, so we tell them apart by the hyperparameters each stores.
-    # A policy subclass (dgac's AnchoredTD3Policy) counts as the SB3 policy it extends.
+    # A policy subclass (dgac's AnchoredSACPolicy) counts as the SB3 policy it extends.
     module = next((m for m in policy_modules if m.split(".")[0] in ("stable_baselines3", "sb3_contrib")), "")
     parts = module.split(".")
     name = parts[1] if len(parts) > 2 and parts[1] != "common" else None
@@ -438,9 +438,9 @@ def _allowed_policies() -> dict[tuple[str, str], type]:
     import sb3_contrib
     import stable_baselines3
 
-    from dgac.algorithms.policies import AnchoredTD3Policy, SplitLrActorCriticPolicy
+    from dgac.algorithms.policies import ANCHORED_POLICIES, SplitLrActorCriticPolicy
 
-    classes: set[type] = {AnchoredTD3Policy, SplitLrActorCriticPolicy}
+    classes: set[type] = {*ANCHORED_POLICIES, SplitLrActorCriticPolicy}
     for package in (stable_baselines3, sb3_contrib):
         for attr in dir(package):
             algo = getattr(package, attr)

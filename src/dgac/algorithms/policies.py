@@ -16,8 +16,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3.common.distributions import Distribution
-from stable_baselines3.common.policies import ActorCriticPolicy, ContinuousCritic
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy, ContinuousCritic
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.sac.policies import SACPolicy
 from stable_baselines3.td3.policies import TD3Policy
 
 from dgac.errors import DgacError
@@ -265,8 +266,60 @@ class FixedObservationNormalizer(BaseFeaturesExtractor):
         return torch.clamp((flat - self.mean) / self.std, -self.clip, self.clip)
 
 
-class AnchoredContinuousCritic(ContinuousCritic):
-    """SB3's twin Q critic whose ``q1_forward`` adds TD3+BC's anchor to the actor loss.
+def _actor_anchor(
+    q: torch.Tensor,
+    actions: torch.Tensor,
+    target: torch.Tensor,
+    q_at_target: torch.Tensor | None,
+    alpha: float,
+) -> torch.Tensor:
+    """TD3+BC's anchor term per state, shape (batch, 1): only ``actions`` carries a gradient.
+
+    ``(mean|q| / alpha) mean_dims((actions - target)^2)``, where ``q`` is the value
+    the actor's loss maximises at ``actions``. With ``q_at_target`` (the same value at
+    the prior's actions), a state pays only where that is higher than ``q``: Nair et
+    al. (2018)'s Q-filter, with the prior's actions in place of the demonstrations',
+    so the anchor lets go of each state once the critic rates the actor's own
+    action at least as high as the one it was taught.
+    """
+    with torch.no_grad():
+        weight = q.abs().mean() / alpha
+        if q_at_target is not None:
+            weight = weight * (q_at_target > q).to(q.dtype)
+    return weight * torch.mean((actions - target) ** 2, dim=-1, keepdim=True)
+
+
+class _AnchoredCritic(ContinuousCritic):
+    """SB3's twin Q critic that can add an anchor toward a prior actor to the actor's loss.
+
+    Args:
+        actor_anchor_alpha: TD3+BC's alpha (smaller: closer to the prior).
+        actor_anchor_q_filter: Whether a state pays only where the critic rates the
+            prior's action above the actor's (:func:`_actor_anchor`).
+        *args, **kwargs: As for ``ContinuousCritic``.
+    """
+
+    def __init__(self, *args: Any, actor_anchor_alpha: float, actor_anchor_q_filter: bool = False, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.actor_anchor_alpha = float(actor_anchor_alpha)
+        self.actor_anchor_q_filter = bool(actor_anchor_q_filter)
+        # A callable, not a submodule: the prior's weights belong to the policy,
+        # and the critic's parameters (its optimizer's, its Polyak pairs) stay SB3's.
+        self.prior: Callable[[torch.Tensor], torch.Tensor] | None = None
+
+    def _anchor(
+        self, obs: torch.Tensor, actions: torch.Tensor, q: torch.Tensor, value: Callable[[torch.Tensor], torch.Tensor]
+    ) -> torch.Tensor:
+        """The anchor term per state; ``value(a)`` is what the actor's loss maximises at actions ``a``."""
+        assert self.prior is not None
+        with torch.no_grad():
+            target = self.prior(obs)
+            q_at_target = value(target) if self.actor_anchor_q_filter else None
+        return _actor_anchor(q, actions, target, q_at_target, self.actor_anchor_alpha)
+
+
+class AnchoredContinuousCritic(_AnchoredCritic):
+    """TD3's twin Q critic whose ``q1_forward`` adds TD3+BC's anchor to the actor loss.
 
     SB3's TD3 calls ``critic.q1_forward(s, actor(s))`` for its actor loss and for
     nothing else (its critic loss and targets call ``forward``), so this is where
@@ -277,82 +330,95 @@ class AnchoredContinuousCritic(ContinuousCritic):
     alpha) mean((a - prior(s))^2)``: TD3+BC's actor loss (Fujimoto & Gu 2021) divided
     by its lambda = alpha / mean|Q|, with the prior's actions in place of the
     dataset's. Without a prior (the critic target's), it is ``ContinuousCritic``'s.
-
-    Args:
-        actor_anchor_alpha: TD3+BC's alpha (smaller: closer to the prior).
-        *args, **kwargs: As for ``ContinuousCritic``.
     """
-
-    def __init__(self, *args: Any, actor_anchor_alpha: float, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self.actor_anchor_alpha = float(actor_anchor_alpha)
-        # A callable, not a submodule: the prior's weights belong to the policy,
-        # and the critic's parameters (its optimizer's, its Polyak pairs) stay SB3's.
-        self.prior: Callable[[torch.Tensor], torch.Tensor] | None = None
 
     def q1_forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         q = super().q1_forward(obs, actions)
         if self.prior is None:
             return q
-        return q - self._anchor(obs, actions, q)
-
-    def _anchor(self, obs: torch.Tensor, actions: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
-        """The anchor term per state, shape (batch, 1): only ``actions`` carries a gradient."""
-        assert self.prior is not None
-        with torch.no_grad():
-            weight = q.abs().mean() / self.actor_anchor_alpha
-            target = self.prior(obs)
-        return weight * torch.mean((actions - target) ** 2, dim=-1, keepdim=True)
+        return q - self._anchor(obs, actions, q, partial(super().q1_forward, obs))
 
 
-class AnchoredTD3Policy(TD3Policy):
-    """``TD3Policy`` whose actor loss is anchored to the actor it starts from (not in the paper).
+class AnchoredSACCritic(_AnchoredCritic):
+    """SAC's twin Q critic whose ``forward`` adds TD3+BC's anchor where the actor's loss calls it.
+
+    SB3's SAC calls ``critic(s, a)`` both for its critic loss, at the replay
+    buffer's actions, and for its actor loss, at ``actor(s)``'s reparameterised
+    sample; only the latter carries a gradient, which is how the two are told
+    apart without touching SAC's training loop (its targets use the critic
+    target, which has no prior). There every Q-net's value is lowered by the same
+    term, computed from their minimum (what SAC's actor maximises), so the minimum
+    is ``min_i Q_i(s, a) - (mean|min Q| / alpha) mean((a - prior(s))^2)``.
+    """
+
+    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        values = super().forward(obs, actions)
+        if self.prior is None or not actions.requires_grad:
+            return values
+        lowest = torch.min(torch.cat(values, dim=1), dim=1, keepdim=True).values
+        term = self._anchor(obs, actions, lowest, partial(self._lowest, obs))
+        return tuple(value - term for value in values)
+
+    def _lowest(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return torch.min(torch.cat(super().forward(obs, actions), dim=1), dim=1, keepdim=True).values
+
+
+class _AnchoredActorPolicy:
+    """Mixin for an SB3 off-policy policy whose actor loss is anchored to the actor it starts from (not in the paper).
 
     A frozen copy of the actor, ``actor_prior``, is kept in the policy's state dict
-    (so a saved run resumes with the same anchor) and is what
-    :class:`AnchoredContinuousCritic` anchors the actor to. Loading a state dict
-    without one (a pre-trained, unanchored TD3 model's) sets it to that state's
-    actor: the anchor is the start, not the initialisation. Measured on
-    HalfCheetah-v5 from a behaviour-cloned start, alpha 0.5 held the start where
-    TD3's own loss lost it within 1,000 steps (README, "Algorithms").
+    (so a saved run resumes with the same anchor) and is what the critic anchors
+    the actor to. Loading a state dict without one (a pre-trained, unanchored
+    model's) sets it to that state's actor: the anchor is the start, not the
+    initialisation.
 
     Args:
         actor_anchor_alpha: TD3+BC's alpha (positive; smaller: closer to the start).
-        *args, **kwargs: As for ``TD3Policy``.
+        actor_anchor_q_filter: Whether the anchor applies only where the critic
+            rates the start's action above the actor's (Nair et al. 2018's Q-filter).
+        *args, **kwargs: As for the SB3 policy.
     """
 
-    critic: AnchoredContinuousCritic
-    critic_target: AnchoredContinuousCritic
+    critic_class: ClassVar[type[_AnchoredCritic]]
     DERIVED_STATE: ClassVar[tuple[str, ...]] = ("actor_prior.",)
     """State :meth:`load_state_dict` derives from the actor where a state lacks it (``merge_state_dicts`` leaves it out)."""
+    actor: Any
+    critic: _AnchoredCritic
+    critic_kwargs: dict[str, Any]
 
-    def __init__(self, *args: Any, actor_anchor_alpha: float, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, actor_anchor_alpha: float, actor_anchor_q_filter: bool = False, **kwargs: Any) -> None:
         if not actor_anchor_alpha > 0:
             raise DgacError(f"actor_anchor_alpha must be positive, got {actor_anchor_alpha}")
         self.actor_anchor_alpha = float(actor_anchor_alpha)
-        super().__init__(*args, **kwargs)
+        self.actor_anchor_q_filter = bool(actor_anchor_q_filter)
+        super().__init__(*args, **kwargs)  # type: ignore[call-arg]
 
     def _build(self, lr_schedule: Callable[[float], float]) -> None:
-        super()._build(lr_schedule)
+        super()._build(lr_schedule)  # type: ignore[misc]
         # Built under a forked RNG, so that the anchor leaves the run's random
         # stream (later layers, noise, minibatches) as it is without one.
         with torch.random.fork_rng(devices=[]):
-            self.actor_prior = self.make_actor(features_extractor=None)
+            self.actor_prior = self.make_actor(features_extractor=None)  # type: ignore[attr-defined]
         self.actor_prior.load_state_dict(self.actor.state_dict())
         self.actor_prior.requires_grad_(False)
         self.actor_prior.set_training_mode(False)
         self.critic.prior = self._prior_action
 
     def _prior_action(self, obs: torch.Tensor) -> torch.Tensor:
+        """The start's action at ``obs`` (SAC's: its squashed Gaussian mean)."""
         return self.actor_prior(obs)
 
-    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> AnchoredContinuousCritic:
-        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
-        return AnchoredContinuousCritic(**critic_kwargs, actor_anchor_alpha=self.actor_anchor_alpha).to(self.device)
+    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> _AnchoredCritic:
+        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)  # type: ignore[attr-defined]
+        return self.critic_class(
+            **critic_kwargs,
+            actor_anchor_alpha=self.actor_anchor_alpha,
+            actor_anchor_q_filter=self.actor_anchor_q_filter,
+        ).to(self.device)  # type: ignore[attr-defined]
 
     def load_state_dict(self, state_dict: Any, strict: bool = True, assign: bool = False) -> Any:
         """``torch.nn.Module.load_state_dict``; a state without ``actor_prior`` anchors to its own actor."""
-        return super().load_state_dict(self._with_prior(state_dict), strict=strict, assign=assign)
+        return super().load_state_dict(self._with_prior(state_dict), strict=strict, assign=assign)  # type: ignore[misc]
 
     @staticmethod
     def _with_prior(state_dict: Any) -> Any:
@@ -364,6 +430,39 @@ class AnchoredTD3Policy(TD3Policy):
         return {**state_dict, **prior}
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
+        data = super()._get_constructor_parameters()  # type: ignore[misc]
         data["actor_anchor_alpha"] = self.actor_anchor_alpha
+        data["actor_anchor_q_filter"] = self.actor_anchor_q_filter
         return data
+
+
+class AnchoredTD3Policy(_AnchoredActorPolicy, TD3Policy):
+    """``TD3Policy`` whose actor loss is anchored to the actor it starts from (:class:`_AnchoredActorPolicy`).
+
+    Measured on HalfCheetah-v5 from a behaviour-cloned start, alpha 0.5 held the
+    start where TD3's own loss lost it within 1,000 steps (docs/algorithms.md).
+    """
+
+    critic_class = AnchoredContinuousCritic
+    critic: AnchoredContinuousCritic
+    critic_target: AnchoredContinuousCritic
+
+
+class AnchoredSACPolicy(_AnchoredActorPolicy, SACPolicy):
+    """``SACPolicy`` whose actor loss is anchored to the actor it starts from (:class:`_AnchoredActorPolicy`).
+
+    The anchor pulls the squashed action of the actor's reparameterised sample
+    toward the start's squashed mean (:class:`AnchoredSACCritic`); SAC's entropy
+    term and its coefficient's loss are SB3's.
+    """
+
+    critic_class = AnchoredSACCritic
+    critic: AnchoredSACCritic
+    critic_target: AnchoredSACCritic
+
+    def _prior_action(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.actor_prior(obs, deterministic=True)
+
+
+ANCHORED_POLICIES: tuple[type[BasePolicy], ...] = (AnchoredTD3Policy, AnchoredSACPolicy)
+"""dgac's off-policy policies with an anchored actor loss."""

@@ -46,7 +46,12 @@ from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.sac.policies import SACPolicy
 from stable_baselines3.td3.policies import TD3Policy
 
-from dgac.algorithms.policies import AnchoredTD3Policy, ClippedMembersActorCriticPolicy, SplitLrActorCriticPolicy
+from dgac.algorithms.policies import (
+    AnchoredSACPolicy,
+    AnchoredTD3Policy,
+    ClippedMembersActorCriticPolicy,
+    SplitLrActorCriticPolicy,
+)
 from dgac.algorithms.stock_zip import saving_class
 from dgac.algorithms.value_fit import PPOWithValueFit
 from dgac.errors import DgacError
@@ -143,7 +148,7 @@ class Hyperparams:
         """These hyperparameters less those that act only in fine-tuning, which pre-training uses.
 
         The pre-training phases and the pre-trained model are built from them, so
-        a fine-tuning setting (TD3's ``actor_anchor_alpha``) changes neither, and
+        a fine-tuning setting (SAC's and TD3's ``actor_anchor_alpha``) changes neither, and
         the pre-trained model loads with the stock class's ``load``.
         """
         return self
@@ -419,16 +424,46 @@ class OffPolicyHyperparams(Hyperparams):
     """Env steps (of every env together, per VecEnv step) between training phases."""
     gradient_steps: int = 1
     """Gradient steps per training phase."""
+    actor_anchor_alpha: float | None = None
+    """Fine-tuning only: TD3+BC's alpha anchoring the actor to its start (smaller holds it closer); None: the algorithm's own loss.
+
+    Needs a pre-trained start; pre-training ignores it
+    (:class:`~dgac.algorithms.policies.AnchoredTD3Policy`, ``AnchoredSACPolicy``; docs/presets.md)."""
+    actor_anchor_q_filter: bool = False
+    """Fine-tuning only: the anchor holds a state only while the critic rates the start's action above the actor's."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         for name in ("buffer_size", "batch_size", "train_freq", "gradient_steps"):
             if getattr(self, name) <= 0:
                 raise DgacError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.actor_anchor_alpha is not None and not self.actor_anchor_alpha > 0:
+            raise DgacError(f"actor_anchor_alpha must be positive (or none), got {self.actor_anchor_alpha}")
+        if self.actor_anchor_q_filter and self.actor_anchor_alpha is None:
+            raise DgacError("actor_anchor_q_filter filters the actor's anchor: set actor_anchor_alpha too")
+
+    def stock_policy_class(self) -> type[BasePolicy]:
+        """The SB3 policy class of the algorithm, without an anchor."""
+        raise NotImplementedError
+
+    def anchored_policy_class(self) -> type[BasePolicy]:
+        """dgac's policy class that anchors the algorithm's actor loss."""
+        raise NotImplementedError
+
+    def policy_class(self) -> type[BasePolicy]:
+        return self.stock_policy_class() if self.actor_anchor_alpha is None else self.anchored_policy_class()
 
     def policy_kwargs(self) -> dict[str, Any]:
         arch = list(self.net_arch)
-        return {"net_arch": {"pi": arch, "qf": list(arch)}, "activation_fn": self._activation()}
+        kwargs: dict[str, Any] = {"net_arch": {"pi": arch, "qf": list(arch)}, "activation_fn": self._activation()}
+        if self.actor_anchor_alpha is not None:
+            kwargs["actor_anchor_alpha"] = self.actor_anchor_alpha
+            if self.actor_anchor_q_filter:
+                kwargs["actor_anchor_q_filter"] = True
+        return kwargs
+
+    def without_fine_tuning(self) -> OffPolicyHyperparams:
+        return replace(self, actor_anchor_alpha=None, actor_anchor_q_filter=False)
 
     def model_kwargs(self) -> dict[str, Any]:
         return {
@@ -463,8 +498,11 @@ class SACHyperparams(OffPolicyHyperparams):
     def algorithm_class(self) -> type[BaseAlgorithm]:
         return SAC
 
-    def policy_class(self) -> type[BasePolicy]:
+    def stock_policy_class(self) -> type[BasePolicy]:
         return SACPolicy
+
+    def anchored_policy_class(self) -> type[BasePolicy]:
+        return AnchoredSACPolicy
 
     def model_kwargs(self) -> dict[str, Any]:
         return {
@@ -490,31 +528,15 @@ class TD3Hyperparams(OffPolicyHyperparams):
     """Bound of the target policy smoothing noise."""
     action_noise: float = 0.1
     """Std of the Gaussian exploration noise on the normalised action (0: none, SB3's default)."""
-    actor_anchor_alpha: float | None = None
-    """Fine-tuning only: TD3+BC's alpha anchoring the actor to its start (smaller holds it closer); None: TD3's own loss.
-
-    Needs a pre-trained start; pre-training ignores it
-    (:class:`~dgac.algorithms.policies.AnchoredTD3Policy`; docs/presets.md)."""
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.actor_anchor_alpha is not None and not self.actor_anchor_alpha > 0:
-            raise DgacError(f"actor_anchor_alpha must be positive (or none), got {self.actor_anchor_alpha}")
 
     def algorithm_class(self) -> type[BaseAlgorithm]:
         return TD3
 
-    def policy_class(self) -> type[BasePolicy]:
-        return TD3Policy if self.actor_anchor_alpha is None else AnchoredTD3Policy
+    def stock_policy_class(self) -> type[BasePolicy]:
+        return TD3Policy
 
-    def policy_kwargs(self) -> dict[str, Any]:
-        kwargs = super().policy_kwargs()
-        if self.actor_anchor_alpha is not None:
-            kwargs["actor_anchor_alpha"] = self.actor_anchor_alpha
-        return kwargs
-
-    def without_fine_tuning(self) -> TD3Hyperparams:
-        return replace(self, actor_anchor_alpha=None)
+    def anchored_policy_class(self) -> type[BasePolicy]:
+        return AnchoredTD3Policy
 
     def model_kwargs(self) -> dict[str, Any]:
         return {

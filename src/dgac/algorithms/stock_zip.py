@@ -53,6 +53,8 @@ from stable_baselines3.common.save_util import data_to_json, open_path
 
 from dgac.algorithms.ensembles import average_stacked_head
 from dgac.algorithms.policies import (
+    ANCHORED_POLICIES,
+    AnchoredSACPolicy,
     AnchoredTD3Policy,
     ClippedMembersActorCriticPolicy,
     FixedObservationNormalizer,
@@ -66,11 +68,13 @@ STATE_MEMBER = "dgac_state.pt"
 """The archive member with the tensors dgac's policy has beyond or in place of the stock one's (SB3 reads only ``*.pth``)."""
 
 DGAC_POLICIES: dict[str, type[BasePolicy]] = {
-    cls.__name__: cls for cls in (SplitLrActorCriticPolicy, AnchoredTD3Policy, ClippedMembersActorCriticPolicy)
+    cls.__name__: cls
+    for cls in (SplitLrActorCriticPolicy, AnchoredTD3Policy, AnchoredSACPolicy, ClippedMembersActorCriticPolicy)
 }
 """dgac's policy classes, by the name :data:`EXTRAS` records."""
 _NUMBER_KWARGS = ("value_lr_scale", "actor_anchor_alpha")
 _COUNT_KWARGS = ("clipped_members",)
+_FLAG_KWARGS = ("actor_anchor_q_filter",)
 _MAX_MEMBERS = 64
 """The most clipped members a zip may record (an untrusted count sizes the head dgac builds)."""
 _NORMALIZER = FixedObservationNormalizer.__name__
@@ -128,7 +132,7 @@ def stock_archive(model: BaseAlgorithm, raw: bytes) -> bytes:
     """The zip ``raw`` (SB3's ``save`` of ``model``) with ``model``'s policy as the stock policy it extends."""
     policy = model.policy
     dgac_class = type(policy).__name__ if type(policy) in DGAC_POLICIES.values() else None
-    extra_kwargs = {key: model.policy_kwargs[key] for key in (*_NUMBER_KWARGS, *_COUNT_KWARGS) if key in model.policy_kwargs}
+    extra_kwargs = {key: model.policy_kwargs[key] for key in (*_NUMBER_KWARGS, *_COUNT_KWARGS, *_FLAG_KWARGS) if key in model.policy_kwargs}
     normalised = model.policy_kwargs.get("features_extractor_class") is FixedObservationNormalizer
     if normalised:
         extra_kwargs["features_extractor_class"] = _NORMALIZER
@@ -173,7 +177,7 @@ def _stock_state(policy: BasePolicy, state: dict[str, torch.Tensor], *, normalis
     """``policy``'s state as the stock policy's: normalisers folded into the layers reading them, dgac's modules out."""
     dropped = tuple(
         f"{name}." for name, module in policy.named_modules(remove_duplicate=False)
-        if isinstance(module, FixedObservationNormalizer) or (name == "actor_prior" and isinstance(policy, AnchoredTD3Policy))
+        if isinstance(module, FixedObservationNormalizer) or (name == "actor_prior" and isinstance(policy, ANCHORED_POLICIES))
     )
     stock = {k: v for k, v in state.items() if not k.startswith(dropped)} if dropped else dict(state)
     if isinstance(policy, ClippedMembersActorCriticPolicy):
@@ -274,6 +278,10 @@ def _extra_kwargs(bad: str, kwargs: Mapping[str, Any]) -> dict[str, Any]:
         elif key in _COUNT_KWARGS:
             if isinstance(value, bool) or not isinstance(value, int) or not 2 <= value <= _MAX_MEMBERS:
                 raise DgacError(f"{bad}: {key} must be a whole number from 2 to {_MAX_MEMBERS}, got {value!r}")
+            out[key] = value
+        elif key in _FLAG_KWARGS:
+            if not isinstance(value, bool):
+                raise DgacError(f"{bad}: {key} must be true or false, got {value!r}")
             out[key] = value
         elif key == "features_extractor_class" and value == _NORMALIZER:
             out[key] = FixedObservationNormalizer
