@@ -107,23 +107,28 @@ def q_target(policy, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
     return policy.critic_target.q_networks[0](torch.cat([obs, actions], dim=1))
 
 
-def test_the_q_filter_anchors_only_where_the_critic_rates_the_prior_higher() -> None:
-    policy = _td3("sb3:actor_anchor_alpha=0.5,actor_anchor_q_filter=true").policy
+@pytest.mark.parametrize("anchor_filter", ["q", "twin-q"])
+def test_the_td3_filters_anchor_only_where_the_critic_may_rate_the_prior_higher(anchor_filter: str) -> None:
+    policy = _td3(f"sb3:actor_anchor_alpha=0.5,actor_anchor_filter={anchor_filter}").policy
     generator = torch.Generator().manual_seed(1)
     obs = torch.randn(64, 3, generator=generator)
     actions = torch.rand(64, 1, generator=generator) * 2 - 1
     q, prior = q_at(policy, obs, actions), policy.actor_prior(obs)
-    higher = (q_at(policy, obs, prior) > q).to(q.dtype)
+    if anchor_filter == "q":
+        higher = (q_at(policy, obs, prior) > q).to(q.dtype)
+    else:
+        both = [torch.cat([net(torch.cat([obs, a], dim=1)) for net in policy.critic.q_networks], dim=1) for a in (prior, actions)]
+        higher = (both[0].max(dim=1, keepdim=True).values >= both[1].min(dim=1, keepdim=True).values).to(q.dtype)
     assert 0 < higher.sum() < len(higher)  # both kinds of state are in the batch
     expected = q - q.abs().mean() / 0.5 * higher * ((actions - prior) ** 2).mean(dim=1, keepdim=True)
     torch.testing.assert_close(policy.critic.q1_forward(obs, actions), expected, rtol=0, atol=0)
 
 
-@pytest.mark.parametrize("q_filter", [False, True])
-def test_the_anchored_sac_critic_lowers_every_q_net_by_the_anchor_only_at_actions_with_a_gradient(q_filter: bool) -> None:
+@pytest.mark.parametrize("anchor_filter", ["none", "q", "twin-q"])
+def test_the_anchored_sac_critic_lowers_every_q_net_by_the_anchor_only_at_actions_with_a_gradient(anchor_filter: str) -> None:
     from dgac.algorithms.policies import AnchoredSACPolicy
 
-    policy = _off_policy("sac", f"sb3:actor_anchor_alpha=0.5,actor_anchor_q_filter={str(q_filter).lower()}").policy
+    policy = _off_policy("sac", f"sb3:actor_anchor_alpha=0.5,actor_anchor_filter={anchor_filter}").policy
     assert isinstance(policy, AnchoredSACPolicy)
     generator = torch.Generator().manual_seed(0)
     obs = torch.randn(64, 3, generator=generator)
@@ -142,10 +147,21 @@ def test_the_anchored_sac_critic_lowers_every_q_net_by_the_anchor_only_at_action
     prior = policy.actor_prior(obs, deterministic=True)
     lowest = values.min(dim=1, keepdim=True).values
     weight = lowest.abs().mean() / 0.5
-    if q_filter:
-        higher = (plain(prior).min(dim=1, keepdim=True).values > lowest).to(lowest.dtype)
-        assert 0 < higher.sum() < len(higher)
-        weight = weight * higher
+    if anchor_filter == "q":
+        held = plain(prior).min(dim=1, keepdim=True).values > lowest
+    elif anchor_filter == "twin-q":
+        held = plain(prior).max(dim=1, keepdim=True).values >= lowest
+        # Held wherever the plain Q-filter holds, and where the twins disagree too:
+        # at their initialisation they disagree on every state of this batch.
+        assert bool((held >= (plain(prior).min(dim=1, keepdim=True).values > lowest)).all()) and bool(held.all())
+        # With twins that agree it is the Q-filter (ties held).
+        policy.critic.q_networks[1].load_state_dict(policy.critic.q_networks[0].state_dict())
+        values, lowest = plain(actions), plain(actions).min(dim=1, keepdim=True).values
+        weight = lowest.abs().mean() / 0.5
+        held = plain(prior)[:, :1] >= values[:, :1]
+    if anchor_filter != "none":
+        assert 0 < held.sum() < len(held)  # both kinds of state are in the batch
+        weight = weight * held.to(lowest.dtype)
     term = weight * ((actions - prior) ** 2).mean(dim=1, keepdim=True)
     ours = actions.clone().requires_grad_(True)
     anchored = torch.cat(policy.critic(obs, ours), dim=1)
@@ -178,7 +194,7 @@ def test_sacs_own_training_step_anchors_its_actor_loss_once_and_its_critic_loss_
 def test_the_anchor_leaves_the_networks_and_the_random_stream_as_without_it(algo: str) -> None:
     plain = _off_policy(algo, "sb3", seed=4).policy
     plain_stream = torch.get_rng_state()
-    anchored = _off_policy(algo, "sb3:actor_anchor_alpha=2.5,actor_anchor_q_filter=true", seed=4).policy
+    anchored = _off_policy(algo, "sb3:actor_anchor_alpha=2.5,actor_anchor_filter=q", seed=4).policy
     # Building the prior draws nothing from torch's generator (it is made under a fork).
     assert torch.equal(torch.get_rng_state(), plain_stream)
     ours = {k: v for k, v in anchored.state_dict().items() if not k.startswith("actor_prior.")}
@@ -216,7 +232,7 @@ def test_fine_tuning_moves_the_actor_but_not_its_anchor_and_a_saved_model_resume
 
     from dgac.algorithms.model_files import load_model
 
-    model = _off_policy(algo, "sb3:actor_anchor_alpha=0.5,actor_anchor_q_filter=true,learning_starts=50", seed=0)
+    model = _off_policy(algo, "sb3:actor_anchor_alpha=0.5,actor_anchor_filter=q,learning_starts=50", seed=0)
     prior = {k: v.clone() for k, v in model.policy.actor_prior.state_dict().items()}
     actor = {k: v.clone() for k, v in model.policy.actor.state_dict().items()}
     model.learn(200)
@@ -225,8 +241,8 @@ def test_fine_tuning_moves_the_actor_but_not_its_anchor_and_a_saved_model_resume
         torch.testing.assert_close(model.policy.actor_prior.state_dict()[key], value, rtol=0, atol=0)
     model.save(tmp_path / "anchored.zip")
     loaded = load_model(tmp_path / "anchored.zip")
-    assert loaded.policy.actor_anchor_alpha == 0.5 and loaded.policy.actor_anchor_q_filter is True
-    assert loaded.policy.critic.actor_anchor_q_filter is True
+    assert loaded.policy.actor_anchor_alpha == 0.5 and loaded.policy.actor_anchor_filter == "q"
+    assert loaded.policy.critic.actor_anchor_filter == "q"
     for key, value in prior.items():
         torch.testing.assert_close(loaded.policy.actor_prior.state_dict()[key], value, rtol=0, atol=0)
     # Plain SB3 loads it as its own policy: the same actor, without the anchor.

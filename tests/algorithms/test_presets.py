@@ -125,10 +125,10 @@ def test_the_actor_anchor_is_a_fine_tuning_setting_that_needs_a_start(algo: str)
 
     stock, ours = {"sac": (SACPolicy, AnchoredSACPolicy), "td3": (TD3Policy, AnchoredTD3Policy)}[algo]
     anchored, plain = get_preset("sb3:actor_anchor_alpha=0.5", algo), get_preset("sb3", algo)
-    filtered = get_preset("sb3:actor_anchor_alpha=0.5,actor_anchor_q_filter=true", algo)
+    filtered = get_preset("sb3:actor_anchor_alpha=0.5,actor_anchor_filter=twin-q", algo)
     assert anchored.policy_class() is ours and filtered.policy_class() is ours and plain.policy_class() is stock
     assert anchored.policy_kwargs() == {**plain.policy_kwargs(), "actor_anchor_alpha": 0.5}
-    assert filtered.policy_kwargs() == {**anchored.policy_kwargs(), "actor_anchor_q_filter": True}
+    assert filtered.policy_kwargs() == {**anchored.policy_kwargs(), "actor_anchor_filter": "twin-q"}
     for changed in (anchored, filtered):
         assert changed.without_fine_tuning() == plain and changed.needs_start()
     assert plain.without_fine_tuning() == plain and not plain.needs_start()
@@ -142,9 +142,14 @@ def test_the_actor_anchor_is_a_fine_tuning_setting_that_needs_a_start(algo: str)
         ("sb3:actor_anchor_alpha=-1", "td3", r"^actor_anchor_alpha must be positive \(or none\), got -1.0$"),
         ("sb3:actor_anchor_alpha=0", "sac", r"^actor_anchor_alpha must be positive \(or none\), got 0.0$"),
         (
-            "sb3:actor_anchor_q_filter=true",
+            "sb3:actor_anchor_filter=q",
             "sac",
-            r"^actor_anchor_q_filter filters the actor's anchor: set actor_anchor_alpha too$",
+            r"^actor_anchor_filter filters the actor's anchor: set actor_anchor_alpha too$",
+        ),
+        (
+            "sb3:actor_anchor_alpha=1,actor_anchor_filter=soft",
+            "td3",
+            r"^actor_anchor_filter must be one of none, q, twin-q, got 'soft'$",
         ),
         ("sb3:actor_anchor_alpha=0.5", "ppo", r"^preset 'sb3:actor_anchor_alpha=0.5': ppo has no hyperparameter 'actor_anchor_alpha'"),
     ],

@@ -181,7 +181,7 @@ def _build(algo: str, preset: str, pendulum_demos: Demonstrations) -> BaseAlgori
 
 @pytest.mark.parametrize(
     ("algo", "preset"),
-    [("ppo", "paper"), ("sac", "sb3"), ("sac", "sb3:actor_anchor_alpha=0.5,actor_anchor_q_filter=true"), ("td3", "sb3:actor_anchor_alpha=0.5")],
+    [("ppo", "paper"), ("sac", "sb3"), ("sac", "sb3:actor_anchor_alpha=0.5,actor_anchor_filter=twin-q"), ("td3", "sb3:actor_anchor_alpha=0.5")],
 )
 def test_the_stock_state_is_what_a_stock_policy_has_and_dgacs_comes_back_exactly(
     algo: str, preset: str, pendulum_demos: Demonstrations, tmp_path: Path
@@ -218,8 +218,8 @@ def test_a_zip_plain_sb3_saved_again_loads_as_the_stock_model_it_is(pendulum_dem
         ({"policy_class": None, "policy_kwargs": {"value_lr_scale": "x"}, "state": False}, r"value_lr_scale must be a number"),
         ({"policy_class": None, "policy_kwargs": {"optimizer_class": "Evil"}, "state": False}, r"policy_kwargs optimizer_class"),
         (
-            {"policy_class": None, "policy_kwargs": {"actor_anchor_q_filter": 1}, "state": False},
-            r"actor_anchor_q_filter must be true or false, got 1$",
+            {"policy_class": None, "policy_kwargs": {"actor_anchor_filter": "os.system"}, "state": False},
+            r"actor_anchor_filter must be one of none, q, twin-q, got 'os.system'$",
         ),
         ({"policy_class": "AnchoredTD3Policy", "policy_kwargs": {}, "state": False}, r"records dgac's AnchoredTD3Policy on a "
                                                                                      r"ActorCriticPolicy, which it does not extend"),

@@ -266,56 +266,78 @@ class FixedObservationNormalizer(BaseFeaturesExtractor):
         return torch.clamp((flat - self.mean) / self.std, -self.clip, self.clip)
 
 
+ANCHOR_FILTERS: tuple[str, ...] = ("none", "q", "twin-q")
+"""Where the off-policy actor anchor holds a replay state (:class:`_AnchoredCritic`)."""
+
+
 def _actor_anchor(
-    q: torch.Tensor,
-    actions: torch.Tensor,
-    target: torch.Tensor,
-    q_at_target: torch.Tensor | None,
-    alpha: float,
+    q: torch.Tensor, actions: torch.Tensor, target: torch.Tensor, held: torch.Tensor | None, alpha: float
 ) -> torch.Tensor:
     """TD3+BC's anchor term per state, shape (batch, 1): only ``actions`` carries a gradient.
 
-    ``(mean|q| / alpha) mean_dims((actions - target)^2)``, where ``q`` is the value
-    the actor's loss maximises at ``actions``. With ``q_at_target`` (the same value at
-    the prior's actions), a state pays only where that is higher than ``q``: Nair et
-    al. (2018)'s Q-filter, with the prior's actions in place of the demonstrations',
-    so the anchor lets go of each state once the critic rates the actor's own
-    action at least as high as the one it was taught.
+    ``(mean|q| / alpha) mean_dims((actions - target)^2)``, where ``q`` is the value the
+    actor's loss maximises at ``actions``; with ``held`` (bool, shape (batch, 1)), only
+    the states it marks pay, the weight staying the whole batch's.
     """
     with torch.no_grad():
         weight = q.abs().mean() / alpha
-        if q_at_target is not None:
-            weight = weight * (q_at_target > q).to(q.dtype)
+        if held is not None:
+            weight = weight * held.to(q.dtype)
     return weight * torch.mean((actions - target) ** 2, dim=-1, keepdim=True)
 
 
 class _AnchoredCritic(ContinuousCritic):
     """SB3's twin Q critic that can add an anchor toward a prior actor to the actor's loss.
 
+    ``actor_anchor_filter`` says which replay states the anchor holds: ``none``, every
+    one; ``q``, those where the critic rates the prior's action above the actor's
+    (Nair et al. 2018's Q-filter, with the prior's actions in place of the
+    demonstrations'); ``twin-q``, all but those where every Q-net rates the actor's
+    action above every Q-net's rating of the prior's, so a state is let go only
+    once the twin critics agree, beyond their disagreement, that the actor's action
+    is the better one.
+
     Args:
         actor_anchor_alpha: TD3+BC's alpha (smaller: closer to the prior).
-        actor_anchor_q_filter: Whether a state pays only where the critic rates the
-            prior's action above the actor's (:func:`_actor_anchor`).
+        actor_anchor_filter: One of :data:`ANCHOR_FILTERS`.
         *args, **kwargs: As for ``ContinuousCritic``.
     """
 
-    def __init__(self, *args: Any, actor_anchor_alpha: float, actor_anchor_q_filter: bool = False, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, actor_anchor_alpha: float, actor_anchor_filter: str = "none", **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.actor_anchor_alpha = float(actor_anchor_alpha)
-        self.actor_anchor_q_filter = bool(actor_anchor_q_filter)
+        self.actor_anchor_filter = _checked_filter(actor_anchor_filter)
         # A callable, not a submodule: the prior's weights belong to the policy,
         # and the critic's parameters (its optimizer's, its Polyak pairs) stay SB3's.
         self.prior: Callable[[torch.Tensor], torch.Tensor] | None = None
 
-    def _anchor(
-        self, obs: torch.Tensor, actions: torch.Tensor, q: torch.Tensor, value: Callable[[torch.Tensor], torch.Tensor]
-    ) -> torch.Tensor:
-        """The anchor term per state; ``value(a)`` is what the actor's loss maximises at actions ``a``."""
+    def _heads(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Every Q-net's value, unanchored, shape (batch, n_critics)."""
+        return torch.cat(ContinuousCritic.forward(self, obs, actions), dim=1)
+
+    def _actor_value(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """What the algorithm's actor loss maximises at ``actions``, unanchored, shape (batch, 1)."""
+        raise NotImplementedError
+
+    def _anchor(self, obs: torch.Tensor, actions: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """The anchor term per state at the actor's ``actions``, whose value is ``q``."""
         assert self.prior is not None
         with torch.no_grad():
             target = self.prior(obs)
-            q_at_target = value(target) if self.actor_anchor_q_filter else None
-        return _actor_anchor(q, actions, target, q_at_target, self.actor_anchor_alpha)
+            held: torch.Tensor | None = None
+            if self.actor_anchor_filter == "q":
+                held = self._actor_value(obs, target) > q
+            elif self.actor_anchor_filter == "twin-q":
+                held = self._heads(obs, target).max(dim=1, keepdim=True).values >= self._heads(obs, actions).min(
+                    dim=1, keepdim=True
+                ).values
+        return _actor_anchor(q, actions, target, held, self.actor_anchor_alpha)
+
+
+def _checked_filter(name: str) -> str:
+    if name not in ANCHOR_FILTERS:
+        raise DgacError(f"actor_anchor_filter must be one of {', '.join(ANCHOR_FILTERS)}, got {name!r}")
+    return name
 
 
 class AnchoredContinuousCritic(_AnchoredCritic):
@@ -333,10 +355,13 @@ class AnchoredContinuousCritic(_AnchoredCritic):
     """
 
     def q1_forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        q = super().q1_forward(obs, actions)
+        q = self._actor_value(obs, actions)
         if self.prior is None:
             return q
-        return q - self._anchor(obs, actions, q, partial(super().q1_forward, obs))
+        return q - self._anchor(obs, actions, q)
+
+    def _actor_value(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return ContinuousCritic.q1_forward(self, obs, actions)
 
 
 class AnchoredSACCritic(_AnchoredCritic):
@@ -356,11 +381,11 @@ class AnchoredSACCritic(_AnchoredCritic):
         if self.prior is None or not actions.requires_grad:
             return values
         lowest = torch.min(torch.cat(values, dim=1), dim=1, keepdim=True).values
-        term = self._anchor(obs, actions, lowest, partial(self._lowest, obs))
+        term = self._anchor(obs, actions, lowest)
         return tuple(value - term for value in values)
 
-    def _lowest(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        return torch.min(torch.cat(super().forward(obs, actions), dim=1), dim=1, keepdim=True).values
+    def _actor_value(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return self._heads(obs, actions).min(dim=1, keepdim=True).values
 
 
 class _AnchoredActorPolicy:
@@ -374,8 +399,8 @@ class _AnchoredActorPolicy:
 
     Args:
         actor_anchor_alpha: TD3+BC's alpha (positive; smaller: closer to the start).
-        actor_anchor_q_filter: Whether the anchor applies only where the critic
-            rates the start's action above the actor's (Nair et al. 2018's Q-filter).
+        actor_anchor_filter: Which replay states the anchor holds (:data:`ANCHOR_FILTERS`,
+            :class:`_AnchoredCritic`).
         *args, **kwargs: As for the SB3 policy.
     """
 
@@ -386,11 +411,11 @@ class _AnchoredActorPolicy:
     critic: _AnchoredCritic
     critic_kwargs: dict[str, Any]
 
-    def __init__(self, *args: Any, actor_anchor_alpha: float, actor_anchor_q_filter: bool = False, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, actor_anchor_alpha: float, actor_anchor_filter: str = "none", **kwargs: Any) -> None:
         if not actor_anchor_alpha > 0:
             raise DgacError(f"actor_anchor_alpha must be positive, got {actor_anchor_alpha}")
         self.actor_anchor_alpha = float(actor_anchor_alpha)
-        self.actor_anchor_q_filter = bool(actor_anchor_q_filter)
+        self.actor_anchor_filter = _checked_filter(actor_anchor_filter)
         super().__init__(*args, **kwargs)  # type: ignore[call-arg]
 
     def _build(self, lr_schedule: Callable[[float], float]) -> None:
@@ -413,7 +438,7 @@ class _AnchoredActorPolicy:
         return self.critic_class(
             **critic_kwargs,
             actor_anchor_alpha=self.actor_anchor_alpha,
-            actor_anchor_q_filter=self.actor_anchor_q_filter,
+            actor_anchor_filter=self.actor_anchor_filter,
         ).to(self.device)  # type: ignore[attr-defined]
 
     def load_state_dict(self, state_dict: Any, strict: bool = True, assign: bool = False) -> Any:
@@ -432,7 +457,7 @@ class _AnchoredActorPolicy:
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()  # type: ignore[misc]
         data["actor_anchor_alpha"] = self.actor_anchor_alpha
-        data["actor_anchor_q_filter"] = self.actor_anchor_q_filter
+        data["actor_anchor_filter"] = self.actor_anchor_filter
         return data
 
 

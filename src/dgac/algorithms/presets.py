@@ -47,6 +47,7 @@ from stable_baselines3.sac.policies import SACPolicy
 from stable_baselines3.td3.policies import TD3Policy
 
 from dgac.algorithms.policies import (
+    ANCHOR_FILTERS,
     AnchoredSACPolicy,
     AnchoredTD3Policy,
     ClippedMembersActorCriticPolicy,
@@ -429,8 +430,8 @@ class OffPolicyHyperparams(Hyperparams):
 
     Needs a pre-trained start; pre-training ignores it
     (:class:`~dgac.algorithms.policies.AnchoredTD3Policy`, ``AnchoredSACPolicy``; docs/presets.md)."""
-    actor_anchor_q_filter: bool = False
-    """Fine-tuning only: the anchor holds a state only while the critic rates the start's action above the actor's."""
+    actor_anchor_filter: str = "none"
+    """Fine-tuning only: where the anchor holds a replay state: ``none`` (every one), ``q`` or ``twin-q`` (docs/presets.md)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -439,8 +440,12 @@ class OffPolicyHyperparams(Hyperparams):
                 raise DgacError(f"{name} must be positive, got {getattr(self, name)}")
         if self.actor_anchor_alpha is not None and not self.actor_anchor_alpha > 0:
             raise DgacError(f"actor_anchor_alpha must be positive (or none), got {self.actor_anchor_alpha}")
-        if self.actor_anchor_q_filter and self.actor_anchor_alpha is None:
-            raise DgacError("actor_anchor_q_filter filters the actor's anchor: set actor_anchor_alpha too")
+        if self.actor_anchor_filter not in ANCHOR_FILTERS:
+            raise DgacError(
+                f"actor_anchor_filter must be one of {', '.join(ANCHOR_FILTERS)}, got {self.actor_anchor_filter!r}"
+            )
+        if self.actor_anchor_filter != "none" and self.actor_anchor_alpha is None:
+            raise DgacError("actor_anchor_filter filters the actor's anchor: set actor_anchor_alpha too")
 
     def stock_policy_class(self) -> type[BasePolicy]:
         """The SB3 policy class of the algorithm, without an anchor."""
@@ -458,12 +463,12 @@ class OffPolicyHyperparams(Hyperparams):
         kwargs: dict[str, Any] = {"net_arch": {"pi": arch, "qf": list(arch)}, "activation_fn": self._activation()}
         if self.actor_anchor_alpha is not None:
             kwargs["actor_anchor_alpha"] = self.actor_anchor_alpha
-            if self.actor_anchor_q_filter:
-                kwargs["actor_anchor_q_filter"] = True
+            if self.actor_anchor_filter != "none":
+                kwargs["actor_anchor_filter"] = self.actor_anchor_filter
         return kwargs
 
     def without_fine_tuning(self) -> OffPolicyHyperparams:
-        return replace(self, actor_anchor_alpha=None, actor_anchor_q_filter=False)
+        return replace(self, actor_anchor_alpha=None, actor_anchor_filter="none")
 
     def model_kwargs(self) -> dict[str, Any]:
         return {

@@ -53,6 +53,7 @@ from stable_baselines3.common.save_util import data_to_json, open_path
 
 from dgac.algorithms.ensembles import average_stacked_head
 from dgac.algorithms.policies import (
+    ANCHOR_FILTERS,
     ANCHORED_POLICIES,
     AnchoredSACPolicy,
     AnchoredTD3Policy,
@@ -74,7 +75,7 @@ DGAC_POLICIES: dict[str, type[BasePolicy]] = {
 """dgac's policy classes, by the name :data:`EXTRAS` records."""
 _NUMBER_KWARGS = ("value_lr_scale", "actor_anchor_alpha")
 _COUNT_KWARGS = ("clipped_members",)
-_FLAG_KWARGS = ("actor_anchor_q_filter",)
+_CHOICE_KWARGS = {"actor_anchor_filter": ANCHOR_FILTERS}
 _MAX_MEMBERS = 64
 """The most clipped members a zip may record (an untrusted count sizes the head dgac builds)."""
 _NORMALIZER = FixedObservationNormalizer.__name__
@@ -132,7 +133,7 @@ def stock_archive(model: BaseAlgorithm, raw: bytes) -> bytes:
     """The zip ``raw`` (SB3's ``save`` of ``model``) with ``model``'s policy as the stock policy it extends."""
     policy = model.policy
     dgac_class = type(policy).__name__ if type(policy) in DGAC_POLICIES.values() else None
-    extra_kwargs = {key: model.policy_kwargs[key] for key in (*_NUMBER_KWARGS, *_COUNT_KWARGS, *_FLAG_KWARGS) if key in model.policy_kwargs}
+    extra_kwargs = {key: model.policy_kwargs[key] for key in (*_NUMBER_KWARGS, *_COUNT_KWARGS, *_CHOICE_KWARGS) if key in model.policy_kwargs}
     normalised = model.policy_kwargs.get("features_extractor_class") is FixedObservationNormalizer
     if normalised:
         extra_kwargs["features_extractor_class"] = _NORMALIZER
@@ -279,9 +280,9 @@ def _extra_kwargs(bad: str, kwargs: Mapping[str, Any]) -> dict[str, Any]:
             if isinstance(value, bool) or not isinstance(value, int) or not 2 <= value <= _MAX_MEMBERS:
                 raise DgacError(f"{bad}: {key} must be a whole number from 2 to {_MAX_MEMBERS}, got {value!r}")
             out[key] = value
-        elif key in _FLAG_KWARGS:
-            if not isinstance(value, bool):
-                raise DgacError(f"{bad}: {key} must be true or false, got {value!r}")
+        elif key in _CHOICE_KWARGS:
+            if value not in _CHOICE_KWARGS[key]:
+                raise DgacError(f"{bad}: {key} must be one of {', '.join(_CHOICE_KWARGS[key])}, got {str(value)[:60]!r}")
             out[key] = value
         elif key == "features_extractor_class" and value == _NORMALIZER:
             out[key] = FixedObservationNormalizer
