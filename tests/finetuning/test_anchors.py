@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -21,8 +22,11 @@ from dgac.finetuning import (
     DemoCloning,
     ExplorationStdWidening,
     FrozenActorWarmup,
+    OffPolicyActorAnchor,
     StdScaledLearningRate,
     TaughtPolicyCloning,
+    anchored_hyperparams,
+    anchors_need_start,
     build_anchors,
     parse_anchor,
     std_lr_scale,
@@ -39,12 +43,13 @@ def test_specs_parse_into_their_class_and_parameters() -> None:
     assert parse_anchor("widen-std:target=0.3") == (
         ExplorationStdWidening, ExplorationStdWidening.Parameters(steps=200_000, target=0.3))
     assert parse_anchor("lr-by-std:reference=0.5") == (StdScaledLearningRate, StdScaledLearningRate.Parameters(reference=0.5))
+    assert parse_anchor("actor-anchor:filter=q") == (OffPolicyActorAnchor, OffPolicyActorAnchor.Parameters(alpha=0.5, filter="q"))
 
 
 @pytest.mark.parametrize(
     ("spec", "message"),
     [
-        ("hold", r"^unknown anchor 'hold'; choose from critic-first, demo-bc, keep-taught, lr-by-std, widen-std$"),
+        ("hold", r"^unknown anchor 'hold'; choose from actor-anchor, critic-first, demo-bc, keep-taught, lr-by-std, widen-std$"),
         ("demo-bc:lr=1", r"^anchor 'demo-bc:lr=1': write field=value with a field of learning_rate, decay, steps, "),
         ("demo-bc:steps=x", r"^anchor 'demo-bc:steps=x': steps must be a number, got 'x'$"),
         ("demo-bc:decay=nan", r"^anchor 'demo-bc:decay=nan': decay must be finite, got 'nan'$"),
@@ -56,6 +61,8 @@ def test_specs_parse_into_their_class_and_parameters() -> None:
         ("widen-std:target=-1", r"^widen-std: target must be positive, got -1.0$"),
         ("lr-by-std:reference=0", r"^lr-by-std: reference must be positive, got 0.0$"),
         ("lr-by-std:steps=0", r"^lr-by-std: steps must be positive, got 0$"),
+        ("actor-anchor:alpha=0", r"^actor-anchor: alpha must be positive, got 0.0$"),
+        ("actor-anchor:filter=soft", r"^actor-anchor: filter must be one of none, q, twin-q, got 'soft'$"),
     ],
 )
 def test_bad_specs_get_one_line_errors(spec: str, message: str) -> None:
@@ -272,6 +279,59 @@ def test_demo_cloning_needs_demonstrations_and_anchors_need_an_on_policy_algorit
     sac = scratch_model("Pendulum-v1", algo="sac", preset="sb3", seed=0)
     with pytest.raises(DgacError, match=r"^anchor 'critic-first' applies to on-policy algorithms \(ppo, a2c, trpo\)$"):
         build_anchors(("critic-first",), AnchorContext(demos=None), sac)
+    with pytest.raises(DgacError, match=r"^anchor 'actor-anchor' applies to off-policy algorithms \(sac, td3\)$"):
+        build_anchors(("actor-anchor",), AnchorContext(demos=None), _model())
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_the_actor_anchor_is_the_presets_anchored_actor_loss(algo: str) -> None:
+    from dgac.algorithms import get_preset
+
+    plain = get_preset("sb3", algo)
+    assert anchored_hyperparams(("actor-anchor",), plain) == get_preset(
+        "sb3:actor_anchor_alpha=0.5,actor_anchor_filter=twin-q", algo
+    )
+    assert anchored_hyperparams(("actor-anchor:alpha=2,filter=none",), plain) == get_preset("sb3:actor_anchor_alpha=2", algo)
+    assert anchored_hyperparams((), plain) == plain
+    assert anchors_need_start(("actor-anchor",)) and not anchors_need_start(("critic-first", "keep-taught"))
+    with pytest.raises(DgacError, match=r"^the preset sets actor_anchor_alpha and the anchors name 'actor-anchor': "):
+        anchored_hyperparams(("actor-anchor",), get_preset("sb3:actor_anchor_alpha=1", algo))
+    with pytest.raises(DgacError, match=r"^anchor 'actor-anchor' applies to off-policy algorithms \(sac, td3\)$"):
+        anchored_hyperparams(("actor-anchor",), get_preset("paper", "ppo"))
+
+
+def test_an_actor_anchored_sac_run_holds_its_start_and_needs_one(tmp_path: Path) -> None:
+    from stable_baselines3 import SAC
+
+    from dgac.algorithms.model_files import load_model
+    from dgac.algorithms.policies import AnchoredSACPolicy
+    from dgac.experiments.runs.training import TrainSettings, train
+
+    settings = TrainSettings(env_id="Pendulum-v1", algo="sac", preset="sb3:learning_starts=50", steps=200,
+                             eval_every=200, eval_episodes=1, anchors=("actor-anchor:filter=none",))
+    with pytest.raises(DgacError, match=r"^anchor 'actor-anchor' holds the actor the run starts from, and a run from "
+                                        r"scratch has none: give --init MODEL.zip \(from dgac pretrain\), or --anchors none$"):
+        train(settings, tmp_path / "scratch")
+    start = scratch_model("Pendulum-v1", algo="sac", preset="sb3", seed=7)
+    start.save(tmp_path / "start.zip")
+    result = train(settings, tmp_path / "run", init=tmp_path / "start.zip")
+    final = load_model(result.model_path).policy
+    assert isinstance(final, AnchoredSACPolicy) and (final.actor_anchor_alpha, final.actor_anchor_filter) == (0.5, "none")
+    for key, value in start.policy.actor.state_dict().items():
+        torch.testing.assert_close(final.actor_prior.state_dict()[key], value, rtol=0, atol=0)
+    plain = train(dataclasses.replace(settings, anchors=("none",)), tmp_path / "plain", init=tmp_path / "start.zip")
+    assert type(SAC.load(plain.model_path).policy).__name__ == "SACPolicy"
+
+    obs = torch.as_tensor(np.random.default_rng(0).uniform(-1, 1, (256, 3)), dtype=torch.float32)
+    with torch.no_grad():
+        taught = start.policy.actor(obs, deterministic=True)
+
+    def drift(path: Path) -> float:
+        with torch.no_grad():
+            return float(((SAC.load(path).policy.actor(obs, deterministic=True) - taught) ** 2).mean())
+
+    # The same 150 gradient steps: the anchored actor's actions stay nearer its start's.
+    assert drift(result.model_path) < drift(plain.model_path)
 
 
 def _taught_context(model: PPO) -> AnchorContext:

@@ -10,7 +10,9 @@ derived from ``num_timesteps``, and on the global random generators, so a resume
 run (see :mod:`dgac.experiments.runs.resume`) anchors exactly as the uninterrupted one.
 
 Written ``name`` or ``name:field=value,...`` (e.g. ``demo-bc:weight=0.5``) in
-``TrainSettings.anchors``.
+``TrainSettings.anchors``. Most apply to the on-policy algorithms; ``actor-anchor``
+(SAC, TD3) acts inside the algorithm's actor loss instead, through the policy
+class it chooses (:meth:`Anchor.hyperparams_for`).
 """
 
 from __future__ import annotations
@@ -26,10 +28,12 @@ import torch
 from sb3_contrib import TRPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from dgac.algorithms.policies import give_actor_its_own_rate
+from dgac.algorithms.policies import ANCHOR_FILTERS, ANCHORED_POLICIES, give_actor_its_own_rate
+from dgac.algorithms.presets import Hyperparams, OffPolicyHyperparams
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
 from dgac.pretraining.bc import actor_parameters, deterministic_action, space_action_scale, state_independent_log_std
@@ -58,12 +62,17 @@ class Anchor(BaseCallback):
         name: The registry key.
         needs_demos: Whether the run must have demonstrations.
         needs_taught: Whether the run must keep a copy of the policy as it was taught.
+        on_policy: Whether it applies to the on-policy algorithms (ppo, a2c, trpo)
+            or else to the off-policy ones (sac, td3).
+        needs_start: Whether it holds the actor the run starts from, so the run needs a pre-trained start.
         Parameters: The frozen dataclass of its settings (fields changed after a colon).
     """
 
     name: ClassVar[str] = ""
     needs_demos: ClassVar[bool] = False
     needs_taught: ClassVar[bool] = False
+    on_policy: ClassVar[bool] = True
+    needs_start: ClassVar[bool] = False
 
     @dataclass(frozen=True, kw_only=True)
     class Parameters:
@@ -74,6 +83,15 @@ class Anchor(BaseCallback):
         self.parameters = parameters
         self.context = context
         self._anchored_at = -1
+
+    @classmethod
+    def hyperparams_for(cls, hyperparams: Hyperparams, parameters: Any) -> Hyperparams:
+        """The hyperparameters the model is built with under this anchor (most anchors leave them as they are)."""
+        return cls._hyperparams(hyperparams, parameters)
+
+    @classmethod
+    def _hyperparams(cls, hyperparams: Hyperparams, parameters: Any) -> Hyperparams:
+        return hyperparams
 
     def _on_training_start(self) -> None:
         self._anchored_at = self.num_timesteps  # no update has happened at the step learn() starts from
@@ -456,9 +474,66 @@ class StdScaledLearningRate(Anchor):
         self.logger.record("anchor/actor_lr_scale", scale)
 
 
+class OffPolicyActorAnchor(Anchor):
+    """SAC's or TD3's actor loss anchored to the taught actor (TD3+BC's term, Fujimoto & Gu 2021; not in the paper).
+
+    SB3's off-policy fine-tuning discards a taught actor within 1,000-10,000 steps
+    (docs/algorithms.md): the critic's action gradient, from Q-nets fitted at the
+    expert's actions only, pulls it away. This anchor builds the model with
+    dgac's anchored policy (``actor_anchor_alpha``, ``actor_anchor_filter`` of the
+    off-policy presets, :class:`~dgac.algorithms.policies.AnchoredSACPolicy`,
+    ``AnchoredTD3Policy``): the actor loss pays ``(mean|Q| / alpha) mean((a -
+    a_0(s))^2)`` toward a frozen copy ``a_0`` of the start on the replay states the
+    filter holds. The frozen copy is part of the policy's state, so a resumed run
+    anchors exactly as the uninterrupted one.
+    """
+
+    name = "actor-anchor"
+    on_policy = False
+    needs_start = True
+
+    @dataclass(frozen=True, kw_only=True)
+    class Parameters:
+        """Settings of ``actor-anchor``."""
+
+        alpha: float = 0.5
+        """TD3+BC's alpha (smaller holds the actor closer to its start)."""
+        filter: str = "twin-q"
+        """Which replay states it holds: ``none`` (all), ``q`` or ``twin-q`` (docs/presets.md)."""
+
+        def __post_init__(self) -> None:
+            if not self.alpha > 0:
+                raise DgacError(f"actor-anchor: alpha must be positive, got {self.alpha}")
+            if self.filter not in ANCHOR_FILTERS:
+                raise DgacError(f"actor-anchor: filter must be one of {', '.join(ANCHOR_FILTERS)}, got {self.filter!r}")
+
+    @classmethod
+    def _hyperparams(cls, hyperparams: Hyperparams, parameters: Any) -> Hyperparams:
+        if not isinstance(hyperparams, OffPolicyHyperparams):
+            raise DgacError(f"anchor {cls.name!r} applies to off-policy algorithms (sac, td3)")
+        if hyperparams.actor_anchor_alpha is not None:
+            raise DgacError(
+                f"the preset sets actor_anchor_alpha and the anchors name {cls.name!r}: anchor the actor once, "
+                "by one or the other"
+            )
+        return dataclasses.replace(hyperparams, actor_anchor_alpha=parameters.alpha, actor_anchor_filter=parameters.filter)
+
+    def _on_learn_start(self) -> None:
+        # The model was built from hyperparams_for's hyperparameters; a model built otherwise would not be anchored.
+        if not isinstance(self.model.policy, ANCHORED_POLICIES):
+            raise DgacError(f"anchor {self.name!r} needs the model built with anchored_hyperparams()")
+
+
 ANCHORS: dict[str, type[Anchor]] = {
     cls.name: cls
-    for cls in (DemoCloning, TaughtPolicyCloning, FrozenActorWarmup, ExplorationStdWidening, StdScaledLearningRate)
+    for cls in (
+        DemoCloning,
+        TaughtPolicyCloning,
+        FrozenActorWarmup,
+        ExplorationStdWidening,
+        StdScaledLearningRate,
+        OffPolicyActorAnchor,
+    )
 }
 """The registered anchors by name."""
 
@@ -491,6 +566,9 @@ def parse_anchor(spec: str) -> tuple[type[Anchor], Any]:
         if not eq or key not in fields:
             raise DgacError(f"anchor {spec!r}: write field=value with a field of {', '.join(fields)}, got {item!r}")
         kind = fields[key].type
+        if kind in (str, "str"):
+            values[key] = text
+            continue
         try:
             value = int(text) if kind in (int, "int", "int | None") else float(text)
         except ValueError:
@@ -520,7 +598,22 @@ def build_anchors(specs: tuple[str, ...], context: AnchorContext, model: BaseAlg
             raise DgacError(f"anchor {cls.name!r} needs the demonstrations: give --demos (teach passes its own)")
         if cls.needs_taught and context.taught is None:
             raise DgacError(f"anchor {cls.name!r} holds a taught policy, and a run from scratch has none: give --init")
-        if not isinstance(model, OnPolicyAlgorithm):
+        if cls.on_policy and not isinstance(model, OnPolicyAlgorithm):
             raise DgacError(f"anchor {cls.name!r} applies to on-policy algorithms (ppo, a2c, trpo)")
+        if not cls.on_policy and not isinstance(model, OffPolicyAlgorithm):
+            raise DgacError(f"anchor {cls.name!r} applies to off-policy algorithms (sac, td3)")
         anchors.append(cls(parameters, context))
     return anchors
+
+
+def anchored_hyperparams(specs: tuple[str, ...], hyperparams: Hyperparams) -> Hyperparams:
+    """The hyperparameters a model is built with under the anchors ``specs`` (:meth:`Anchor.hyperparams_for`)."""
+    for spec in specs:
+        cls, parameters = parse_anchor(spec)
+        hyperparams = cls.hyperparams_for(hyperparams, parameters)
+    return hyperparams
+
+
+def anchors_need_start(specs: tuple[str, ...]) -> bool:
+    """Whether any of the anchors ``specs`` name holds the actor the run starts from (so it needs a pre-trained one)."""
+    return any(parse_anchor(spec)[0].needs_start for spec in specs)

@@ -57,6 +57,8 @@ from dgac.experiments.runs.evaluation import evaluate, make_env
 from dgac.finetuning.anchors import (
     NO_ANCHORS,
     AnchorContext,
+    anchored_hyperparams,
+    anchors_need_start,
     build_anchors,
     default_anchors,
     needs_taught,
@@ -89,7 +91,7 @@ class TrainSettings:
     eval_episodes: int = 5
     """Episodes per evaluation."""
     anchors: tuple[str, ...] | None = None
-    """Anchors holding the taught policy in fine-tuning, ``critic-first``, ``demo-bc``, ``keep-taught``, ``widen-std``, ``lr-by-std`` (``name:field=value``) or ``none``; None: ``critic-first`` for a taught ppo, a2c, trpo start."""
+    """Anchors holding the taught policy in fine-tuning, ``critic-first``, ``demo-bc``, ``keep-taught``, ``widen-std``, ``lr-by-std`` (on-policy), ``actor-anchor`` (sac, td3) (``name:field=value``) or ``none``; None: ``critic-first`` for a taught ppo, a2c, trpo start."""
 
     def __post_init__(self) -> None:
         for name in ("steps", "eval_every", "eval_episodes"):
@@ -403,14 +405,20 @@ def build_model(
     without running code from it, unless ``trust_model_file``.
     """
     adapter = get_adapter(settings.algo)
-    hyperparams = settings.hyperparams
-    policy_kwargs = hyperparams.policy_kwargs()
-    source = None
-    if init is None and hyperparams.needs_start():
+    anchors = settings.anchors or ()
+    if init is None and settings.hyperparams.needs_start():
         raise DgacError(
             f"preset {settings.preset!r} anchors the actor to the one it starts from, so it needs a pre-trained "
             "start: give --init MODEL.zip (from dgac pretrain), or drop actor_anchor_alpha"
         )
+    if init is None and anchors_need_start(anchors):
+        raise DgacError(
+            "anchor 'actor-anchor' holds the actor the run starts from, and a run from scratch has none: "
+            "give --init MODEL.zip (from dgac pretrain), or --anchors none"
+        )
+    hyperparams = anchored_hyperparams(anchors, settings.hyperparams)
+    policy_kwargs = hyperparams.policy_kwargs()
+    source = None
     if init is not None:
         source = model_files.load_model(init, trust=trust_model_file)
         if not isinstance(source, adapter.algorithm_class):
