@@ -125,11 +125,13 @@ def test_the_td3_filters_anchor_only_where_the_critic_may_rate_the_prior_higher(
 
 
 @pytest.mark.parametrize("anchor_filter", ["none", "q", "twin-q"])
-def test_the_anchored_sac_critic_lowers_every_q_net_by_the_anchor_only_at_actions_with_a_gradient(anchor_filter: str) -> None:
+def test_the_anchored_sac_critic_pulls_the_actors_mean_only_where_the_actor_loss_calls_it(anchor_filter: str) -> None:
     from dgac.algorithms.policies import AnchoredSACPolicy
 
     policy = _off_policy("sac", f"sb3:actor_anchor_alpha=0.5,actor_anchor_filter={anchor_filter}").policy
     assert isinstance(policy, AnchoredSACPolicy)
+    with torch.no_grad():  # an actor that has moved from its start
+        policy.actor.mu.bias.add_(0.3)
     generator = torch.Generator().manual_seed(0)
     obs = torch.randn(64, 3, generator=generator)
     actions = torch.rand(64, 1, generator=generator) * 2 - 1
@@ -144,33 +146,43 @@ def test_the_anchored_sac_critic_lowers_every_q_net_by_the_anchor_only_at_action
         torch.cat(policy.critic_target(obs, actions.clone().requires_grad_(True)), dim=1),
         torch.cat([net(torch.cat([obs, actions], dim=1)) for net in policy.critic_target.q_networks], dim=1),
     )
-    prior = policy.actor_prior(obs, deterministic=True)
+    with torch.no_grad():
+        prior = policy.actor_prior(obs, deterministic=True)
+        mean = policy.actor(obs, deterministic=True)
+    assert float(((mean - prior) ** 2).mean()) > 0.01
+    if anchor_filter == "twin-q":
+        distinct = plain(prior).max(dim=1, keepdim=True).values >= plain(mean).min(dim=1, keepdim=True).values
+        # Held wherever the plain Q-filter holds, and where the twins disagree too.
+        assert bool((distinct >= (plain(prior).min(dim=1, keepdim=True).values > plain(mean).min(dim=1, keepdim=True).values)).all())
+        # With twins that agree it is the Q-filter, ties held.
+        policy.critic.q_networks[1].load_state_dict(policy.critic.q_networks[0].state_dict())
+        values = plain(actions)
     lowest = values.min(dim=1, keepdim=True).values
     weight = lowest.abs().mean() / 0.5
     if anchor_filter == "q":
-        held = plain(prior).min(dim=1, keepdim=True).values > lowest
+        held = plain(prior).min(dim=1, keepdim=True).values > plain(mean).min(dim=1, keepdim=True).values
     elif anchor_filter == "twin-q":
-        held = plain(prior).max(dim=1, keepdim=True).values >= lowest
-        # Held wherever the plain Q-filter holds, and where the twins disagree too:
-        # at their initialisation they disagree on every state of this batch.
-        assert bool((held >= (plain(prior).min(dim=1, keepdim=True).values > lowest)).all()) and bool(held.all())
-        # With twins that agree it is the Q-filter (ties held).
-        policy.critic.q_networks[1].load_state_dict(policy.critic.q_networks[0].state_dict())
-        values, lowest = plain(actions), plain(actions).min(dim=1, keepdim=True).values
-        weight = lowest.abs().mean() / 0.5
-        held = plain(prior)[:, :1] >= values[:, :1]
+        held = plain(prior)[:, :1] >= plain(mean)[:, :1]
     if anchor_filter != "none":
         assert 0 < held.sum() < len(held)  # both kinds of state are in the batch
         weight = weight * held.to(lowest.dtype)
-    term = weight * ((actions - prior) ** 2).mean(dim=1, keepdim=True)
+    term = weight * ((mean - prior) ** 2).mean(dim=1, keepdim=True)
     ours = actions.clone().requires_grad_(True)
     anchored = torch.cat(policy.critic(obs, ours), dim=1)
     torch.testing.assert_close(anchored, values - term, rtol=0, atol=1e-6)
-    # Only the action carries a gradient: the weight, the filter and the prior are constants.
+    # The sample's gradient is the critic's alone; the term's goes to the actor's mean.
+    policy.actor.zero_grad()
     anchored.min(dim=1).values.sum().backward()
+    ours_actor = [p.grad.clone() for p in policy.actor.parameters() if p.grad is not None]
     theirs = actions.clone().requires_grad_(True)
-    (plain(theirs).min(dim=1, keepdim=True).values - weight * ((theirs - prior) ** 2).mean(dim=1, keepdim=True)).sum().backward()
+    plain(theirs).min(dim=1).values.sum().backward()
     torch.testing.assert_close(ours.grad, theirs.grad)
+    policy.actor.zero_grad()
+    (-(weight * ((policy.actor(obs, deterministic=True) - prior) ** 2).mean(dim=1, keepdim=True))).sum().backward()
+    theirs_actor = [p.grad.clone() for p in policy.actor.parameters() if p.grad is not None]
+    assert len(ours_actor) == len(theirs_actor) > 0
+    for a, b in zip(ours_actor, theirs_actor, strict=True):
+        torch.testing.assert_close(a, b)
 
 
 def test_sacs_own_training_step_anchors_its_actor_loss_once_and_its_critic_loss_never() -> None:

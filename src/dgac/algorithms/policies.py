@@ -320,15 +320,16 @@ class _AnchoredCritic(ContinuousCritic):
         raise NotImplementedError
 
     def _anchor(self, obs: torch.Tensor, actions: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
-        """The anchor term per state at the actor's ``actions``, whose value is ``q``."""
+        """The anchor term per state: it pulls the actor's ``actions`` (with their gradient); ``q`` sets its scale."""
         assert self.prior is not None
         with torch.no_grad():
             target = self.prior(obs)
+            own = actions.detach()
             held: torch.Tensor | None = None
             if self.actor_anchor_filter == "q":
-                held = self._actor_value(obs, target) > q
+                held = self._actor_value(obs, target) > self._actor_value(obs, own)
             elif self.actor_anchor_filter == "twin-q":
-                held = self._heads(obs, target).max(dim=1, keepdim=True).values >= self._heads(obs, actions).min(
+                held = self._heads(obs, target).max(dim=1, keepdim=True).values >= self._heads(obs, own).min(
                     dim=1, keepdim=True
                 ).values
         return _actor_anchor(q, actions, target, held, self.actor_anchor_alpha)
@@ -372,16 +373,27 @@ class AnchoredSACCritic(_AnchoredCritic):
     sample; only the latter carries a gradient, which is how the two are told
     apart without touching SAC's training loop (its targets use the critic
     target, which has no prior). There every Q-net's value is lowered by the same
-    term, computed from their minimum (what SAC's actor maximises), so the minimum
-    is ``min_i Q_i(s, a) - (mean|min Q| / alpha) mean((a - prior(s))^2)``.
+    term, scaled by their minimum (what SAC's actor maximises), so the minimum is
+    ``min_i Q_i(s, a) - (mean|min Q| / alpha) mean((mu(s) - prior(s))^2)``.
+
+    The term pulls the actor's squashed mean ``mu(s)`` (``mean``, recomputed with
+    its gradient), not the sample: pulling the sample would also shrink the
+    policy's spread, against SAC's entropy target, whose learned coefficient then
+    rises and pulls the other way (measured on Hopper-v5: the sample's anchor let
+    the mean action's error grow tenfold and the hopper fall within 1,000 steps).
     """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.mean: Callable[[torch.Tensor], torch.Tensor] | None = None
 
     def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, ...]:
         values = super().forward(obs, actions)
         if self.prior is None or not actions.requires_grad:
             return values
+        assert self.mean is not None
         lowest = torch.min(torch.cat(values, dim=1), dim=1, keepdim=True).values
-        term = self._anchor(obs, actions, lowest)
+        term = self._anchor(obs, self.mean(obs), lowest)
         return tuple(value - term for value in values)
 
     def _actor_value(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -476,17 +488,25 @@ class AnchoredTD3Policy(_AnchoredActorPolicy, TD3Policy):
 class AnchoredSACPolicy(_AnchoredActorPolicy, SACPolicy):
     """``SACPolicy`` whose actor loss is anchored to the actor it starts from (:class:`_AnchoredActorPolicy`).
 
-    The anchor pulls the squashed action of the actor's reparameterised sample
-    toward the start's squashed mean (:class:`AnchoredSACCritic`); SAC's entropy
-    term and its coefficient's loss are SB3's.
+    The anchor pulls the actor's squashed mean toward the start's
+    (:class:`AnchoredSACCritic`); SAC's entropy term and its coefficient's loss
+    are SB3's.
     """
 
     critic_class = AnchoredSACCritic
     critic: AnchoredSACCritic
     critic_target: AnchoredSACCritic
 
+    def _build(self, lr_schedule: Callable[[float], float]) -> None:
+        super()._build(lr_schedule)
+        self.critic.mean = self._mean_action
+
     def _prior_action(self, obs: torch.Tensor) -> torch.Tensor:
         return self.actor_prior(obs, deterministic=True)
+
+    def _mean_action(self, obs: torch.Tensor) -> torch.Tensor:
+        """The actor's squashed mean at ``obs``, with its gradient."""
+        return self.actor(obs, deterministic=True)
 
 
 ANCHORED_POLICIES: tuple[type[BasePolicy], ...] = (AnchoredTD3Policy, AnchoredSACPolicy)
