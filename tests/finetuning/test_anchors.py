@@ -43,7 +43,7 @@ def test_specs_parse_into_their_class_and_parameters() -> None:
     assert parse_anchor("widen-std:target=0.3") == (
         ExplorationStdWidening, ExplorationStdWidening.Parameters(steps=200_000, target=0.3))
     assert parse_anchor("lr-by-std:reference=0.5") == (StdScaledLearningRate, StdScaledLearningRate.Parameters(reference=0.5))
-    assert parse_anchor("actor-anchor:filter=q") == (OffPolicyActorAnchor, OffPolicyActorAnchor.Parameters(alpha=0.5, filter="q"))
+    assert parse_anchor("actor-anchor:filter=q") == (OffPolicyActorAnchor, OffPolicyActorAnchor.Parameters(alpha=0.1, filter="q"))
 
 
 @pytest.mark.parametrize(
@@ -289,7 +289,7 @@ def test_the_actor_anchor_is_the_presets_anchored_actor_loss(algo: str) -> None:
 
     plain = get_preset("sb3", algo)
     assert anchored_hyperparams(("actor-anchor",), plain) == get_preset(
-        "sb3:actor_anchor_alpha=0.5,actor_anchor_filter=twin-q", algo
+        "sb3:actor_anchor_alpha=0.1,actor_anchor_filter=twin-q", algo
     )
     assert anchored_hyperparams(("actor-anchor:alpha=2,filter=none",), plain) == get_preset("sb3:actor_anchor_alpha=2", algo)
     assert anchored_hyperparams((), plain) == plain
@@ -316,7 +316,7 @@ def test_an_actor_anchored_sac_run_holds_its_start_and_needs_one(tmp_path: Path)
     start.save(tmp_path / "start.zip")
     result = train(settings, tmp_path / "run", init=tmp_path / "start.zip")
     final = load_model(result.model_path).policy
-    assert isinstance(final, AnchoredSACPolicy) and (final.actor_anchor_alpha, final.actor_anchor_filter) == (0.5, "none")
+    assert isinstance(final, AnchoredSACPolicy) and (final.actor_anchor_alpha, final.actor_anchor_filter) == (0.1, "none")
     for key, value in start.policy.actor.state_dict().items():
         torch.testing.assert_close(final.actor_prior.state_dict()[key], value, rtol=0, atol=0)
     plain = train(dataclasses.replace(settings, anchors=("none",)), tmp_path / "plain", init=tmp_path / "start.zip")
@@ -416,13 +416,18 @@ def test_a_taught_on_policy_start_fine_tunes_with_critic_first_unless_told_other
     from dgac.finetuning import default_anchors, needs_demos, needs_taught
 
     assert default_anchors(on_policy=True, taught=True) == ("critic-first",)
-    assert default_anchors(on_policy=True, taught=False) == default_anchors(on_policy=False, taught=True) == ()
+    assert default_anchors(on_policy=False, taught=True) == ("actor-anchor",)
+    assert default_anchors(on_policy=True, taught=False) == default_anchors(on_policy=False, taught=False) == ()
     assert needs_demos(("critic-first",)) is False and needs_demos(("critic-first", "demo-bc:steps=1")) is True
     assert needs_taught(("demo-bc",)) is False and needs_taught(("critic-first", "keep-taught:steps=1")) is True
     base = {"env_id": "Pendulum-v1", "steps": 256, "eval_every": 256, "eval_episodes": 1, "preset": PRESET}
     assert TrainSettings(**base).with_anchors_for(taught=True).anchors == ("critic-first",)
     assert TrainSettings(**base).with_anchors_for(taught=False).anchors == ()
-    assert TrainSettings(**{**base, "preset": None}, algo="sac").with_anchors_for(taught=True).anchors == ()
+    sac = {**base, "preset": None, "algo": "sac"}
+    assert TrainSettings(**sac).with_anchors_for(taught=True).anchors == ("actor-anchor",)
+    assert TrainSettings(**sac).with_anchors_for(taught=False).anchors == ()
+    # A preset that anchors the actor itself is the run's anchor already.
+    assert TrainSettings(**{**sac, "preset": "sb3:actor_anchor_alpha=1"}).with_anchors_for(taught=True).anchors == ()
     assert TrainSettings(**base, anchors=("none",)).with_anchors_for(taught=True).anchors == ()
     assert TrainSettings(**base, anchors=("demo-bc",)).with_anchors_for(taught=True).anchors == ("demo-bc",)
     with pytest.raises(DgacError, match=r"^anchors: 'none' names no anchor, so it stands alone; got \('none', 'demo-bc'\)$"):

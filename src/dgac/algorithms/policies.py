@@ -266,8 +266,6 @@ class FixedObservationNormalizer(BaseFeaturesExtractor):
         return torch.clamp((flat - self.mean) / self.std, -self.clip, self.clip)
 
 
-ANCHOR_FILTERS: tuple[str, ...] = ("none", "q", "twin-q")
-"""Where the off-policy actor anchor holds a replay state (:class:`_AnchoredCritic`)."""
 
 
 def _actor_anchor(
@@ -324,15 +322,31 @@ class _AnchoredCritic(ContinuousCritic):
         assert self.prior is not None
         with torch.no_grad():
             target = self.prior(obs)
-            own = actions.detach()
-            held: torch.Tensor | None = None
-            if self.actor_anchor_filter == "q":
-                held = self._actor_value(obs, target) > self._actor_value(obs, own)
-            elif self.actor_anchor_filter == "twin-q":
-                held = self._heads(obs, target).max(dim=1, keepdim=True).values >= self._heads(obs, own).min(
-                    dim=1, keepdim=True
-                ).values
+            held = ANCHOR_FILTERS[self.actor_anchor_filter](self, obs, target, actions.detach())
         return _actor_anchor(q, actions, target, held, self.actor_anchor_alpha)
+
+
+def _every_state(critic: _AnchoredCritic, obs: torch.Tensor, target: torch.Tensor, own: torch.Tensor) -> None:
+    """Filter ``none``: the anchor holds every replay state."""
+    return None
+
+
+def _q_filter(critic: _AnchoredCritic, obs: torch.Tensor, target: torch.Tensor, own: torch.Tensor) -> torch.Tensor:
+    """Filter ``q``: held where the critic rates the prior's action above the actor's own."""
+    return critic._actor_value(obs, target) > critic._actor_value(obs, own)
+
+
+def _twin_q_filter(critic: _AnchoredCritic, obs: torch.Tensor, target: torch.Tensor, own: torch.Tensor) -> torch.Tensor:
+    """Filter ``twin-q``: held unless every Q-net rates the actor's action above every Q-net's rating of the prior's."""
+    return critic._heads(obs, target).max(dim=1, keepdim=True).values >= critic._heads(obs, own).min(dim=1, keepdim=True).values
+
+
+ANCHOR_FILTERS: dict[str, Callable[[_AnchoredCritic, torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor | None]] = {
+    "none": _every_state,
+    "q": _q_filter,
+    "twin-q": _twin_q_filter,
+}
+"""Which replay states the off-policy actor anchor holds, by name: each gives a bool mask of shape (batch, 1), or None for all."""
 
 
 def _checked_filter(name: str) -> str:

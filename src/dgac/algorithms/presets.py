@@ -440,7 +440,7 @@ class OffPolicyHyperparams(Hyperparams):
                 raise DgacError(f"{name} must be positive, got {getattr(self, name)}")
         if self.actor_anchor_alpha is not None and not self.actor_anchor_alpha > 0:
             raise DgacError(f"actor_anchor_alpha must be positive (or none), got {self.actor_anchor_alpha}")
-        if self.actor_anchor_filter not in ANCHOR_FILTERS:
+        if not isinstance(self.actor_anchor_filter, str) or self.actor_anchor_filter not in ANCHOR_FILTERS:
             raise DgacError(
                 f"actor_anchor_filter must be one of {', '.join(ANCHOR_FILTERS)}, got {self.actor_anchor_filter!r}"
             )

@@ -75,7 +75,7 @@ DGAC_POLICIES: dict[str, type[BasePolicy]] = {
 """dgac's policy classes, by the name :data:`EXTRAS` records."""
 _NUMBER_KWARGS = ("value_lr_scale", "actor_anchor_alpha")
 _COUNT_KWARGS = ("clipped_members",)
-_CHOICE_KWARGS = {"actor_anchor_filter": ANCHOR_FILTERS}
+_CHOICE_KWARGS: dict[str, tuple[str, ...]] = {"actor_anchor_filter": tuple(ANCHOR_FILTERS)}
 _MAX_MEMBERS = 64
 """The most clipped members a zip may record (an untrusted count sizes the head dgac builds)."""
 _NORMALIZER = FixedObservationNormalizer.__name__

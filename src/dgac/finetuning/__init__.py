@@ -12,6 +12,7 @@ from __future__ import annotations
 from dgac.finetuning.anchors import (
     ANCHORS,
     NO_ANCHORS,
+    TAUGHT_OFF_POLICY_ANCHORS,
     TAUGHT_ON_POLICY_ANCHORS,
     Anchor,
     AnchorContext,
@@ -34,6 +35,7 @@ from dgac.finetuning.anchors import (
 __all__ = [
     "ANCHORS",
     "NO_ANCHORS",
+    "TAUGHT_OFF_POLICY_ANCHORS",
     "TAUGHT_ON_POLICY_ANCHORS",
     "Anchor",
     "AnchorContext",

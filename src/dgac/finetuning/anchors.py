@@ -496,15 +496,15 @@ class OffPolicyActorAnchor(Anchor):
     class Parameters:
         """Settings of ``actor-anchor``."""
 
-        alpha: float = 0.5
-        """TD3+BC's alpha (smaller holds the actor closer to its start)."""
+        alpha: float = 0.1
+        """TD3+BC's alpha (smaller holds the actor closer to its start; TD3+BC's own is 2.5)."""
         filter: str = "twin-q"
         """Which replay states it holds: ``none`` (all), ``q`` or ``twin-q`` (docs/presets.md)."""
 
         def __post_init__(self) -> None:
             if not self.alpha > 0:
                 raise DgacError(f"actor-anchor: alpha must be positive, got {self.alpha}")
-            if self.filter not in ANCHOR_FILTERS:
+            if not isinstance(self.filter, str) or self.filter not in ANCHOR_FILTERS:
                 raise DgacError(f"actor-anchor: filter must be one of {', '.join(ANCHOR_FILTERS)}, got {self.filter!r}")
 
     @classmethod
@@ -544,13 +544,22 @@ Chosen by the fine-tuning benchmark (docs/fine-tuning.md): of the registered
 anchors, ``critic-first`` held the taught start best at no cost to the final return.
 """
 
+TAUGHT_OFF_POLICY_ANCHORS: tuple[str, ...] = ("actor-anchor",)
+"""The anchors SAC and TD3 fine-tune a taught policy with when none are named (and the preset anchors none).
+
+SB3's own off-policy fine-tuning discards a taught actor within 1,000 steps on
+HalfCheetah-v5 and Hopper-v5; ``actor-anchor`` held it on both (docs/fine-tuning.md).
+"""
+
 NO_ANCHORS = "none"
 """The anchor list that names no anchor (``--anchors none``)."""
 
 
 def default_anchors(*, on_policy: bool, taught: bool) -> tuple[str, ...]:
-    """The anchors a run uses when it names none: :data:`TAUGHT_ON_POLICY_ANCHORS` for a taught on-policy start."""
-    return TAUGHT_ON_POLICY_ANCHORS if on_policy and taught else ()
+    """The anchors a run uses when it names none: :data:`TAUGHT_ON_POLICY_ANCHORS` or :data:`TAUGHT_OFF_POLICY_ANCHORS` for a taught start."""
+    if not taught:
+        return ()
+    return TAUGHT_ON_POLICY_ANCHORS if on_policy else TAUGHT_OFF_POLICY_ANCHORS
 
 
 def parse_anchor(spec: str) -> tuple[type[Anchor], Any]:

@@ -49,6 +49,7 @@ from dgac import _io
 from dgac.algorithms import ADAPTERS, Hyperparams, default_preset, get_adapter, get_preset, model_files
 from dgac.algorithms.ensembles import DEFAULT_NET_ARCH, ensemble_members, ensemble_net_arch, joined_net_arch
 from dgac.algorithms.policies import ClippedMembersActorCriticPolicy
+from dgac.algorithms.presets import OffPolicyHyperparams
 from dgac.data import load_demonstrations
 from dgac.data.minari_io import dataset_on_disk
 from dgac.errors import DgacError
@@ -91,7 +92,7 @@ class TrainSettings:
     eval_episodes: int = 5
     """Episodes per evaluation."""
     anchors: tuple[str, ...] | None = None
-    """Anchors holding the taught policy in fine-tuning, ``critic-first``, ``demo-bc``, ``keep-taught``, ``widen-std``, ``lr-by-std`` (on-policy), ``actor-anchor`` (sac, td3) (``name:field=value``) or ``none``; None: ``critic-first`` for a taught ppo, a2c, trpo start."""
+    """Anchors holding the taught policy in fine-tuning, ``critic-first``, ``demo-bc``, ``keep-taught``, ``widen-std``, ``lr-by-std`` (on-policy), ``actor-anchor`` (sac, td3) (``name:field=value``) or ``none``; None: ``critic-first`` for a taught ppo, a2c, trpo start, ``actor-anchor`` for a taught sac, td3 one."""
 
     def __post_init__(self) -> None:
         for name in ("steps", "eval_every", "eval_episodes"):
@@ -123,7 +124,9 @@ class TrainSettings:
         if self.anchors is not None:
             return self
         on_policy = get_adapter(self.algo).family == "on_policy"
-        return replace(self, anchors=default_anchors(on_policy=on_policy, taught=taught))
+        # A preset that anchors the actor itself (actor_anchor_alpha) is the run's anchor already.
+        anchored = isinstance(self.hyperparams, OffPolicyHyperparams) and self.hyperparams.actor_anchor_alpha is not None
+        return replace(self, anchors=default_anchors(on_policy=on_policy, taught=taught and not anchored))
 
 
 @dataclass(frozen=True, kw_only=True)
