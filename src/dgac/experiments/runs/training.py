@@ -119,6 +119,10 @@ class TrainSettings:
         """The hyperparameters ``preset`` names for ``algo``, resolved when the settings were made."""
         return self.__dict__["_hyperparams"]
 
+    def model_hyperparams(self) -> Hyperparams:
+        """The hyperparameters the model is built with: the preset's, as the anchors change them (``actor-anchor``)."""
+        return anchored_hyperparams(self.anchors or (), self.hyperparams)
+
     def with_anchors_for(self, *, taught: bool) -> TrainSettings:
         """These settings with the anchors resolved (None: the default for a start that is ``taught`` or not)."""
         if self.anchors is not None:
@@ -338,7 +342,7 @@ def _load_checkpoint(path: Path, settings: TrainSettings, *, trust_model_file: b
     the model the preset builds supplies what the zip keeps as pickled objects
     (schedules, ``train_freq``, action noise), and the env its spaces.
     """
-    hyperparams = settings.hyperparams
+    hyperparams = settings.model_hyperparams()
     built = hyperparams.algorithm_class()
     file = model_files.read_model_file(path)
     saved_by = model_files.algorithm_of(file)  # also checks that the file is an SB3 model
@@ -419,7 +423,7 @@ def build_model(
             "anchor 'actor-anchor' holds the actor the run starts from, and a run from scratch has none: "
             "give --init MODEL.zip (from dgac pretrain), or --anchors none"
         )
-    hyperparams = anchored_hyperparams(anchors, settings.hyperparams)
+    hyperparams = settings.model_hyperparams()
     policy_kwargs = hyperparams.policy_kwargs()
     source = None
     if init is not None:
