@@ -304,7 +304,7 @@ class _AnchoredCritic(ContinuousCritic):
     def __init__(self, *args: Any, actor_anchor_alpha: float, actor_anchor_filter: str = "none", **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.actor_anchor_alpha = float(actor_anchor_alpha)
-        self.actor_anchor_filter = _checked_filter(actor_anchor_filter)
+        self.actor_anchor_filter = actor_anchor_filter
         # A callable, not a submodule: the prior's weights belong to the policy,
         # and the critic's parameters (its optimizer's, its Polyak pairs) stay SB3's.
         self.prior: Callable[[torch.Tensor], torch.Tensor] | None = None
@@ -349,9 +349,10 @@ ANCHOR_FILTERS: dict[str, Callable[[_AnchoredCritic, torch.Tensor, torch.Tensor,
 """Which replay states the off-policy actor anchor holds, by name: each gives a bool mask of shape (batch, 1), or None for all."""
 
 
-def _checked_filter(name: str) -> str:
-    if name not in ANCHOR_FILTERS:
-        raise DgacError(f"actor_anchor_filter must be one of {', '.join(ANCHOR_FILTERS)}, got {name!r}")
+def check_anchor_filter(name: object, what: str = "actor_anchor_filter") -> str:
+    """``name`` if it names one of :data:`ANCHOR_FILTERS`; a one-line error calling it ``what`` otherwise."""
+    if not isinstance(name, str) or name not in ANCHOR_FILTERS:
+        raise DgacError(f"{what} must be one of {', '.join(ANCHOR_FILTERS)}, got {name!r}")
     return name
 
 
@@ -441,7 +442,7 @@ class _AnchoredActorPolicy:
         if not actor_anchor_alpha > 0:
             raise DgacError(f"actor_anchor_alpha must be positive, got {actor_anchor_alpha}")
         self.actor_anchor_alpha = float(actor_anchor_alpha)
-        self.actor_anchor_filter = _checked_filter(actor_anchor_filter)
+        self.actor_anchor_filter = check_anchor_filter(actor_anchor_filter)
         super().__init__(*args, **kwargs)  # type: ignore[call-arg]
 
     def _build(self, lr_schedule: Callable[[float], float]) -> None:

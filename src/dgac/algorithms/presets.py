@@ -47,11 +47,11 @@ from stable_baselines3.sac.policies import SACPolicy
 from stable_baselines3.td3.policies import TD3Policy
 
 from dgac.algorithms.policies import (
-    ANCHOR_FILTERS,
     AnchoredSACPolicy,
     AnchoredTD3Policy,
     ClippedMembersActorCriticPolicy,
     SplitLrActorCriticPolicy,
+    check_anchor_filter,
 )
 from dgac.algorithms.stock_zip import saving_class
 from dgac.algorithms.value_fit import PPOWithValueFit
@@ -440,10 +440,7 @@ class OffPolicyHyperparams(Hyperparams):
                 raise DgacError(f"{name} must be positive, got {getattr(self, name)}")
         if self.actor_anchor_alpha is not None and not self.actor_anchor_alpha > 0:
             raise DgacError(f"actor_anchor_alpha must be positive (or none), got {self.actor_anchor_alpha}")
-        if not isinstance(self.actor_anchor_filter, str) or self.actor_anchor_filter not in ANCHOR_FILTERS:
-            raise DgacError(
-                f"actor_anchor_filter must be one of {', '.join(ANCHOR_FILTERS)}, got {self.actor_anchor_filter!r}"
-            )
+        check_anchor_filter(self.actor_anchor_filter)
         if self.actor_anchor_filter != "none" and self.actor_anchor_alpha is None:
             raise DgacError("actor_anchor_filter filters the actor's anchor: set actor_anchor_alpha too")
 

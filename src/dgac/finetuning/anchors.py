@@ -32,7 +32,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from dgac.algorithms.policies import ANCHOR_FILTERS, ANCHORED_POLICIES, give_actor_its_own_rate
+from dgac.algorithms.policies import ANCHORED_POLICIES, check_anchor_filter, give_actor_its_own_rate
 from dgac.algorithms.presets import Hyperparams, OffPolicyHyperparams
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
@@ -504,8 +504,7 @@ class OffPolicyActorAnchor(Anchor):
         def __post_init__(self) -> None:
             if not self.alpha > 0:
                 raise DgacError(f"actor-anchor: alpha must be positive, got {self.alpha}")
-            if not isinstance(self.filter, str) or self.filter not in ANCHOR_FILTERS:
-                raise DgacError(f"actor-anchor: filter must be one of {', '.join(ANCHOR_FILTERS)}, got {self.filter!r}")
+            check_anchor_filter(self.filter, "actor-anchor: filter")
 
     @classmethod
     def _hyperparams(cls, hyperparams: Hyperparams, parameters: Any) -> Hyperparams:

@@ -49,7 +49,6 @@ from dgac import _io
 from dgac.algorithms import ADAPTERS, Hyperparams, default_preset, get_adapter, get_preset, model_files
 from dgac.algorithms.ensembles import DEFAULT_NET_ARCH, ensemble_members, ensemble_net_arch, joined_net_arch
 from dgac.algorithms.policies import ClippedMembersActorCriticPolicy
-from dgac.algorithms.presets import OffPolicyHyperparams
 from dgac.data import load_demonstrations
 from dgac.data.minari_io import dataset_on_disk
 from dgac.errors import DgacError
@@ -128,9 +127,8 @@ class TrainSettings:
         if self.anchors is not None:
             return self
         on_policy = get_adapter(self.algo).family == "on_policy"
-        # A preset that anchors the actor itself (actor_anchor_alpha) is the run's anchor already.
-        anchored = isinstance(self.hyperparams, OffPolicyHyperparams) and self.hyperparams.actor_anchor_alpha is not None
-        return replace(self, anchors=default_anchors(on_policy=on_policy, taught=taught and not anchored))
+        # A preset that anchors the actor to its start itself (actor_anchor_alpha) is the run's anchor already.
+        return replace(self, anchors=default_anchors(on_policy=on_policy, taught=taught and not self.hyperparams.needs_start()))
 
 
 @dataclass(frozen=True, kw_only=True)
