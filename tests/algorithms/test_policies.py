@@ -185,6 +185,32 @@ def test_the_anchored_sac_critic_pulls_the_actors_mean_only_where_the_actor_loss
         torch.testing.assert_close(a, b)
 
 
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_the_anchor_weight_scales_the_term_and_at_zero_leaves_the_algorithms_own_actor_loss(algo: str) -> None:
+    policy = _off_policy(algo, "sb3:actor_anchor_alpha=0.5,actor_anchor_filter=none").policy
+    with torch.no_grad():  # an actor that has moved from its start
+        head = policy.actor.mu if algo == "sac" else policy.actor.mu[-2]  # SAC's mean layer; TD3's last before its tanh
+        head.bias.add_(0.3)
+    generator = torch.Generator().manual_seed(1)
+    obs = torch.randn(32, 3, generator=generator)
+    actions = (torch.rand(32, 1, generator=generator) * 2 - 1).requires_grad_(True)
+
+    def actor_value() -> torch.Tensor:
+        if algo == "td3":
+            return policy.critic.q1_forward(obs, actions)
+        return torch.cat(policy.critic(obs, actions), dim=1).min(dim=1, keepdim=True).values
+
+    with torch.no_grad():
+        own = torch.cat([net(torch.cat([obs, actions], dim=1)) for net in policy.critic.q_networks], dim=1)
+        own = own[:, :1] if algo == "td3" else own.min(dim=1, keepdim=True).values
+    full = (own - actor_value()).detach()
+    assert float(full.min()) > 0
+    policy.critic.anchor_weight = 0.25
+    torch.testing.assert_close(own - actor_value(), 0.25 * full)
+    policy.critic.anchor_weight = 0.0
+    torch.testing.assert_close(actor_value(), own, rtol=0, atol=0)
+
+
 def test_sacs_own_training_step_anchors_its_actor_loss_once_and_its_critic_loss_never() -> None:
     """SB3's SAC calls the critic at actions with a gradient in its actor loss only."""
     model = _off_policy("sac", "sb3:actor_anchor_alpha=0.5,learning_starts=20", seed=0)

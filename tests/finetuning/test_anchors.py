@@ -18,6 +18,7 @@ from dgac.data import Demonstrations, save_demonstrations
 from dgac.errors import DgacError
 from dgac.experiments.runs.teach import scratch_model
 from dgac.finetuning import (
+    ANCHORS,
     AnchorContext,
     DemoCloning,
     ExplorationStdWidening,
@@ -63,6 +64,7 @@ def test_specs_parse_into_their_class_and_parameters() -> None:
         ("lr-by-std:steps=0", r"^lr-by-std: steps must be positive, got 0$"),
         ("actor-anchor:alpha=0", r"^actor-anchor: alpha must be positive, got 0.0$"),
         ("actor-anchor:filter=soft", r"^actor-anchor: filter must be one of none, q, twin-q, got 'soft'$"),
+        ("actor-anchor:steps=0", r"^actor-anchor: steps must be positive, got 0$"),
     ],
 )
 def test_bad_specs_get_one_line_errors(spec: str, message: str) -> None:
@@ -332,6 +334,28 @@ def test_an_actor_anchored_sac_run_holds_its_start_and_needs_one(tmp_path: Path)
 
     # The same 150 gradient steps: the anchored actor's actions stay nearer its start's.
     assert drift(result.model_path) < drift(plain.model_path)
+
+
+def test_the_actor_anchor_lets_go_linearly_over_its_steps_before_every_update(tmp_path: Path) -> None:
+    from dgac.experiments.runs.training import TrainSettings, train
+
+    start = scratch_model("Pendulum-v1", algo="sac", preset="sb3", seed=7)
+    start.save(tmp_path / "start.zip")
+    seen: list[tuple[int, float]] = []
+    class Recording(OffPolicyActorAnchor):
+        def _before_update(self) -> None:
+            super()._before_update()
+            seen.append((self.num_timesteps, self.model.policy.critic.anchor_weight))
+
+    settings = TrainSettings(env_id="Pendulum-v1", algo="sac", preset="sb3:learning_starts=50", steps=120,
+                             eval_every=120, eval_episodes=1, anchors=("actor-anchor:steps=100",))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setitem(ANCHORS, "actor-anchor", Recording)
+        train(settings, tmp_path / "run", init=tmp_path / "start.zip")
+    # Once when learning starts (step 0), then before each of the 120 steps' updates.
+    assert seen[0] == (0, 1.0) and [k for k, _ in seen[1:]] == list(range(1, 121))
+    assert all(weight == max(0.0, 1.0 - k / 100) for k, weight in seen)
+    assert Recording(OffPolicyActorAnchor.Parameters(), AnchorContext(demos=None)).weight() == 1.0  # no steps: it stays
 
 
 def _taught_context(model: PPO) -> AnchorContext:

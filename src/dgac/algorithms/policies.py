@@ -308,6 +308,10 @@ class _AnchoredCritic(ContinuousCritic):
         # A callable, not a submodule: the prior's weights belong to the policy,
         # and the critic's parameters (its optimizer's, its Polyak pairs) stay SB3's.
         self.prior: Callable[[torch.Tensor], torch.Tensor] | None = None
+        # Not part of the state: whoever lets the anchor go (the ``actor-anchor``
+        # callback) sets it before every update from the step count alone.
+        self.anchor_weight = 1.0
+        """Factor on the anchor term, in [0, 1] (0: the algorithm's own actor loss)."""
 
     def _heads(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Every Q-net's value, unanchored, shape (batch, n_critics)."""
@@ -320,10 +324,12 @@ class _AnchoredCritic(ContinuousCritic):
     def _anchor(self, obs: torch.Tensor, actions: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
         """The anchor term per state: it pulls the actor's ``actions`` (with their gradient); ``q`` sets its scale."""
         assert self.prior is not None
+        if self.anchor_weight == 0.0:
+            return torch.zeros_like(q)  # let go: no prior or filter to evaluate
         with torch.no_grad():
             target = self.prior(obs)
             held = ANCHOR_FILTERS[self.actor_anchor_filter](self, obs, target, actions.detach())
-        return _actor_anchor(q, actions, target, held, self.actor_anchor_alpha)
+        return _actor_anchor(q, actions, target, held, self.actor_anchor_alpha / self.anchor_weight)
 
 
 def _every_state(critic: _AnchoredCritic, obs: torch.Tensor, target: torch.Tensor, own: torch.Tensor) -> None:

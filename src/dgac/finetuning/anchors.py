@@ -485,7 +485,10 @@ class OffPolicyActorAnchor(Anchor):
     ``AnchoredTD3Policy``): the actor loss pays ``(mean|Q| / alpha) mean((a -
     a_0(s))^2)`` toward a frozen copy ``a_0`` of the start on the replay states the
     filter holds. The frozen copy is part of the policy's state, so a resumed run
-    anchors exactly as the uninterrupted one.
+    anchors exactly as the uninterrupted one. With ``steps``, the term's weight
+    falls linearly from 1 to 0 over that many env steps since the policy was taught
+    (TD3+BC's term decaying, so that RL can take the actor past its start); it is
+    set on the critic before every update from the step count alone.
     """
 
     name = "actor-anchor"
@@ -500,11 +503,15 @@ class OffPolicyActorAnchor(Anchor):
         """TD3+BC's alpha (smaller holds the actor closer to its start; TD3+BC's own is 2.5)."""
         filter: str = "twin-q"
         """Which replay states it holds: ``none`` (all), ``q`` or ``twin-q`` (docs/presets.md)."""
+        steps: int | None = None
+        """Env steps since the policy was taught over which the term's weight falls linearly to 0; None: it stays."""
 
         def __post_init__(self) -> None:
             if not self.alpha > 0:
                 raise DgacError(f"actor-anchor: alpha must be positive, got {self.alpha}")
             check_anchor_filter(self.filter, "actor-anchor: filter")
+            if self.steps is not None and self.steps <= 0:
+                raise DgacError(f"actor-anchor: steps must be positive, got {self.steps}")
 
     @classmethod
     def _hyperparams(cls, hyperparams: Hyperparams, parameters: Any) -> Hyperparams:
@@ -521,6 +528,18 @@ class OffPolicyActorAnchor(Anchor):
         # The model was built from hyperparams_for's hyperparameters; a model built otherwise would not be anchored.
         if not isinstance(self.model.policy, ANCHORED_POLICIES):
             raise DgacError(f"anchor {self.name!r} needs the model built with anchored_hyperparams()")
+        self._before_update()
+
+    def weight(self) -> float:
+        """The factor on the anchor term at this step: 1, falling linearly to 0 over ``steps`` since the policy was taught."""
+        steps = self.parameters.steps
+        if steps is None:
+            return 1.0
+        return max(0.0, 1.0 - self.steps_since_taught() / steps)
+
+    def _before_update(self) -> None:
+        # Derived from the step count before every gradient step, so a resumed run lets go as the uninterrupted one.
+        self.model.policy.critic.anchor_weight = self.weight()
 
 
 ANCHORS: dict[str, type[Anchor]] = {

@@ -357,7 +357,10 @@ def test_the_preset_is_resolved_once_and_recorded_by_name() -> None:
     assert set(asdict(settings)) == {"env_id", "steps", "seed", "algo", "preset", "eval_every", "eval_episodes", "anchors"}
 
 
-def test_a_run_anchored_by_actor_anchor_resumes_exactly(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("anchors", [None, ("actor-anchor:steps=200",)])
+def test_a_run_anchored_by_actor_anchor_resumes_exactly(
+    anchors: tuple[str, ...] | None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import torch
 
     from dgac.algorithms.model_files import load_model
@@ -366,13 +369,13 @@ def test_a_run_anchored_by_actor_anchor_resumes_exactly(tmp_path: Path, monkeypa
     start = scratch_model("Pendulum-v1", algo="sac", preset="sb3", seed=7)
     start.save(tmp_path / "start.zip")
     settings = TrainSettings(env_id="Pendulum-v1", algo="sac", preset="sb3:learning_starts=50", steps=300,
-                             eval_every=150, eval_episodes=1, seed=2)
+                             eval_every=150, eval_episodes=1, seed=2, anchors=anchors)
     _train_until_a_crash_at(150, settings, tmp_path / "resumed", monkeypatch, init=tmp_path / "start.zip")
     resumed = train(settings, tmp_path / "resumed", init=tmp_path / "start.zip")
     whole = train(settings, tmp_path / "whole", init=tmp_path / "start.zip")
     assert [r["eval_mean_return"] for r in resumed.progress] == [r["eval_mean_return"] for r in whole.progress]
     ours, theirs = load_model(resumed.model_path).policy, load_model(whole.model_path).policy
-    # The default for a taught SAC start, kept across the resume with the start as its anchor.
+    # The default for a taught SAC start (or one let go over 200 steps), kept across the resume with the start as its anchor.
     assert (ours.actor_anchor_alpha, ours.actor_anchor_filter) == (0.1, "twin-q")
     for key, value in theirs.state_dict().items():
         torch.testing.assert_close(ours.state_dict()[key], value, rtol=0, atol=0)
