@@ -315,3 +315,27 @@ def test_a_variant_grid_reads_beside_the_grid_it_varies_on_the_seeds_both_have(r
     assert table[:2] == ["| Hopper-v5 | dgac | 1 | 30.0 (70.0) | 0.67 (1.29) | 60.0 (100.0) | 0.30 (0.50) | 40.0 (87.5) |", ""]
     with pytest.raises(DgacError, match="no result directory at"):
         write_report(variants, out, tmp_path / "figures", compare_results=tmp_path / "nowhere")
+
+
+def test_keep_and_improve_covers_each_target_algorithm_against_its_own_scratch_runs(results: Path, tmp_path: Path) -> None:
+    # SAC runs beside the fixture's PPO ones: scratch [0, 40, 80, 100] (80 % of its maximum first at step 20,
+    # 3 s), dgac [100, 95, 120, 150] (at step 0, 1 s + 2 s of pre-training: 3 / 3 against SAC's own scratch,
+    # where PPO's would give 3 / 4); the demonstrator's mean is 200.
+    for method, returns in (("scratch", [0.0, 40.0, 80.0, 100.0]), ("dgac", [100.0, 95.0, 120.0, 150.0])):
+        data = make_result("Hopper-v5", method, 0, returns, algo="sac", preset="sb3")
+        if method == "dgac":
+            data["config"]["pretrain"]["method"] = "teach"
+        write_result(results / "Hopper-v5" / f"sac-{method}-seed0.json", data)
+    write_report(results, tmp_path / "REPORT.md", tmp_path / "figures")
+    lines = (tmp_path / "REPORT.md").read_text().splitlines()
+    table = lines[lines.index("## Keep and improve") + 5:]
+    assert table[:6] == [
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| Hopper-v5 | from scratch | 2 | 0.0 | n/a | n/a | 0.50 | 40.0 | 4 | 1.00 |",
+        "| Hopper-v5 | bc | 2 | 0.0 | n/a | n/a | 0.45 | 32.5 | 6 | 1.50 |",
+        "| Hopper-v5 | dgac | 2 | 60.0 | 0.00 | 1.33 | 0.50 | 82.5 | 4 | 1.00 |",
+        "| Hopper-v5 | from scratch (sac) | 1 | 0.0 | n/a | n/a | 0.50 | 55.0 | 3 | 1.00 |",
+        "| Hopper-v5 | dgac (sac) | 1 | 100.0 | 0.00 | 0.95 | 0.75 | 116.2 | 3 | 1.00 |",
+    ]
+    per_seed = lines[lines.index("## Keep and improve, per seed") + 5:]
+    assert "| Hopper-v5 | dgac (sac) | 0 | 100.0 | 0.95 | 10 | 150.0 | 150.0 | 0.75 | 116.2 |" in per_seed

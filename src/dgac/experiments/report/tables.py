@@ -5,6 +5,7 @@ A task or method without results is printed as "not run yet", never filled in.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Sequence
 
@@ -162,24 +163,29 @@ def _seconds_to(runs: Sequence[Run], steps: int) -> float | None:
     return float(np.mean(times))
 
 
+def _algo_label(method: str, algo: str) -> str:
+    """A method's label in the tables that cover every target algorithm: the algorithm named where it is not PPO."""
+    return METHOD_LABELS[method] + ("" if algo == "ppo" else f" ({algo})")
+
+
 def keep_and_improve_section(grid: Grid) -> list[str]:
-    """Per task and method: does fine-tuning keep what was taught, pass the demonstrator, and at what wall-clock cost."""
+    """Per task, target algorithm and method: does fine-tuning keep what was taught, pass the demonstrator, at what cost."""
     intro = (
-        "Per task (PPO as the target algorithm), over each method's mean curve: its value at step 0 (before any "
+        "Per task and target algorithm (PPO where the method's label names no other), over each method's mean curve: its value at step 0 (before any "
         "target-env step) and that value's standard error as a share of it (from each seed's evaluation "
         "episodes: how precisely the start, and so the 0.9 below, is known), its lowest value after step 0 "
         "as a share of the start (no forgetting: >= 0.9), the final "
         "return as a share of the demonstrator's mean over its recorded episodes, the curve mean, and the "
         "wall-clock seconds (pre-training included) until the mean curve first reaches 80 % of the maximum of "
-        "PPO-from-scratch's, with their ratio to PPO from scratch's."
+        "the same algorithm's from-scratch curve, with their ratio to that from-scratch run's."
     )
     rows = []
-    for env_id in grid.envs:
-        scratch = grid.group(env_id, "scratch")
-        why, scratch_steps = _steps_at(grid, env_id, "scratch", 0.8)
+    for env_id, algo in itertools.product(grid.envs, grid.algos):
+        scratch = grid.group(env_id, "scratch", algo=algo)
+        why, scratch_steps = _steps_at(grid, env_id, "scratch", 0.8, algo=algo)
         scratch_time = _seconds_to(scratch, scratch_steps) if scratch_steps is not None else None
         for method in grid.methods:
-            runs = grid.group(env_id, method)
+            runs = grid.group(env_id, method, algo=algo)
             if not runs:
                 continue
             expert = runs[0].expert_return if runs[0].expert_return is not None else grid.expert_return(env_id)
@@ -187,11 +193,11 @@ def keep_and_improve_section(grid: Grid) -> list[str]:
             sems = [r.start_sem for r in runs]
             sem = math.sqrt(sum(v * v for v in sems)) / len(runs) if None not in sems else None  # type: ignore[operator]
             precision = sem / start if sem is not None and start and start > 0 else None
-            why, reached = _steps_at(grid, env_id, method, 0.8)
+            why, reached = _steps_at(grid, env_id, method, 0.8, algo=algo)
             seconds = _seconds_to(runs, reached) if reached is not None else None
             ratio = seconds / scratch_time if seconds is not None and scratch_time else None
             rows.append([
-                env_id, METHOD_LABELS[method], str(len(runs)), format_number(start), format_number(precision, 2),
+                env_id, _algo_label(method, algo), str(len(runs)), format_number(start), format_number(precision, 2),
                 format_number(lowest, 2), format_number(final_share, 2), f"{curve_mean:.1f}",
                 why or format_number(seconds, 0), why or format_number(ratio, 2),
             ])  # fmt: skip
@@ -204,23 +210,23 @@ def keep_and_improve_section(grid: Grid) -> list[str]:
 def keep_and_improve_per_seed_section(grid: Grid) -> list[str]:
     """Per task, pre-trained method and seed: what its own curve kept of its start and where it ended."""
     intro = (
-        "Per seed of each pre-trained method (PPO as the target algorithm): its evaluation at step 0, its "
+        "Per seed of each pre-trained method (PPO where its label names no other algorithm): its evaluation at step 0, its "
         "lowest after step 0 as a share of that and the step it came at, its best and final evaluations, the "
         "final as a share of the demonstrator's mean, and the mean of its evaluations (the curve mean of one seed)."
     )
     rows = []
-    for env_id in grid.envs:
+    for env_id, algo in itertools.product(grid.envs, grid.algos):
         for method in grid.methods:
             if method not in PRETRAINED:
                 continue
-            for run in grid.group(env_id, method):
+            for run in grid.group(env_id, method, algo=algo):
                 returns, steps = run.returns, run.timesteps
                 expert = run.expert_return if run.expert_return is not None else grid.expert_return(env_id)
                 start, lowest, final, final_share, curve_mean = _curve_figures([run], expert)
                 after = returns[1:] if start is not None else returns
                 low = int(np.argmin(after)) + (1 if start is not None else 0) if len(after) else None
                 rows.append([
-                    env_id, METHOD_LABELS[method], str(run.seed), format_number(start), format_number(lowest, 2),
+                    env_id, _algo_label(method, algo), str(run.seed), format_number(start), format_number(lowest, 2),
                     f"{int(steps[low]):,}" if low is not None else "n/a", format_number(float(returns.max())),
                     format_number(final), format_number(final_share, 2), f"{curve_mean:.1f}",
                 ])  # fmt: skip
@@ -259,7 +265,7 @@ def comparison_section(grid: Grid, other: Grid, name: str) -> list[str]:
                 shared = sorted(set(mine) & set(theirs))
                 if not shared:
                     continue
-                label = METHOD_LABELS[method] + ("" if algo == "ppo" else f" ({algo})")
+                label = _algo_label(method, algo)
                 expert = mine[shared[0]].expert_return or grid.expert_return(env_id)
                 for seeds in (shared, *([k] for k in shared if len(shared) > 1)):
                     a = _curve_figures([mine[k] for k in seeds], expert)
