@@ -43,10 +43,12 @@ from stable_baselines3.common.monitor import Monitor
 
 import dgac
 from dgac.algorithms import get_adapter
+from dgac.experiments.bench.results import git_state
 from dgac.experiments.runs.training import EVAL_SEED_OFFSET, build_model
 from dgac.pretraining import action_mse, action_scale, deterministic_action
 
-FIELDS = ["preset", "seed", "check", "timesteps", "weight_change", "action_mse", "ent_coef", "return"]
+FIELDS = ["preset", "seed", "check", "timesteps", "weight_change", "action_mse", "ent_coef", "return", "commit"]
+TEXT_FIELDS = ["preset", "commit"]
 
 
 def actor_parameters(model: BaseAlgorithm) -> list[torch.Tensor]:
@@ -123,6 +125,12 @@ def entropy_coefficient(model: BaseAlgorithm) -> float:
     return float(coef) if coef is not None else float("nan")
 
 
+def code_commit() -> str:
+    """The commit the process runs (with ``+modified`` where dgac's source differs from it), or ``unknown``."""
+    state = git_state()
+    return "unknown" if state is None else state["commit"][:7] + ("+modified" if state["modified"] else "")
+
+
 def preset_curve(preset: str, args, demos) -> list[dict]:
     """Rows for one preset: check 0 (the pre-trained actor as loaded), then one every ``args.every`` steps."""
     # The rows keep the preset's name as given; --anchor-alpha is reported in the setup.
@@ -133,7 +141,7 @@ def preset_curve(preset: str, args, demos) -> list[dict]:
     if args.replay_demos:
         get_adapter(args.algo).seed_replay_buffer(model, demos)
     start_weights = [p.detach().clone() for p in actor_parameters(model)]
-    rows = []
+    rows, commit = [], code_commit()
     # --freeze-actor-steps: the actor gets no gradient until then (the critic and,
     # for SAC, the entropy coefficient still learn); checked between chunks of --every.
     set_actor_trainable(model, args.freeze_actor_steps <= 0)
@@ -150,7 +158,7 @@ def preset_curve(preset: str, args, demos) -> list[dict]:
         ret = dgac.evaluate(model, args.env, episodes=3, seed=EVAL_SEED_OFFSET + args.seed).mean
         rows.append({"preset": preset, "seed": args.seed, "check": check, "timesteps": model.num_timesteps,
                      "weight_change": float(change.mean()), "action_mse": mse,
-                     "ent_coef": entropy_coefficient(model), "return": ret})
+                     "ent_coef": entropy_coefficient(model), "return": ret, "commit": commit})
         print(rows[-1], flush=True)
     env.close()
     return rows
@@ -203,6 +211,9 @@ def write_report(out: Path, rows: list[dict], args: argparse.Namespace) -> None:
                                 for key, digits in (("weight_change", 5), ("action_mse", 4), ("return", 1)))
             coef = f" {mean_std((r['ent_coef'] for r in at), 3)} |" if with_coef else ""
             lines.append(f"| `{preset}` | {int(at[0]['timesteps']):,} | {len(at)} | {change} | {mse} |{coef} {ret} |")
+    commits = sorted({r.get("commit") or "none recorded" for r in rows})
+    lines += ["", f"Code: {', '.join(commits)} (each row of `results.csv` records the commit it ran at; where it "
+              "records none, the folder's README names it)."]
     # Made from results.csv alone: an interrupted write is remade by the next run.
     (out / "REPORT.md").write_text("\n".join(lines) + "\n")
 
@@ -234,7 +245,7 @@ def main() -> None:
                         help="how the --init models were pre-trained, for the report (e.g. '--critic-epochs 0')")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
-    out, raw, rows, demos = start(args, f"first-updates-{args.algo}", text_fields=["preset"])
+    out, raw, rows, demos = start(args, f"first-updates-{args.algo}", text_fields=TEXT_FIELDS)
     for preset in args.presets:
         if any(r["preset"] == preset and int(r["seed"]) == args.seed for r in rows):
             continue
