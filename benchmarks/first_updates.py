@@ -116,6 +116,16 @@ def anchored(preset: str, alpha: float) -> str:
     return preset + ("," if ":" in preset else ":") + f"actor_anchor_alpha={alpha!r}"
 
 
+def set_sac_log_std(model: BaseAlgorithm, log_std: float) -> None:
+    """SAC: the actor's log-std head set to ``log_std`` on every state (weights 0), before any update."""
+    head = getattr(model.policy.actor, "log_std", None)
+    if not isinstance(head, torch.nn.Linear):
+        raise SystemExit(f"--initial-log-std needs SAC's state-dependent log-std head, which {type(model).__name__} lacks")
+    with torch.no_grad():
+        head.weight.zero_()
+        head.bias.fill_(log_std)
+
+
 def entropy_coefficient(model: BaseAlgorithm) -> float:
     """SAC's current entropy coefficient (learned or fixed); NaN for other algorithms."""
     log_coef = getattr(model, "log_ent_coef", None)
@@ -140,6 +150,8 @@ def preset_curve(preset: str, args, demos) -> list[dict]:
     model = build_model(settings, env, init=args.init, tensorboard_log=None)
     if args.replay_demos:
         get_adapter(args.algo).seed_replay_buffer(model, demos)
+    if args.initial_log_std is not None:
+        set_sac_log_std(model, args.initial_log_std)
     start_weights = [p.detach().clone() for p in actor_parameters(model)]
     rows, commit = [], code_commit()
     # --freeze-actor-steps: the actor gets no gradient until then (the critic and,
@@ -169,6 +181,9 @@ def setup_sentences(args: argparse.Namespace) -> str:
     text = ""
     if args.replay_demos:
         text += " The replay buffer starts with the demonstrations (`--replay-demos`)."
+    if args.initial_log_std is not None:
+        text += (f" SAC's log-std head is set to {args.initial_log_std:g} on every state (std "
+                 f"{np.exp(args.initial_log_std):.3g} before the tanh) first (`--initial-log-std`).")
     if args.freeze_actor_steps > 0:
         text += f" The actor is frozen for the first {args.freeze_actor_steps:,} steps (`--freeze-actor-steps`)."
     if args.anchor_alpha > 0:
@@ -243,6 +258,8 @@ def main() -> None:
                         help="the cloning's learning rate falls linearly to 0 over this many env steps (0: constant)")
     parser.add_argument("--made-with", default="default settings",
                         help="how the --init models were pre-trained, for the report (e.g. '--critic-epochs 0')")
+    parser.add_argument("--initial-log-std", type=float, default=None,
+                        help="sac: set the actor's log-std head to this value on every state before fine-tuning")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
     out, raw, rows, demos = start(args, f"first-updates-{args.algo}", text_fields=TEXT_FIELDS)
