@@ -396,16 +396,40 @@ def test_an_unknown_exploration_std_is_refused_by_name() -> None:
         CloneSettings(exploration_std_floor=0)
 
 
-def test_a_policy_without_a_state_independent_std_keeps_its_own(pendulum_demos: Demonstrations) -> None:
+def test_sacs_log_std_layer_gives_every_state_the_held_out_std_before_its_tanh(pendulum_demos: Demonstrations) -> None:
+    settings = PretrainSettings(
+        clone=CloneSettings(max_steps=10, min_steps=0, exploration_std="holdout", exploration_std_floor=0.3),
+        critic=CriticPretrainSettings(epochs=1, steps_per_epoch=64, iterations=2),
+    )
+    nets = pretrain(pendulum_demos, settings, get_preset(None, "sac"), seed=0)
+    report = nets.clone_report
+    assert report is not None and len(report.holdout_rms) == 1
+    # Pendulum's half range is 2: the std (in the env's units) between 0.3 x 2 and 2, the layer's 1 / 2 of it.
+    expected = min(max(report.holdout_rms[0], 0.6), 2.0)
+    assert report.exploration_std == pytest.approx([expected], rel=1e-6)
+    actor = nets.actor.actor
+    assert torch.count_nonzero(actor.log_std.weight) == 0
+    assert float(actor.log_std.bias) == pytest.approx(float(np.log(expected / 2.0)), rel=1e-6)
+    obs = torch.as_tensor(np.random.default_rng(0).uniform(-1, 1, (5, 3)), dtype=torch.float32)
+    _, log_std, _ = actor.get_action_dist_params(obs)
+    assert torch.allclose(log_std, torch.full_like(log_std, float(np.log(expected / 2.0))))
+    # ``preset`` leaves the layer as initialised (its weights not zeroed).
+    kept = pretrain(pendulum_demos, replace(settings, clone=replace(settings.clone, exploration_std="preset")),
+                    get_preset(None, "sac"), seed=0)
+    assert kept.clone_report is not None and kept.clone_report.exploration_std == []
+    assert torch.count_nonzero(kept.actor.actor.log_std.weight) > 0
+
+
+def test_td3_explores_with_its_presets_noise_so_the_rule_sets_nothing(pendulum_demos: Demonstrations) -> None:
     settings = PretrainSettings(
         clone=CloneSettings(max_steps=10, min_steps=0, exploration_std="holdout"),
         critic=CriticPretrainSettings(epochs=1, steps_per_epoch=64, iterations=2),
     )
-    nets = pretrain(pendulum_demos, settings, get_preset(None, "sac"), seed=0)
+    nets = pretrain(pendulum_demos, settings, get_preset(None, "td3"), seed=0)
     assert nets.clone_report is not None and nets.clone_report.exploration_std == []
     # With the epochs given, the default rule has nothing to set, so no episode is held out at all.
     given = replace(settings, actor=ActorPretrainSettings(epochs=2), clone=CloneSettings())
-    nets = pretrain(pendulum_demos, given, get_preset(None, "sac"), seed=0)
+    nets = pretrain(pendulum_demos, given, get_preset(None, "td3"), seed=0)
     assert nets.clone_report is not None and nets.clone_report.choice_steps == 0
     assert nets.clone_report.holdout_episodes == [] and nets.clone_report.exploration_std == []
 

@@ -151,6 +151,15 @@ def state_independent_log_std(policy: BasePolicy) -> torch.nn.Parameter | None:
     return log_std
 
 
+def squashed_log_std_head(policy: BasePolicy) -> torch.nn.Linear | None:
+    """SAC's actor's state-dependent log-std layer (of the Gaussian before its tanh); None without one (gSDE, others)."""
+    actor = getattr(policy, "actor", None)
+    head = getattr(actor, "log_std", None)
+    if not isinstance(head, torch.nn.Linear) or getattr(actor, "use_sde", False):
+        return None
+    return head
+
+
 def mean_action(policy: ActorCriticPolicy, observations: torch.Tensor) -> torch.Tensor:
     """The Gaussian policy's mean action (what deterministic evaluation plays, before clipping)."""
     features = policy.extract_features(observations, policy.pi_features_extractor)

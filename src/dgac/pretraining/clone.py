@@ -43,9 +43,12 @@ depend on the data made from the data:
   taught gait, and "Pilot: the exploration std from the held-out error" this
   rule). It lies between
   ``exploration_std_floor`` of half the action range and the preset's std.
-  ``preset`` keeps the preset's initial log-std. Only policies with a
-  state-independent std have one to set (PPO, A2C, TRPO without gSDE); SAC and
-  TD3 explore their own way, and for them the rule fits nothing.
+  ``preset`` keeps the preset's initial log-std. SAC's std is an output of its
+  actor (a log-std layer, before the tanh that squashes the Gaussian onto the
+  [-1, 1]-scaled action); ``holdout`` makes that layer give every state the same
+  std, the held-out error divided by half the range, between the floor and 1 (the
+  typical std of SB3's initialisation). TD3's exploration is the preset's action
+  noise, and for it (and gSDE policies) the rule fits nothing.
 
 - **members**: ``CloneSettings.members`` clones at their own seeds (:func:`member_seed`),
   joined exactly into one policy that averages their actions (:func:`clone_ensemble`), in
@@ -83,7 +86,13 @@ from dgac.algorithms.ensembles import (
 )
 from dgac.data import Demonstrations
 from dgac.errors import DgacError
-from dgac.pretraining.bc import actor_parameters, deterministic_action, space_action_scale, state_independent_log_std
+from dgac.pretraining.bc import (
+    actor_parameters,
+    deterministic_action,
+    space_action_scale,
+    squashed_log_std_head,
+    state_independent_log_std,
+)
 
 DEFAULT_MEMBERS = 3
 """Clones joined where ``CloneSettings.members`` is None and the target's actor can join them.
@@ -518,16 +527,27 @@ def _set_exploration_std(
     policy: BasePolicy, demos: Demonstrations, settings: CloneSettings, rms: np.ndarray
 ) -> list[float]:
     """Give ``policy`` the std ``settings.exploration_std`` makes of the held-out ``rms``; the std set (empty: none)."""
-    log_std = state_independent_log_std(policy)
+    log_std, head = state_independent_log_std(policy), squashed_log_std_head(policy)
     rule = settings.exploration_std
-    # ``preset`` leaves the parameter untouched, bit for bit (exp then log would not).
-    if rule == "preset" or log_std is None:
+    # ``preset`` leaves the parameters untouched, bit for bit (exp then log would not).
+    if rule == "preset" or (log_std is None and head is None):
         return []
-    floor = settings.exploration_std_floor * _bounds(demos).astype(np.float64)
-    preset = log_std.detach().double().exp().numpy().reshape(floor.shape)
-    std = EXPLORATION_STDS[rule](rms, preset, floor)
+    half = _bounds(demos).astype(np.float64)
+    floor = settings.exploration_std_floor * half
+    if log_std is not None:
+        preset = log_std.detach().double().exp().numpy().reshape(floor.shape)
+        std = EXPLORATION_STDS[rule](rms, preset, floor)
+        with torch.no_grad():
+            log_std.copy_(torch.as_tensor(np.log(std).reshape(log_std.shape), dtype=log_std.dtype))
+        return [float(x) for x in std.reshape(-1)]
+    assert head is not None
+    # SAC: the Gaussian lives before the tanh, in the [-1, 1]-scaled action, where a std s spreads the action
+    # by about s * half the range near the middle (tanh' = 1 at 0) and less towards the bounds. Its cap is
+    # std 1 there (log-std 0, what SB3's initialised layer gives on average), its floor the PPO rule's.
+    std = EXPLORATION_STDS[rule](rms, half, floor)
     with torch.no_grad():
-        log_std.copy_(torch.as_tensor(np.log(std).reshape(log_std.shape), dtype=log_std.dtype))
+        head.weight.zero_()
+        head.bias.copy_(torch.as_tensor(np.log(std / half).reshape(-1), dtype=head.bias.dtype))
     return [float(x) for x in std.reshape(-1)]
 
 
@@ -565,10 +585,11 @@ def clone_policy(
     if epochs is not None and epochs <= 0:
         raise DgacError(f"actor.epochs must be positive, got {epochs}")
     # The policy to fit; ``make_policy`` builds the same one each call, so building it before the held-out fit
-    # changes nothing. Only a policy with a state-independent std has one to set; for the others the rule has
-    # nothing to do.
+    # changes nothing. Only a policy with a state-independent std, or SAC's log-std layer, has one to set; for
+    # the others the rule has nothing to do.
     policy = make_policy()
-    std_from_holdout = settings.exploration_std != "preset" and state_independent_log_std(policy) is not None
+    has_std = state_independent_log_std(policy) is not None or squashed_log_std_head(policy) is not None
+    std_from_holdout = settings.exploration_std != "preset" and has_std
     fit: HoldoutFit | None = None
     if chosen or std_from_holdout:
         _check_an_episode_can_be_held_out(demos, choose_epochs=chosen, std_from_holdout=std_from_holdout)
