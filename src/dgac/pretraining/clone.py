@@ -325,8 +325,9 @@ class CloneReport:
         holdout_losses: Per pass of the held-out fit, the held-out error (``CloneSettings.holdout_statistic``).
         holdout_rms: Per action dimension, the root-mean-square error on the held-out episodes in the env's
             units after the chosen passes (empty when no held-out fit ran).
-        exploration_std: Per action dimension, the std the policy was given (``CloneSettings.exploration_std``);
-            empty when the policy kept its own (``preset``, or a policy without a state-independent std).
+        exploration_std: Per action dimension, the std the policy was given (``CloneSettings.exploration_std``),
+            in the env's units (SAC's: its std before the tanh times half the range); empty when the policy
+            kept its own (``preset``, or a policy with neither a state-independent std nor SAC's log-std layer).
         member_epochs: With ``CloneSettings.members`` above 1, each member's ``epochs`` (member 0 chooses them, the
             others take its number); empty for one clone. ``steps`` and ``choice_steps`` are then the members' sums,
             ``final_loss`` the joined policy's, and every other field member 0's.
