@@ -46,6 +46,7 @@ from dgac.algorithms import get_adapter
 from dgac.experiments.bench.results import git_state
 from dgac.experiments.runs.training import EVAL_SEED_OFFSET, build_model
 from dgac.pretraining import action_mse, action_scale, deterministic_action
+from dgac.pretraining.bc import squashed_log_std_head
 
 FIELDS = ["preset", "seed", "check", "timesteps", "weight_change", "action_mse", "ent_coef", "return", "commit"]
 TEXT_FIELDS = ["preset", "commit"]
@@ -118,8 +119,8 @@ def anchored(preset: str, alpha: float) -> str:
 
 def set_sac_log_std(model: BaseAlgorithm, log_std: float) -> None:
     """SAC: the actor's log-std head set to ``log_std`` on every state (weights 0), before any update."""
-    head = getattr(model.policy.actor, "log_std", None)
-    if not isinstance(head, torch.nn.Linear):
+    head = squashed_log_std_head(model.policy)
+    if head is None:
         raise SystemExit(f"--initial-log-std needs SAC's state-dependent log-std head, which {type(model).__name__} lacks")
     with torch.no_grad():
         head.weight.zero_()

@@ -537,19 +537,25 @@ def _set_exploration_std(
     floor = settings.exploration_std_floor * half
     if log_std is not None:
         preset = log_std.detach().double().exp().numpy().reshape(floor.shape)
-        std = EXPLORATION_STDS[rule](rms, preset, floor)
-        with torch.no_grad():
-            log_std.copy_(torch.as_tensor(np.log(std).reshape(log_std.shape), dtype=log_std.dtype))
-        return [float(x) for x in std.reshape(-1)]
-    assert head is not None
-    # SAC: the Gaussian lives before the tanh, in the [-1, 1]-scaled action, where a std s spreads the action
-    # by about s * half the range near the middle (tanh' = 1 at 0) and less towards the bounds. Its cap is
-    # std 1 there (log-std 0, what SB3's initialised layer gives on average), its floor the PPO rule's.
-    std = EXPLORATION_STDS[rule](rms, half, floor)
+    else:
+        # SAC: the Gaussian lives before the tanh, in the [-1, 1]-scaled action, where a std s spreads the action
+        # by about s * half the range near the middle (tanh' = 1 at 0) and less towards the bounds. Its cap is
+        # std 1 there (log-std 0, what SB3's initialised layer gives on average), its floor the PPO rule's.
+        preset = half
+    std = EXPLORATION_STDS[rule](rms, preset, floor)
     with torch.no_grad():
-        head.weight.zero_()
-        head.bias.copy_(torch.as_tensor(np.log(std / half).reshape(-1), dtype=head.bias.dtype))
+        if log_std is not None:
+            log_std.copy_(torch.as_tensor(np.log(std).reshape(log_std.shape), dtype=log_std.dtype))
+        else:
+            assert head is not None
+            head.weight.zero_()
+            head.bias.copy_(torch.as_tensor(np.log(std / half).reshape(-1), dtype=head.bias.dtype))
     return [float(x) for x in std.reshape(-1)]
+
+
+def _has_exploration_std(policy: BasePolicy) -> bool:
+    """Whether ``policy`` has a std the exploration-std rule can set: a state-independent one, or SAC's log-std layer."""
+    return state_independent_log_std(policy) is not None or squashed_log_std_head(policy) is not None
 
 
 def _check_an_episode_can_be_held_out(demos: Demonstrations, *, choose_epochs: bool, std_from_holdout: bool) -> None:
@@ -589,8 +595,7 @@ def clone_policy(
     # changes nothing. Only a policy with a state-independent std, or SAC's log-std layer, has one to set; for
     # the others the rule has nothing to do.
     policy = make_policy()
-    has_std = state_independent_log_std(policy) is not None or squashed_log_std_head(policy) is not None
-    std_from_holdout = settings.exploration_std != "preset" and has_std
+    std_from_holdout = settings.exploration_std != "preset" and _has_exploration_std(policy)
     fit: HoldoutFit | None = None
     if chosen or std_from_holdout:
         _check_an_episode_can_be_held_out(demos, choose_epochs=chosen, std_from_holdout=std_from_holdout)
